@@ -33,7 +33,7 @@ from fgs_nodes import bag as B  # noqa: E402
 from fgs_nodes import topics as T  # noqa: E402
 from fgs_nodes.core.engine import run  # noqa: E402
 from fgs_nodes.core.scenario import load_scenario  # noqa: E402
-from fgs_nodes.launch import run_scenario  # noqa: E402
+from fgs_nodes.graph.run import run_scenario  # noqa: E402
 
 SCENARIO = REPO / 'scenarios' / 'superbit_multi.yaml'
 

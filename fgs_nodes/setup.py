@@ -23,7 +23,7 @@ CONSOLE_SCRIPTS = {
     'fsm_controller': 'fgs_nodes.nodes.fsm_controller:main',
     'recorder': 'fgs_nodes.nodes.recorder:main',
     'lockstep_clock': 'fgs_nodes.nodes.lockstep_clock:main',
-    'replay': 'fgs_nodes.nodes.replay_node:main',
+    'replay': 'fgs_nodes.cli.replay:node_main',
 }
 
 

@@ -45,7 +45,7 @@ def pytest_collection_finish(session):
 
 def allocate_domain_id():
     """A leased ROS_DOMAIN_ID: the launcher's lease (one mechanism for tests and ``fgs run``)."""
-    from fgs_nodes.launch import lease_domain
+    from fgs_nodes.graph.run import lease_domain
     return lease_domain()
 
 

@@ -2,6 +2,6 @@
 
 Subpackages:
   core  -- pure physics / estimation / control, no ROS imports (enforced by
-           tests/test_core_isolation.py and the import-linter contract)
+           tests/test_import_layers.py and the import-linter contract)
 """
 __version__ = '0.1.0'

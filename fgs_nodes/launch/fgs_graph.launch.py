@@ -20,7 +20,7 @@ from launch_ros.actions import Node
 
 def _nodes(context):
     from fgs_nodes import graph_params as G
-    from fgs_nodes.launch import _load, graph_nodes
+    from fgs_nodes.graph.run import _load, graph_nodes
     scenario = LaunchConfiguration('scenario').perform(context)
     out = Path(LaunchConfiguration('out').perform(context))
     mode = LaunchConfiguration('time_mode').perform(context) or None

@@ -1,4 +1,4 @@
-"""Helper process for tests/test_pubsub_processes.py.
+"""Helper process for tests/msgs/test_pubsub_processes.py.
 
   pubsub_node.py pub NAME...   publish msg_samples.sample(NAME) on
                                /fgs_test/NAME every 50 ms until killed

@@ -14,23 +14,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-try:  # topic names are defined once, in the graph's topics.py (it imports rclpy for QoS)
-    from .. import topics as _topics
-    NS, T_ATTITUDE, T_TRUTH = _topics.NS, _topics.ATTITUDE, _topics.PLANT_TRUTH
-    T_ESTIMATE, T_COMMAND, T_STATE = _topics.ESTIMATE, _topics.FSM_COMMAND, _topics.FSM_STATE
-    T_SCENARIO = _topics.SCENARIO
-    centroid_topic = _topics.centroid_topic
-except ImportError:  # without rclpy: the same names
-    NS = "/fgs"
-    T_ATTITUDE = f"{NS}/disturbance/attitude"
-    T_TRUTH = f"{NS}/plant/truth"
-    T_ESTIMATE = f"{NS}/estimator/estimate"
-    T_COMMAND = f"{NS}/fsm/command"
-    T_STATE = f"{NS}/fsm/state"
-    T_SCENARIO = f"{NS}/scenario"
+from .. import topics as _topics
 
-    def centroid_topic(camera: str) -> str:
-        return f"{NS}/{camera}/centroid"
+NS, T_ATTITUDE, T_TRUTH = _topics.NS, _topics.ATTITUDE, _topics.PLANT_TRUTH
+T_ESTIMATE, T_COMMAND, T_STATE = _topics.ESTIMATE, _topics.FSM_COMMAND, _topics.FSM_STATE
+T_SCENARIO = _topics.SCENARIO
+centroid_topic = _topics.centroid_topic
 
 SCENARIO_METADATA_KEY = "fgs.scenario_yaml"  # the graph recorder's custom metadata (fgs_nodes.bag.SCENARIO_KEY)
 

@@ -16,6 +16,7 @@ from rosgraph_msgs.msg import Clock
 
 from fgs_msgs.msg import Attitude
 
+from .. import qos as Q
 from .. import topics as T
 from ..core.model import disturbance_modes
 from ..graph_params import n_steps
@@ -35,8 +36,8 @@ class Disturbance(FgsNode):
         self.att = (modes.attitude_rad(np.arange(self.K) * self.dt) if self.K else np.zeros((0, 3))).tolist()
         self.next = 0
         self.epoch = None
-        self.pub = self.create_publisher(Attitude, T.ATTITUDE, T.qos_for(T.ATTITUDE, self.time_mode))
-        self.sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, T.qos_for(T.CLOCK, self.time_mode))
+        self.pub = self.create_publisher(Attitude, T.ATTITUDE, Q.qos_for(T.ATTITUDE, self.time_mode))
+        self.sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, Q.qos_for(T.CLOCK, self.time_mode))
         self._thread = None
 
     def publish_step(self, k: int, stamp_s: float) -> None:

@@ -14,6 +14,7 @@ from rosgraph_msgs.msg import Clock
 
 from fgs_msgs.msg import Centroid, Estimate, StepAck
 
+from .. import qos as Q
 from .. import topics as T
 from ..core import estimator as est
 from .base import FgsNode, spin_main, from_time, to_time
@@ -37,12 +38,12 @@ class Estimator(FgsNode):
         self.held = {c: 0 for c in self.inputs}        # frames held so far
         self.next = 0
         q = self.time_mode
-        self.pub = self.create_publisher(Estimate, T.ESTIMATE, T.qos_for(T.ESTIMATE, q))
+        self.pub = self.create_publisher(Estimate, T.ESTIMATE, Q.qos_for(T.ESTIMATE, q))
         self.subs = [self.create_subscription(Centroid, T.centroid_topic(c), self._centroid_cb(c),
-                                              T.qos_for(T.centroid_topic(c), q)) for c in self.inputs]
+                                              Q.qos_for(T.centroid_topic(c), q)) for c in self.inputs]
         self.epoch = 0.0
-        self.clock_sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, T.qos_for(T.CLOCK, q))
-        self.ack_sub = self.create_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, T.qos_for(T.LOCKSTEP_ACK, q))
+        self.clock_sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, Q.qos_for(T.CLOCK, q))
+        self.ack_sub = self.create_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, Q.qos_for(T.LOCKSTEP_ACK, q))
 
     def _centroid_cb(self, camera: str):
         def cb(msg: Centroid) -> None:

@@ -16,6 +16,7 @@ from rosgraph_msgs.msg import Clock
 
 from fgs_msgs.msg import Centroid, PlantTruth, StepAck
 
+from .. import qos as Q
 from .. import topics as T
 from ..core import camera as cam
 from ..core.rng import stream
@@ -42,10 +43,10 @@ class FscCamera(FgsNode):
         self.frames = 0
         self.epoch = 0.0
         q = self.time_mode
-        self.pub = self.create_publisher(Centroid, T.centroid_topic(self.name), T.qos_for(T.centroid_topic(self.name), q))
-        self.ack_pub = self.create_publisher(StepAck, T.LOCKSTEP_ACK, T.qos_for(T.LOCKSTEP_ACK, q))
-        self.sub = self.create_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, T.qos_for(T.PLANT_TRUTH, q))
-        self.clock_sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, T.qos_for(T.CLOCK, q))
+        self.pub = self.create_publisher(Centroid, T.centroid_topic(self.name), Q.qos_for(T.centroid_topic(self.name), q))
+        self.ack_pub = self.create_publisher(StepAck, T.LOCKSTEP_ACK, Q.qos_for(T.LOCKSTEP_ACK, q))
+        self.sub = self.create_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, Q.qos_for(T.PLANT_TRUTH, q))
+        self.clock_sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, Q.qos_for(T.CLOCK, q))
 
     def on_clock(self, msg: Clock) -> None:
         if self.lockstep:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from fgs_msgs.msg import Estimate, FsmCommand
 from fgs_msgs.msg import FsmState as FsmStateMsg
 
+from .. import qos as Q
 from .. import topics as T
 from ..core.control import ControllerParams, FsmState, PiState, fsm_update, pi_update
 from .base import FgsNode, spin_main, from_time, to_time
@@ -28,9 +29,9 @@ class FsmController(FgsNode):
         self.next = 0
         self.pending = {}
         q = self.time_mode
-        self.cmd_pub = self.create_publisher(FsmCommand, T.FSM_COMMAND, T.qos_for(T.FSM_COMMAND, q))
-        self.state_pub = self.create_publisher(FsmStateMsg, T.FSM_STATE, T.qos_for(T.FSM_STATE, q))
-        self.sub = self.create_subscription(Estimate, T.ESTIMATE, self.on_estimate, T.qos_for(T.ESTIMATE, q))
+        self.cmd_pub = self.create_publisher(FsmCommand, T.FSM_COMMAND, Q.qos_for(T.FSM_COMMAND, q))
+        self.state_pub = self.create_publisher(FsmStateMsg, T.FSM_STATE, Q.qos_for(T.FSM_STATE, q))
+        self.sub = self.create_subscription(Estimate, T.ESTIMATE, self.on_estimate, Q.qos_for(T.ESTIMATE, q))
 
     def on_estimate(self, msg: Estimate) -> None:
         if msg.step < self.next:

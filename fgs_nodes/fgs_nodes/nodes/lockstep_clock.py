@@ -31,6 +31,7 @@ from std_msgs.msg import String
 
 from fgs_msgs.msg import FsmState, StepAck
 
+from .. import qos as Q
 from .. import topics as T
 from ..graph_params import n_steps
 from .base import spin_node, to_time
@@ -68,10 +69,10 @@ class LockstepClock(Node):
         self.expected = expected_endpoints(cameras, inputs)
         self.scenario_text = Path(scenario_file).read_text() if scenario_file else ''
         q = self.time_mode
-        self.clock_pub = self.create_publisher(Clock, T.CLOCK, T.qos_for(T.CLOCK, q))
-        self.scenario_pub = self.create_publisher(String, T.SCENARIO, T.qos_for(T.SCENARIO, q))
-        self.fsm_sub = self.create_subscription(FsmState, T.FSM_STATE, self.on_fsm, T.qos_for(T.FSM_STATE, q))
-        self.ack_sub = self.create_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, T.qos_for(T.LOCKSTEP_ACK, q))
+        self.clock_pub = self.create_publisher(Clock, T.CLOCK, Q.qos_for(T.CLOCK, q))
+        self.scenario_pub = self.create_publisher(String, T.SCENARIO, Q.qos_for(T.SCENARIO, q))
+        self.fsm_sub = self.create_subscription(FsmState, T.FSM_STATE, self.on_fsm, Q.qos_for(T.FSM_STATE, q))
+        self.ack_sub = self.create_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, Q.qos_for(T.LOCKSTEP_ACK, q))
         self.completed = 0
         self.recorded = 0
         self.clock_step = -1

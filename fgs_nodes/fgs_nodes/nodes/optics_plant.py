@@ -12,6 +12,7 @@ import math
 
 from fgs_msgs.msg import Attitude, FsmState, PlantTruth
 
+from .. import qos as Q
 from .. import topics as T
 from ..core.model import plant_model
 from ..graph_params import plant_camera_params
@@ -34,11 +35,11 @@ class OpticsPlant(FgsNode):
         self.fsm = {0: (0.0, 0.0)}
         self.latest_fsm = (0.0, 0.0)
         self.next = 0
-        self.pub = self.create_publisher(PlantTruth, T.PLANT_TRUTH, T.qos_for(T.PLANT_TRUTH, self.time_mode))
+        self.pub = self.create_publisher(PlantTruth, T.PLANT_TRUTH, Q.qos_for(T.PLANT_TRUTH, self.time_mode))
         self.sub_att = self.create_subscription(Attitude, T.ATTITUDE, self.on_attitude,
-                                                T.qos_for(T.ATTITUDE, self.time_mode))
+                                                Q.qos_for(T.ATTITUDE, self.time_mode))
         self.sub_fsm = self.create_subscription(FsmState, T.FSM_STATE, self.on_fsm,
-                                                T.qos_for(T.FSM_STATE, self.time_mode))
+                                                Q.qos_for(T.FSM_STATE, self.time_mode))
 
     def on_attitude(self, msg: Attitude) -> None:
         if self.lockstep:

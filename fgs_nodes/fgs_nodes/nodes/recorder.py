@@ -29,6 +29,7 @@ from rclpy.task import Future
 from fgs_msgs.msg import StepAck
 
 from .. import bag as B
+from .. import qos as Q
 from .. import topics as T
 from ..graph_params import n_steps
 from .base import spin_node, to_time
@@ -58,9 +59,9 @@ class Recorder(Node):
         self.last_clock_ns = -1
         self.acked = 0
         self.done = Future()
-        self.ack_pub = self.create_publisher(StepAck, T.LOCKSTEP_ACK, T.qos_for(T.LOCKSTEP_ACK, self.time_mode))
+        self.ack_pub = self.create_publisher(StepAck, T.LOCKSTEP_ACK, Q.qos_for(T.LOCKSTEP_ACK, self.time_mode))
         self.subs = [self.create_subscription(self._cls(ty), topic, self._cb(topic),
-                                              T.qos_for(topic, self.time_mode), raw=True)
+                                              Q.qos_for(topic, self.time_mode), raw=True)
                      for topic, ty in self.topics.items()]
         self.get_logger().info(f'recording {len(self.topics)} topics to {self.bag_path}')
 

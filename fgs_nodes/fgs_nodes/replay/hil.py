@@ -170,6 +170,7 @@ class _Driver:
         from rosgraph_msgs.msg import Clock
         from fgs_msgs.msg import Centroid, Estimate, FsmCommand, FsmState, StepAck
         from .. import bag as B
+        from .. import qos as Q
         from .. import topics as T
         self.T = T
         self.p = p
@@ -188,17 +189,17 @@ class _Driver:
         sc = p['scenario']
         self.writer = B.BagWriter(bag_path, topics, scenario_yaml=sc.to_yaml(), seed=sc.seed, time_mode='lockstep')
         self.lock = threading.Lock()
-        self.pubs = {t: self.node.create_publisher(Centroid, t, T.qos_for(t, q))
+        self.pubs = {t: self.node.create_publisher(Centroid, t, Q.qos_for(t, q))
                      for t in (T.centroid_topic(c) for c in p['replace'])}
-        self.pubs[T.LOCKSTEP_ACK] = self.node.create_publisher(StepAck, T.LOCKSTEP_ACK, T.qos_for(T.LOCKSTEP_ACK, q))
-        self.clock_pub = self.node.create_publisher(Clock, T.CLOCK, T.qos_for(T.CLOCK, q))
+        self.pubs[T.LOCKSTEP_ACK] = self.node.create_publisher(StepAck, T.LOCKSTEP_ACK, Q.qos_for(T.LOCKSTEP_ACK, q))
+        self.clock_pub = self.node.create_publisher(Clock, T.CLOCK, Q.qos_for(T.CLOCK, q))
         self.cmd = {}
         self.completed = 0
         self.next_step = 0
         self.subs = [
-            self.node.create_subscription(Estimate, T.ESTIMATE, lambda m: self._rec(T.ESTIMATE, m), T.qos_for(T.ESTIMATE, q)),
-            self.node.create_subscription(FsmCommand, T.FSM_COMMAND, self._on_cmd, T.qos_for(T.FSM_COMMAND, q)),
-            self.node.create_subscription(FsmState, T.FSM_STATE, self._on_state, T.qos_for(T.FSM_STATE, q)),
+            self.node.create_subscription(Estimate, T.ESTIMATE, lambda m: self._rec(T.ESTIMATE, m), Q.qos_for(T.ESTIMATE, q)),
+            self.node.create_subscription(FsmCommand, T.FSM_COMMAND, self._on_cmd, Q.qos_for(T.FSM_COMMAND, q)),
+            self.node.create_subscription(FsmState, T.FSM_STATE, self._on_state, Q.qos_for(T.FSM_STATE, q)),
         ]
         self.connect_timeout_s = connect_timeout_s
         self.done = threading.Event()
@@ -306,7 +307,7 @@ def run_hil(bag_path, *, replace, estimator=None, out_dir, tolerance_rad=0.0, ti
             domain_id=None) -> dict:
     """Run the units under test on a recorded run; returns the report (also ``<out>/report.json``)."""
     from .. import graph_params as G
-    from .. import launch as L
+    from ..graph import run as L
     p = plan(bag_path, replace, estimator)
     sc = p['scenario']
     try:

@@ -10,7 +10,7 @@ Services (std_srvs/Trigger) on the node ``~/pause``, ``~/resume``,
 ``~/toggle_paused`` and ``~/step`` (publish the next message now, stay paused);
 ``~/is_paused`` (std_srvs/Trigger; ``success`` = paused).
 
-QoS per topic: FGS topics use the graph's profile (``topics.qos_for``) for the
+QoS per topic: FGS topics use the graph's profile (``qos.qos_for``) for the
 bag's time mode (or ``qos_mode``); other topics the QoS recorded in the bag
 (rosbag2 ``offered_qos_profiles``), else reliable/volatile depth 10.
 Types: the installed Python message class of each topic's type (messages are
@@ -57,9 +57,10 @@ def _recorded_qos(qos):
 
 def topic_qos(topic: str, recorded, mode: str):
     """FGS topics: the graph's profile for ``mode``; others: the recorded QoS."""
+    from .. import qos as Q
     from .. import topics as T
     fgs = topic.startswith(T.NS + '/') or topic in (T.CLOCK,)
-    return T.qos_for(topic, mode) if fgs else _recorded_qos(recorded)
+    return Q.qos_for(topic, mode) if fgs else _recorded_qos(recorded)
 
 
 class Player:
@@ -94,6 +95,7 @@ class Player:
             raise ReplayError(f'--rate: expected > 0, got {rate}')
         if clock_hz is not None and not clock_hz > 0:
             raise ReplayError(f'--clock: expected a rate > 0 Hz, got {clock_hz}')
+        from .. import qos as Q
         from .. import topics as T
         self.log = log
         self.bag = bag
@@ -132,7 +134,7 @@ class Player:
         if clock_hz is not None:
             from rosgraph_msgs.msg import Clock
             self._Clock = Clock
-            self.clock_pub = self.node.create_publisher(Clock, remap.get(T.CLOCK, T.CLOCK), T.qos_for(T.CLOCK, mode))
+            self.clock_pub = self.node.create_publisher(Clock, remap.get(T.CLOCK, T.CLOCK), Q.qos_for(T.CLOCK, mode))
         self._cv = threading.Condition()
         self.paused = bool(start_paused)
         self._step_requests = 0

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import yaml
 
-from . import graph_params as G
+from .. import graph_params as G
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 DOMAIN_MIN, DOMAIN_MAX = 1, 101
 SIGINT_TIMEOUT_S = 5.0
 SIGTERM_TIMEOUT_S = 3.0
@@ -189,7 +189,7 @@ def stop_processes(procs, sigint_timeout=SIGINT_TIMEOUT_S, sigterm_timeout=SIGTE
 
 
 def _load(scenario_or_path, duration_s):
-    from .core.scenario import Scenario, load_scenario
+    from ..core.scenario import Scenario, load_scenario
     if isinstance(scenario_or_path, Scenario):
         sc = scenario_or_path
         return sc.with_overrides(duration_s=float(duration_s)) if duration_s is not None else sc
@@ -217,7 +217,7 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     timeout_s : float, optional
         Give up (non-zero exit) after this long; default generous.
     """
-    from . import bag as B
+    from .. import bag as B
     sc = _load(scenario_or_path, duration_s)
     mode = time_mode or sc.settings.get('time_mode', 'lockstep')
     if mode not in ('lockstep', 'realtime'):

@@ -1,15 +1,15 @@
-"""``fgs evaluate``, ``fgs compare``, ``fgs engine-record`` and ``fgs batch`` (registered by ``fgs_nodes.cli``)."""
+"""``fgs evaluate``, ``fgs compare``, ``fgs engine-record`` and ``fgs batch``."""
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
 
-from .bagmetrics import DEFAULT_PLATE_SCALE_ARCSEC_PER_UM
+from ..evaluate.bagmetrics import DEFAULT_PLATE_SCALE_ARCSEC_PER_UM
 
 
 def cmd_evaluate(args) -> int:
-    from . import report
+    from ..evaluate import report
     out = args.out or (Path(args.bags[0]) / "evaluation" if len(args.bags) == 1 else Path("runs/evaluation"))
     res = report.evaluate_bags([Path(b) for b in args.bags], Path(out), plate_scale=args.plate_scale,
                                labels=args.labels)
@@ -23,12 +23,12 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from . import report
+    from ..evaluate import report
     loaded = [report.load(Path(b), plate_scale=args.plate_scale) for b in args.bags]
     out = Path(args.out)
     t = report.write_compare([m for _, m, _ in loaded], out)
     if args.figures:
-        from . import figures
+        from ..evaluate import figures
         figures.closed_loop_pair([(m.get("estimator") or Path(b).name, d, c)
                                   for b, (d, m, c) in zip(args.bags, loaded)], out / "closed_loop.png")
     print(report.compare_markdown(t))
@@ -39,7 +39,7 @@ def cmd_compare(args) -> int:
 def cmd_record(args) -> int:
     from ..core.engine import print_progress, run
     from ..core.scenario import load_scenario
-    from . import engine_bag
+    from ..evaluate import engine_bag
     over = {k: v for k, v in (("duration_s", args.duration_s), ("seed", args.seed)) if v is not None}
     sc = load_scenario(args.scenario, **over)
     print(f"running {sc.name} in the reference engine ({sc.duration_s:g} s)", file=sys.stderr)
@@ -50,7 +50,7 @@ def cmd_record(args) -> int:
 
 
 def cmd_batch(args) -> int:
-    from . import batch
+    from ..evaluate import batch
     rows = batch.run_batch(scenarios=[Path(s) for s in args.scenario], n=args.n, out=Path(args.out), seed=args.seed,
                            duration_s=args.duration_s, roll_amplitude_arcsec=tuple(args.roll_amplitude_arcsec),
                            roll_frequency_hz=tuple(args.roll_frequency_hz),
@@ -102,14 +102,3 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/batch"))
     p.add_argument("--no-bags", action="store_true", help="analyse in memory, do not keep the bags")
     p.set_defaults(func=cmd_batch)
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="fgs")
-    add_parsers(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return int(args.func(args) or 0)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

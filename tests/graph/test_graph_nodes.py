@@ -18,7 +18,7 @@ from fgs_nodes.evaluate.bagio import read_bag
 from fgs_nodes import graph_params as G
 from fgs_nodes import topics as T
 from fgs_nodes.core.scenario import load_scenario
-from fgs_nodes.launch import executable, graph_nodes
+from fgs_nodes.graph.run import executable, graph_nodes
 
 
 def _params_file(tmp_path, name, params, sim_time=True):

@@ -27,7 +27,7 @@ SCEN = Path(REPO_ROOT) / 'scenarios'
 @pytest.fixture(scope='module')
 def recorded(tmp_path_factory):
     """A 5 s SuperBIT single-star lockstep run on the node graph (own leased domain)."""
-    from fgs_nodes.launch import run_scenario
+    from fgs_nodes.graph.run import run_scenario
     out = tmp_path_factory.mktemp('rec') / 'run'
     s = run_scenario(SCEN / 'superbit_single.yaml', out_dir=out, duration_s=5.0, progress=False, time_mode='lockstep')
     assert s.ok, s.message
@@ -97,7 +97,7 @@ def test_attitude_replay_on_the_graph(recorded, tmp_path, ros_domain):
     """Attitude replay from a bag topic: export the recorded attitude (fgs attitude-csv), play it through
     disturbance.attitude_csv on the node graph; the run reproduces the synthetic one (sigma_sci within 1 %)."""
     from fgs_nodes.core.scenario import from_document
-    from fgs_nodes.launch import run_scenario
+    from fgs_nodes.graph.run import run_scenario
     csv = tmp_path / 'att.csv'
     r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'attitude-csv', str(recorded), '--out', str(csv)],
                        capture_output=True, text=True, timeout=60, env=ros_env_for(0))
@@ -119,7 +119,7 @@ def test_study_roll_csv_on_the_graph(recorded, tmp_path, ros_domain):
     from fgs_nodes.core.attitude_series import write_attitude_csv
     from fgs_nodes.core.model import disturbance_modes
     from fgs_nodes.core.scenario import from_document
-    from fgs_nodes.launch import run_scenario
+    from fgs_nodes.graph.run import run_scenario
     sc = B.bag_scenario(recorded)
     t = np.arange(0.0, sc.duration_s + 1e-9, 0.04)
     csv = write_attitude_csv(tmp_path / 'roll_25hz.csv', t, disturbance_modes(sc.nodes['disturbance']).attitude_rad(t))

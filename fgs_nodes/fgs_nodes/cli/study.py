@@ -1,8 +1,4 @@
-"""``fgs``: the emulator's command line.
-
-Subcommands register themselves through ``add_parser(subparsers)`` functions;
-each sets ``func`` to a callable taking the parsed args and returning an exit code.
-"""
+"""``fgs study``: the roll-leakage study on the reference engine or (``--graph``) on the node graph."""
 from __future__ import annotations
 
 import argparse
@@ -11,24 +7,24 @@ from pathlib import Path
 
 
 def _engine_metrics(scenario):
-    from .core.engine import run
+    from ..core.engine import run
     return run(scenario).metrics()
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from . import study
+    from .. import study
     projections = study.PROJECTIONS if args.projection == "both" else (args.projection,)
     geometries = tuple(args.geometries)
     over = {k: v for k, v in (("duration_s", args.duration_s), ("seed", args.seed)) if v is not None}
     open_loop = study.load_scenario(study.SCENARIOS / "open_loop_roll.yaml", **over)
     if args.graph:
-        from .evaluate.bagio import read_bag
-        runner = _graph_runner(args)
+        from ..evaluate.bagio import read_bag
+        runner = graph_study_runner(args)
         label = "node graph"
         m = runner(open_loop)
         ol = study.open_loop_figures(read_bag(m["bag"]).camera_truth_mm, m)
     else:
-        from .core.engine import run
+        from ..core.engine import run
         runner = _engine_metrics
         label = "reference engine"
         r = run(open_loop)
@@ -43,7 +39,7 @@ def cmd_study(args: argparse.Namespace) -> int:
           + ", ".join(f"{c} {v['x_arcsec']:.3f}\" rms x" for c, v in ol["fsc_rms"].items()))
     print(study.format_table(result))
     if args.graph and args.evaluate:
-        from .evaluate.report import evaluate_bags
+        from ..evaluate.report import evaluate_bags
         bags = runner.bags  # {(scenario name, projection): bag path}, in run order
         for proj in projections:
             for geom in geometries:
@@ -57,12 +53,6 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
-def _graph_runner(args):
-    try:
-        from .graph_cli import graph_study_runner
-    except ImportError as exc:  # the node graph is optional until it exists
-        raise SystemExit(f"fgs study --graph: the node graph is not available ({exc})")
-    return graph_study_runner(args)
 
 
 def add_study_parser(sub) -> None:
@@ -81,23 +71,37 @@ def add_study_parser(sub) -> None:
     p.set_defaults(func=cmd_study)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fgs", description="Fine-guidance system emulator for balloon-borne telescopes")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_study_parser(sub)
-    for module in ("graph_cli", "evaluate.cli", "replay.cli"):
-        try:
-            mod = __import__(f"fgs_nodes.{module}", fromlist=["add_parsers"])
-        except ImportError:
-            continue
-        mod.add_parsers(sub)
-    return parser
+def _unique(path: Path) -> Path:
+    if not (path / 'bag').exists():
+        return path
+    n = 2
+    while (path.parent / f'{path.name}-{n}' / 'bag').exists():
+        n += 1
+    return path.parent / f'{path.name}-{n}'
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+def graph_study_runner(args: argparse.Namespace):
+    """A study runner: Scenario -> metrics dict, each scenario run on the node graph and recorded."""
+    from .. import bag as B
+    from ..graph.run import run_scenario
+    out = Path(getattr(args, 'out', None) or 'runs/study')
+    time_mode = getattr(args, 'time_mode', None) or 'lockstep'
+    runs = []
+    bags = {}
 
-
-if __name__ == "__main__":
-    sys.exit(main())
+    def runner(scenario) -> dict:
+        proj = scenario.nodes['optics_plant']['projection']
+        run_dir = _unique(out / f'{scenario.name}-{proj}')
+        s = run_scenario(scenario, out_dir=run_dir, time_mode=time_mode, progress=True)
+        if not s.ok:
+            raise SystemExit(f'fgs study --graph: {scenario.name}: {s.message} (see {run_dir})')
+        m = B.bag_metrics(s.bag_path, scenario)
+        m['bag'] = str(s.bag_path)
+        m['graph'] = {k: s.data[k] for k in ('mode', 'sim_s', 'run_wall_s', 'sim_s_per_wall_s')}
+        runs.append(str(run_dir))
+        bags[scenario.name, proj] = str(s.bag_path)
+        print(f'  bag: {s.bag_path}', file=sys.stderr, flush=True)
+        return m
+    runner.runs = runs
+    runner.bags = bags
+    return runner

@@ -10,7 +10,7 @@ from fgs_nodes.core.engine import run
 from fgs_nodes.core.scenario import load_scenario
 from fgs_nodes.evaluate import bagio, bagmetrics, engine_bag, report
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCEN = os.path.join(REPO, "scenarios")
 DURATION_S = 20.0
 NAMES = ("open_loop_roll", "superbit_single", "superbit_multi", "gigabit_single", "superbit_single_rsc")
@@ -172,7 +172,7 @@ def _plain_bag(result, path):
 
 
 def test_foreign_bag_without_scenario_still_evaluates(runs, tmp_path, capsys):
-    from fgs_nodes.evaluate.cli import main
+    from fgs_nodes.cli import main
     result = runs["superbit_single"][0]
     bag = _plain_bag(result, tmp_path / "foreign")
     d = bagio.read_bag(bag)
@@ -210,7 +210,7 @@ def test_cli_record_and_compare(tmp_path, capsys):
 
 
 def test_batch_histograms(tmp_path, capsys):
-    from fgs_nodes.evaluate.cli import main
+    from fgs_nodes.cli import main
     assert main(["batch", "-n", "4", "--duration-s", "10", "--seed", "7", "--out", str(tmp_path / "b"),
                  "--scenario", os.path.join(SCEN, "superbit_single_rsc.yaml"),
                  os.path.join(SCEN, "superbit_single_fsc1_rsc.yaml")]) == 0

@@ -9,8 +9,8 @@ from conftest import REPO_ROOT, allocate_domain_id
 
 from fgs_nodes.core.engine import run
 from fgs_nodes.core.scenario import load_scenario
-from fgs_nodes.evaluate.cli import main
-from fgs_nodes.launch import run_scenario
+from fgs_nodes.cli import main
+from fgs_nodes.graph.run import run_scenario
 
 DURATION_S = 3.0
 

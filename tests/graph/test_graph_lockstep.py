@@ -10,7 +10,7 @@ from fgs_nodes import bag as B
 from fgs_nodes.evaluate.bagio import read_bag
 from fgs_nodes import topics as T
 from fgs_nodes.core.engine import run
-from fgs_nodes.launch import run_scenario
+from fgs_nodes.graph.run import run_scenario
 
 DURATION_S = 30.0
 TOL = 1e-12

@@ -1,7 +1,8 @@
-"""``fgs replay``, ``fgs hil`` and ``fgs attitude-csv``: parsers (``add_parsers(subparsers)``) and runners.
+"""``fgs replay``, ``fgs hil`` and ``fgs attitude-csv``: parsers and runners.
 
-The node executable (``ros2 run fgs_nodes replay BAG ...``) uses the same
-parser (:func:`add_replay_arguments`) and runner (:func:`run_replay`).
+The node executable ``replay`` (``ros2 run fgs_nodes replay BAG ...``) is
+:func:`node_main`: the same parser (:func:`add_replay_arguments`) and runner
+(:func:`run_replay`).
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from .bagsource import ReplayError
+from ..replay.bagsource import ReplayError
 
 
 def _csv_list(text: str) -> list[str]:
@@ -41,7 +42,7 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
 
 def prepare_replay(args):
     """Validate every input before ROS starts: (bag contents, selected messages, remaps)."""
-    from .bagsource import open_bag, parse_remaps, select
+    from ..replay.bagsource import open_bag, parse_remaps, select
     if not args.rate > 0:
         raise ReplayError(f'--rate: expected > 0, got {args.rate}')
     remap = parse_remaps(args.remap)
@@ -63,7 +64,7 @@ def run_replay(args, ros_args=None) -> int:
         return 2
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from .player import Player, run_player
+    from ..replay.player import Player, run_player
     rclpy.init(args=ros_args if ros_args is not None else ['fgs'])
     rc = 0
     try:
@@ -109,7 +110,7 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_hil(args) -> int:
-    from .hil import HilError, run_hil
+    from ..replay.hil import HilError, run_hil
     try:
         report = run_hil(args.bag, replace=args.replace, estimator=args.estimator, out_dir=args.out,
                          tolerance_rad=args.tolerance_rad, timeout_s=args.timeout_s, progress=not args.quiet)
@@ -128,7 +129,7 @@ def cmd_hil(args) -> int:
 
 
 def cmd_attitude_csv(args) -> int:
-    from .attitude import bag_attitude_csv
+    from ..replay.attitude import bag_attitude_csv
     try:
         path, n = bag_attitude_csv(args.bag, args.out, topic=args.topic, unit=args.unit)
     except ReplayError as exc:
@@ -155,7 +156,7 @@ def add_parsers(sub) -> None:
     a.set_defaults(func=cmd_attitude_csv)
 
 
-def main(argv=None) -> int:
+def node_main(argv=None) -> int:
     """The ``replay`` node executable: ``replay BAG [options] [--ros-args ...]``."""
     argv = list(sys.argv if argv is None else argv)
     ours, ros = split_ros_args(argv[1:])

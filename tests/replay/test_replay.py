@@ -245,10 +245,11 @@ def _call(node_ctx, name, timeout=10.0):
 
 def test_start_paused_step_resume_and_clock(tmp_path, procs, ros_domain, listener_factory):
     from rosgraph_msgs.msg import Clock
+    from fgs_nodes import qos as Q
     from fgs_nodes import topics as T
     t = write_bag(tmp_path / 'bag', n=50, mean_dt=0.01)
     lst = listener_factory([TOPIC])
-    clk = listener_factory(['/clock'], msg_type=Clock, qos=T.qos_for(T.CLOCK, 'realtime'))
+    clk = listener_factory(['/clock'], msg_type=Clock, qos=Q.qos_for(T.CLOCK, 'realtime'))
     p = start_replay(procs, ros_domain, tmp_path / 'bag', '--start-paused', '--clock', '50', '--wait-subscribers', 10)
     wait_for(lambda: any(l.startswith('REPLAY_READY') for l in p.stdout_lines()) or p.popen.poll() is not None,
              30, 'replay ready')
@@ -338,15 +339,16 @@ def test_recorder_bag_replays_with_graph_qos(tmp_path, procs, ros_domain, listen
     """A lockstep run of our recorder: the centroid topic is played with the graph's QoS for the bag's
     time mode (reliable, transient-local), so a graph-QoS subscriber gets every frame, in order."""
     from fgs_nodes import bag as B
+    from fgs_nodes import qos as Q
     from fgs_nodes import topics as T
-    from fgs_nodes.launch import run_scenario
+    from fgs_nodes.graph.run import run_scenario
     from fgs_msgs.msg import Centroid
     s = run_scenario(Path(REPO_ROOT) / 'scenarios' / 'superbit_single.yaml', out_dir=tmp_path / 'run',
                      duration_s=2.0, progress=False, domain_id=ros_domain)
     assert s.ok, s.message
     topic = T.centroid_topic('fsc2')
     rec = [m.frame_seq for m in B.read_messages(s.bag_path)[topic]]
-    lst = listener_factory([topic], msg_type=Centroid, qos=T.qos_for(topic, 'lockstep'))
+    lst = listener_factory([topic], msg_type=Centroid, qos=Q.qos_for(topic, 'lockstep'))
     p = start_replay(procs, ros_domain, s.bag_path, '--topics', topic, '--rate', 4)
     wait_for(lambda: p.popen.poll() is not None, 30, 'replay to exit')
     assert p.popen.returncode == 0, procs.describe()
@@ -390,6 +392,7 @@ def test_qos_per_topic(tmp_path):
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
+    from fgs_nodes import qos as Q
     from fgs_nodes import topics as T
     from fgs_nodes.replay.player import topic_qos
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -406,7 +409,7 @@ def test_qos_per_topic(tmp_path):
                                                             DurabilityPolicy.TRANSIENT_LOCAL, 7)
     for mode in ('lockstep', 'realtime'):
         for topic in (T.centroid_topic('fsc1'), T.FSM_COMMAND, T.SCENARIO):
-            assert topic_qos(topic, None, mode) == T.qos_for(topic, mode)
+            assert topic_qos(topic, None, mode) == Q.qos_for(topic, mode)
 
 
 def test_waits_for_a_late_subscriber(tmp_path, procs, ros_domain, listener_factory):

@@ -11,7 +11,7 @@ from conftest import REPO_ROOT
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
 from fgs_nodes.core.engine import run
-from fgs_nodes.launch import run_scenario
+from fgs_nodes.graph.run import run_scenario
 
 DURATION_S = 60.0
 

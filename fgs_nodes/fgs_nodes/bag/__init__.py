@@ -17,7 +17,7 @@ from functools import lru_cache
 from pathlib import Path
 
 
-from . import topics as T
+from .. import topics as T
 
 MSG_NAMES = ('Attitude', 'Centroid', 'Estimate', 'FsmCommand', 'FsmState', 'PlantTruth', 'StepAck')
 SCENARIO_KEY = 'fgs.scenario_yaml'
@@ -134,7 +134,7 @@ def custom_data(path) -> dict[str, str]:
 def bag_scenario(path):
     """The resolved Scenario stored in the bag."""
     import yaml
-    from .core.scenario import from_document
+    from ..core.scenario import from_document
     cd = custom_data(path)
     text = cd.get(SCENARIO_KEY)
     if not text:
@@ -146,5 +146,5 @@ def bag_scenario(path):
 def bag_metrics(path, scenario=None) -> dict:
     """``core.engine.compute_metrics`` on a recorded bag (the reference engine's table keys, plus the
     evaluation's extras): :func:`fgs_nodes.evaluate.bagmetrics.evaluate` on :func:`~fgs_nodes.evaluate.bagio.read_bag`."""
-    from .evaluate import bagio, bagmetrics
+    from ..evaluate import bagio, bagmetrics
     return bagmetrics.evaluate(bagio.read_bag(path), scenario=scenario)[0]

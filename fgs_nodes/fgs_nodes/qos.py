@@ -1,0 +1,61 @@
+"""QoS profiles of the FGS topics, chosen on purpose and defined once (rclpy).
+
+Publishers and subscribers of a topic use :func:`qos_for` (topic names in
+:mod:`fgs_nodes.topics`):
+
+* ``lockstep``: everything the loop and the recorder depend on is RELIABLE,
+  KEEP_LAST with a depth (:data:`LOCKSTEP_DEPTH`) far above the number of
+  messages that can be in flight (the coordinator bounds run-ahead to
+  ``topics.RUN_AHEAD_STEPS`` steps and the recorder's lag to
+  ``topics.RECORDER_LAG_STEPS``), and TRANSIENT_LOCAL so a subscriber matched a
+  little late still gets the first messages. Nothing is dropped: determinism.
+* ``realtime``: sensor streams (attitude, truth, centroids, estimate) are
+  BEST_EFFORT, KEEP_LAST shallow, VOLATILE; commands (FSM command and applied
+  state, lockstep acks, /clock) RELIABLE; configuration (/fgs/scenario) is
+  RELIABLE + TRANSIENT_LOCAL depth 1 in both modes (late joiners get it).
+"""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .topics import CLOCK, COMMAND_TOPICS, SCENARIO
+
+LOCKSTEP_DEPTH = 2000
+
+
+def _lockstep() -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def config_qos() -> QoSProfile:
+    """Configuration: reliable, transient-local, depth 1."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def sensor_qos(time_mode: str) -> QoSProfile:
+    """Sensor streams: best effort in realtime; reliable deep transient-local in lockstep."""
+    if time_mode == 'lockstep':
+        return _lockstep()
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+
+def command_qos(time_mode: str) -> QoSProfile:
+    """Commands and handshakes: reliable (deep transient-local in lockstep)."""
+    if time_mode == 'lockstep':
+        return _lockstep()
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_for(topic: str, time_mode: str) -> QoSProfile:
+    """The QoS profile of ``topic`` in ``time_mode`` (publishers and subscribers use the same)."""
+    if topic == SCENARIO:
+        return config_qos()
+    if topic == CLOCK:
+        return _lockstep()  # the start signal must reach late joiners in both modes
+    if topic in COMMAND_TOPICS:
+        return command_qos(time_mode)
+    return sensor_qos(time_mode)
