@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 ROLES = ("active", "passive", "estimator_input", "roll_sensor")
-ROLE_CODES = {name: code for code, name in enumerate(ROLES)}
+ROLE_CODES = {name: code for code, name in enumerate(ROLES)}  # = fgs_msgs/Centroid ROLE_* (tested)
 TIME_EPS_S = 1e-9  # [s] tolerance when comparing a step time with a frame time
 
 

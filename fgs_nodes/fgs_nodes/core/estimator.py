@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Callable, NamedTuple
 
 MODES = ("single", "multi")
+MODE_CODES = {name: code for code, name in enumerate(MODES)}  # = fgs_msgs/Estimate MODE_* (tested)
 
 
 @dataclass(frozen=True)
