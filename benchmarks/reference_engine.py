@@ -19,7 +19,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "fgs_nodes"))
 
-from fgs_nodes.core.engine import n_steps, run  # noqa: E402
+from fgs_nodes.core.engine import run  # noqa: E402
 from fgs_nodes.core.scenario import load_scenario  # noqa: E402
 
 
@@ -39,10 +39,10 @@ def main() -> int:
     for name in ("superbit_multi", "superbit_single"):
         s = load_scenario(REPO / "scenarios" / f"{name}.yaml")
         walls = [run(s).wall_s for _ in range(args.repeat)]
-        base = min(bare_loop(n_steps(s)) for _ in range(args.repeat))
+        base = min(bare_loop(s.n_steps) for _ in range(args.repeat))
         best = min(walls)
         print(f"  {name:<16} {s.duration_s:g} s simulated in {best:.3f} s wall -> {s.duration_s / best:7.0f}x real time"
-              f"   (median {sorted(walls)[len(walls) // 2]:.3f} s; bare {n_steps(s)}-step loop {base * 1e3:.1f} ms,"
+              f"   (median {sorted(walls)[len(walls) // 2]:.3f} s; bare {s.n_steps}-step loop {base * 1e3:.1f} ms,"
               f" engine/bare = {best / base:.0f})")
     return 0
 

@@ -6,13 +6,14 @@
   test, so concurrent pytest runs on one machine never share a domain. The
   search starts at a pid-derived offset to keep contention low.
 - ``wait_for(predicate, timeout_s, what)``: poll with a deadline (no bare sleeps).
-- ``procs`` fixture: start subprocesses (own session, output captured to files)
-  that are always killed, with their children, on teardown.
-- ``ros_env`` fixture: os.environ + the test's ROS_DOMAIN_ID, localhost-only
-  discovery.
+- ``procs`` fixture: start subprocesses (own session, stdout lines kept in
+  memory, stderr to a file) that are always stopped, with their children, on
+  teardown (``fgs_nodes.graph.stop``: SIGINT -> SIGTERM -> SIGKILL).
+- ``ros_env`` fixture: ``fgs_nodes.graph.ros_env`` for the test's ROS_DOMAIN_ID
+  (the launcher's environment: localhost-only discovery, Fast DDS by default);
+  call ``fgs_nodes.graph.ros_env(domain_id)`` directly for another id.
 """
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -45,7 +46,7 @@ def pytest_collection_finish(session):
 
 def allocate_domain_id():
     """A leased ROS_DOMAIN_ID: the launcher's lease (one mechanism for tests and ``fgs run``)."""
-    from fgs_nodes.graph.run import lease_domain
+    from fgs_nodes.graph import lease_domain
     return lease_domain()
 
 
@@ -58,18 +59,10 @@ def ros_domain():
         lease.release()
 
 
-def ros_env_for(domain_id):
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
-
-
 @pytest.fixture
 def ros_env(ros_domain):
-    return ros_env_for(ros_domain)
+    from fgs_nodes.graph import ros_env as env_for
+    return env_for(ros_domain)
 
 
 def wait_for(predicate, timeout_s, what, interval_s=0.02):
@@ -121,24 +114,14 @@ class Proc:
                 + f'\n--- {self.name} stderr:\n' + self.stderr()[-4000:])
 
 
-def _kill_tree(popen, grace_s=3.0):
-    if popen.poll() is not None:
-        return
-    try:
-        os.killpg(popen.pid, signal.SIGTERM)
-    except ProcessLookupError:
-        return
-    try:
-        popen.wait(timeout=grace_s)
-    except subprocess.TimeoutExpired:
-        try:
-            os.killpg(popen.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        popen.wait(timeout=grace_s)
-
-
 class ProcessGroup:
+    """Test processes: any command (not only nodes), stdout lines in memory, stderr to a file.
+
+    Not ``fgs_nodes.graph.spawn``: that starts a node from its spec and params
+    file and merges stdout and stderr into one log, whereas tests start any
+    command (``fgs run``, helpers, with a cwd) and check stdout and stderr
+    apart. Stopping is shared: :meth:`kill_all` is ``fgs_nodes.graph.stop``.
+    """
     def __init__(self, tmp_path):
         self._tmp = tmp_path
         self._procs = []
@@ -162,8 +145,8 @@ class ProcessGroup:
         return '\n'.join(p.describe() for p in self._procs)
 
     def kill_all(self):
-        for p in self._procs:
-            _kill_tree(p.popen)
+        from fgs_nodes.graph import stop
+        stop(self._procs)
         for p in self._procs:
             p._thread.join(timeout=2.0)
             if p.popen.stdout:

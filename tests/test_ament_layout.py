@@ -22,9 +22,15 @@ def console_scripts():
     raise AssertionError('CONSOLE_SCRIPTS not found in fgs_nodes/setup.py')
 
 
-def test_console_scripts_declared():
-    names = console_scripts()
-    assert 'fgs' in names and 'fgs_probe' in names
+def test_console_scripts_resolve_to_callables():
+    """Every declared executable's ``module:function`` imports and is callable (a renamed module fails here)."""
+    import importlib
+    tree = ast.parse(open(SETUP_PY, encoding='utf-8').read())
+    table = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+                 and any(getattr(t, 'id', None) == 'CONSOLE_SCRIPTS' for t in n.targets))
+    for exe, target in table.items():
+        module, func = target.split(':')
+        assert callable(getattr(importlib.import_module(module), func)), f'{exe} -> {target}'
 
 
 def test_prefixes_resolve():

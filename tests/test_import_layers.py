@@ -1,7 +1,10 @@
-"""fgs_nodes.core (the pure physics core) never imports rclpy or fgs_msgs:
-(1) the import-linter contract in .importlinter, (2) importing every module of
-fgs_nodes.core in a fresh interpreter loads neither. Both checkers are shown
-to catch a violation on a throw-away package."""
+"""The package's import structure (.importlinter): the pure core and the outer
+ROS-free layers (topics, bag I/O, evaluation, study, node starter) never import
+rclpy or fgs_msgs, and the layers import only downwards (nothing imports the
+CLI). Checked by import-linter on the package and, for the ROS-free ones, by
+importing every module in a fresh interpreter; each check is shown to catch a
+violation on a throw-away package with the same layout."""
+import configparser
 import os
 import shutil
 import subprocess
@@ -25,14 +28,20 @@ def _run(args, cwd, env=None):
     return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
 
 
-def _core_dir():
-    import fgs_nodes
-    return os.path.join(os.path.dirname(fgs_nodes.__file__), 'core')
+ROS_FREE = ['fgs_nodes.core', 'fgs_nodes.topics', 'fgs_nodes.bag', 'fgs_nodes.evaluate', 'fgs_nodes.study',
+            'fgs_nodes.graph']
 
 
-def test_core_package_exists():
-    assert os.path.isfile(os.path.join(_core_dir(), '__init__.py')), \
-        'fgs_nodes/fgs_nodes/core/ is missing'
+def _contracts():
+    cfg = configparser.ConfigParser()
+    cfg.read(os.path.join(REPO_ROOT, '.importlinter'))
+    return cfg
+
+
+def _layer_modules():
+    """Top-level modules named in the layers contract (siblings split on '|')."""
+    layers = _contracts()['importlinter:contract:layers']['layers'].split()
+    return [m for m in layers if m != '|']
 
 
 def test_import_linter_contract():
@@ -44,36 +53,82 @@ def test_import_linter_contract():
     assert 'KEPT' in r.stdout and 'BROKEN' not in r.stdout, r.stdout
 
 
-def test_importing_every_core_module_loads_no_ros():
-    r = _run([sys.executable, CHECK, 'fgs_nodes.core', *FORBIDDEN], cwd=REPO_ROOT)
-    assert 'IMPORTED fgs_nodes.core' in r.stdout, r.stdout + r.stderr
+@pytest.mark.parametrize('package', ROS_FREE)
+def test_importing_every_ros_free_module_loads_no_ros(package):
+    r = _run([sys.executable, CHECK, package, *FORBIDDEN], cwd=REPO_ROOT)
+    assert f'IMPORTED {package}' in r.stdout, r.stdout + r.stderr
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+def test_the_contracts_cover_every_module():
+    """Every top-level module of fgs_nodes is in a layer (or ignored by name): a new one cannot escape."""
+    import pkgutil
+
+    import fgs_nodes
+    section = _contracts()['importlinter:contract:layers']
+    ignored = section['exhaustive_ignores'].split()
+    top = {m.name for m in pkgutil.iter_modules(fgs_nodes.__path__)}
+    assert top == set(_layer_modules()) | set(ignored)
+    ros_free = _contracts()['importlinter:contract:outer-layers-are-ros-free']['source_modules'].split()
+    assert sorted(ros_free + ['fgs_nodes.core']) == sorted(ROS_FREE)
+
+
 @pytest.fixture
-def bad_package(tmp_path):
-    """fakepkg.core.leaky imports rclpy (indirectly, via fakepkg.core.helpers)."""
+def fake_package(tmp_path):
+    """fakepkg: every top-level module of the layers contract as a package, importing nothing."""
     root = tmp_path / 'fakepkg'
-    (root / 'core').mkdir(parents=True)
+    root.mkdir()
     (root / '__init__.py').write_text('')
-    (root / 'core' / '__init__.py').write_text('')
-    (root / 'core' / 'clean.py').write_text('import math\n')
-    (root / 'core' / 'helpers.py').write_text('import rclpy.qos\n')
-    (root / 'core' / 'leaky.py').write_text('from . import helpers\n')
-    return tmp_path
-
-
-def test_checkers_catch_a_violation(bad_package):
+    for m in _layer_modules() + _contracts()['importlinter:contract:layers']['exhaustive_ignores'].split():
+        (root / m).mkdir()
+        (root / m / '__init__.py').write_text('')
+        (root / m / 'clean.py').write_text('import math\n')
+    cfg = tmp_path / '.importlinter'
+    cfg.write_text(open(os.path.join(REPO_ROOT, '.importlinter')).read().replace('fgs_nodes', 'fakepkg'))
     env = dict(os.environ)
-    env['PYTHONPATH'] = f'{bad_package}{os.pathsep}{env.get("PYTHONPATH", "")}'
-    r = _run([sys.executable, CHECK, 'fakepkg.core', *FORBIDDEN], cwd=bad_package, env=env)
-    assert r.returncode == 1 and 'FORBIDDEN rclpy' in r.stdout, r.stdout + r.stderr
+    env['PYTHONPATH'] = f'{tmp_path}{os.pathsep}{env.get("PYTHONPATH", "")}'
+    return tmp_path, cfg, env
 
-    cfg = bad_package / '.importlinter'
-    cfg.write_text(open(os.path.join(REPO_ROOT, '.importlinter')).read()
-                   .replace('fgs_nodes', 'fakepkg'))
-    r = _run([_lint_imports(), '--config', str(cfg), '--no-cache'], cwd=bad_package, env=env)
-    assert r.returncode != 0 and 'BROKEN' in r.stdout, r.stdout + r.stderr
+
+def _lint(cfg, cwd, env):
+    return _run([_lint_imports(), '--config', str(cfg), '--no-cache'], cwd=cwd, env=env)
+
+
+def test_the_fake_package_passes_as_is(fake_package):
+    root, cfg, env = fake_package
+    r = _lint(cfg, root, env)
+    assert r.returncode == 0 and 'BROKEN' not in r.stdout, r.stdout + r.stderr
+
+
+# (module that gets the bad import, what it imports, the contract that must break)
+VIOLATIONS = [
+    ('core', 'import rclpy.qos', 'fakepkg.core never imports rclpy'),
+    ('core', 'from .. import topics', 'fakepkg.core is not allowed to import fakepkg.topics'),
+    ('bag', 'from .. import evaluate', 'fakepkg.bag is not allowed to import fakepkg.evaluate'),
+    ('evaluate', 'import rclpy', 'never import rclpy or fgs_msgs BROKEN'),
+    ('graph', 'import fgs_msgs.msg', 'never import rclpy or fgs_msgs BROKEN'),
+    ('graph', 'from .. import cli', 'fakepkg.graph is not allowed to import fakepkg.cli'),
+    ('nodes', 'from .. import replay', 'fakepkg.nodes is not allowed to import fakepkg.replay'),
+    ('topics', 'from .. import qos', 'fakepkg.topics is not allowed to import fakepkg.qos'),
+]
+
+
+@pytest.mark.parametrize('module,line,expected', VIOLATIONS, ids=[f'{m}:{l}' for m, l, _ in VIOLATIONS])
+def test_import_linter_catches_each_violation(fake_package, module, line, expected):
+    root, cfg, env = fake_package
+    (root / 'fakepkg' / module / 'leaky.py').write_text(line + '\n')
+    r = _lint(cfg, root, env)
+    out = ' '.join(r.stdout.split())
+    assert r.returncode != 0 and 'BROKEN' in r.stdout and expected in out, r.stdout + r.stderr
+
+
+def test_the_runtime_check_catches_an_indirect_ros_import(fake_package):
+    root, _cfg, env = fake_package
+    (root / 'fakepkg' / 'core' / 'helpers.py').write_text('import rclpy.qos\n')
+    (root / 'fakepkg' / 'core' / 'leaky.py').write_text('from . import helpers\n')
+    env['PYTHONPATH'] = f'{root}{os.pathsep}{env["PYTHONPATH"]}'
+    r = _run([sys.executable, CHECK, 'fakepkg.core', *FORBIDDEN], cwd=root, env=env)
+    assert r.returncode == 1 and 'FORBIDDEN rclpy' in r.stdout, r.stdout + r.stderr
 
 
 def test_core_tests_run_without_ros():

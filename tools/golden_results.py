@@ -72,11 +72,7 @@ def compute() -> dict:
     from fgs_nodes.core.engine import run
     from fgs_nodes.core.scenario import load_scenario
     from fgs_nodes.evaluate import report
-    try:
-        from fgs_nodes.evaluate import engine_bag
-        write_result = engine_bag.write_result
-    except ImportError:  # after the bag consolidation the writer lives in fgs_nodes.bag
-        from fgs_nodes.bag import write_result
+    from fgs_nodes.bag import write_result
     doc = {"duration_s": DURATION_S, "study": _study(), "engine": {}, "bag": {}}
     with tempfile.TemporaryDirectory() as d:
         for path in shipped_scenarios():

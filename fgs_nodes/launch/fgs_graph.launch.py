@@ -5,11 +5,9 @@ nodes and parameters as ``fgs run``.
         out:=/tmp/run time_mode:=lockstep [duration_s:=30]
 
 Parameters are generated from the scenario exactly as the project's launcher
-does (``fgs_nodes.launch.graph_nodes`` -> params files in ``<out>/params``).
+does: ``fgs_nodes.graph.graph_nodes`` -> ``fgs_nodes.graph.write_params`` (params
+files in ``<out>/params``, ``use_sim_time`` by the same rule).
 """
-from pathlib import Path
-
-import yaml
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -19,22 +17,15 @@ from launch_ros.actions import Node
 
 
 def _nodes(context):
-    from fgs_nodes import graph_params as G
-    from fgs_nodes.graph.run import _load, graph_nodes
-    scenario = LaunchConfiguration('scenario').perform(context)
-    out = Path(LaunchConfiguration('out').perform(context))
-    mode = LaunchConfiguration('time_mode').perform(context) or None
+    from fgs_nodes.graph import graph_nodes, load_run_scenario, prepare_run_dir, write_params
     dur = LaunchConfiguration('duration_s').perform(context)
-    sc = _load(scenario, float(dur) if dur else None)
-    mode = mode or sc.settings.get('time_mode', 'lockstep')
-    (out / 'params').mkdir(parents=True, exist_ok=True)
-    (out / 'scenario.yaml').write_text(sc.to_yaml())
+    sc = load_run_scenario(LaunchConfiguration('scenario').perform(context), float(dur) if dur else None,
+                           time_mode=LaunchConfiguration('time_mode').perform(context) or None)
+    out = prepare_run_dir(LaunchConfiguration('out').perform(context), sc)
     actions = []
     clock = None
-    for spec in graph_nodes(sc, mode, out):
-        pf = out / 'params' / f'{spec.name}.yaml'
-        pf.write_text(yaml.safe_dump(G.params_file_doc(
-            spec.name, spec.params, use_sim_time=(mode == 'lockstep' and spec.name != 'lockstep_clock'))))
+    for spec in graph_nodes(sc, out):
+        pf = write_params(out, spec, time_mode=sc.time_mode)
         node = Node(package='fgs_nodes', executable=spec.exe, name=spec.name, parameters=[str(pf)],
                     output='screen', emulate_tty=True)
         if spec.name == 'lockstep_clock':

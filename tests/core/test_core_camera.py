@@ -10,7 +10,7 @@ def params(**kw):
     base = dict(name="fsc2", camera_id=2, role="active", position_x_mm=0.0, position_y_mm=-20.3, pixel_um=4.54,
                 rate_hz=20.0, rate_sigma_hz=5.0, noise_px=0.07)
     base.update(kw)
-    return cam.CameraParams(**base)
+    return cam.CameraParams.from_params(base.pop("name"), base)  # the other keys: the schema's defaults
 
 
 def frames(p, duration_s=200.0, dt=0.01, truth=(0.01, -0.02), seed=3):

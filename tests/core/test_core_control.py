@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 
 from fgs_nodes.core.control import ControllerParams, FsmState, PiState, fsm_update, pi_update
 
-P = ControllerParams(1.0e-4, 6.94e-5, 1.0e-4, 1.0e-4, tau_s=0.05)
+P = ControllerParams(1.0e-4, 6.94e-5, 1.0e-4, 1.0e-4, tau_s=0.05, limit_rad=0.1)
 
 
 @pytest.mark.parametrize("dt", [0.01, 0.001])

@@ -14,7 +14,8 @@ D_MM = 180.0
 
 
 def plant(points, **kw):
-    return OpticsPlant(OpticsParams(D_MM, empirical_gain=kw.pop("gain", 1.0), **kw), points)
+    p = {"fsm_to_focal_plane_mm": D_MM, "fold_alpha_deg": 45.0, "empirical_gain": kw.pop("gain", 1.0), **kw}
+    return OpticsPlant(OpticsParams.from_params(p), points)
 
 
 @pytest.mark.parametrize("point", [(0.0, 20.3), (0.0, -20.3), (18.0, 12.0), (-18.0, 0.0), (5.0, -7.0)])

@@ -88,3 +88,23 @@ def test_camera_block_not_listed_is_refused(tmp_path):
                                  "fsc3": {"ros__parameters": {"rate_hz": 5.0}}}))
     with pytest.raises(ScenarioError, match="fsc3: unknown node block"):
         load_scenario(p)
+
+
+def test_a_key_given_twice_is_refused_with_its_lines(tmp_path):
+    f = tmp_path / "twice.yaml"
+    f.write_text(f"scenario:\n  extends: {REPO_ROOT}/scenarios/superbit_multi.yaml\n"
+                 "estimator:\n  ros__parameters:\n    decay_s: 1.0\n    decay_s: 2.0\n")
+    with pytest.raises(ScenarioError, match=r"twice.yaml: not valid YAML: line 6, column 5: "
+                                            r"key 'decay_s' given twice \(first on line 5\)"):
+        load_scenario(f)
+
+
+@pytest.mark.parametrize("block,key,text", [
+    ("fsc1", "position_y_mm", ".inf"), ("disturbance", "roll_amplitudes_arcsec", "[.nan, 1.0]"),
+    ("fsm_controller", "kp_x_rad_per_mm", "-.inf"), ("optics_plant", "empirical_gain", ".nan")])
+def test_non_finite_numbers_are_refused(tmp_path, block, key, text):
+    f = tmp_path / "nan.yaml"
+    f.write_text(f"scenario:\n  extends: {REPO_ROOT}/scenarios/superbit_multi.yaml\n"
+                 f"{block}:\n  ros__parameters:\n    {key}: {text}\n")
+    with pytest.raises(ScenarioError, match=f"{block}.ros__parameters.{key}: expected a finite number"):
+        load_scenario(f)

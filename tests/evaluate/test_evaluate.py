@@ -8,7 +8,9 @@ import pytest
 
 from fgs_nodes.core.engine import run
 from fgs_nodes.core.scenario import load_scenario
-from fgs_nodes.evaluate import bagio, bagmetrics, engine_bag, report
+from fgs_nodes.bag import read_bag, typestore, write_result
+from fgs_nodes.core.timebase import ns_from_s, stamp_from_s
+from fgs_nodes.evaluate import bagmetrics, report
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCEN = os.path.join(REPO, "scenarios")
@@ -24,7 +26,7 @@ def runs(tmp_path_factory):
     for name in NAMES:
         sc = load_scenario(os.path.join(SCEN, f"{name}.yaml"), duration_s=DURATION_S)
         result = run(sc)
-        out[name] = (result, engine_bag.write_result(result, root / name))
+        out[name] = (result, write_result(result, root / name))
     return out
 
 
@@ -48,7 +50,7 @@ def _assert_close(a, b, path="metrics"):
 @pytest.mark.parametrize("name", NAMES)
 def test_bag_metrics_equal_engine_metrics(runs, name):
     result, bag = runs[name]
-    m, _ = bagmetrics.evaluate(bagio.read_bag(bag))
+    m, _ = bagmetrics.evaluate(read_bag(bag))
     assert m["missing"] == []
     ref = result.metrics()
     _assert_close({k: m[k] for k in ref}, ref)
@@ -56,7 +58,7 @@ def test_bag_metrics_equal_engine_metrics(runs, name):
 
 def test_bag_contents_match_result(runs):
     result, bag = runs["superbit_single_rsc"]
-    d = bagio.read_bag(bag)
+    d = read_bag(bag)
     assert d.has_scenario and d.topics["/fgs/plant/truth"] == len(result.t_s)
     np.testing.assert_array_equal(d.attitude_rad, result.attitude_rad)
     np.testing.assert_array_equal(d.command_rad, result.command_rad)
@@ -88,7 +90,7 @@ def test_figures_open_loop_superbit_gigabit(runs, tmp_path):
     assert m["sigma_sci_arcsec"] == pytest.approx(next(iter(ol.values()))["sigma_sci_arcsec"])
     assert "σ̄_sci" in (tmp_path / "ol" / "report.md").read_text()
     # open loop: FSC x equal and opposite (the figure's point)
-    d = bagio.read_bag(runs["open_loop_roll"][1])
+    d = read_bag(runs["open_loop_roll"][1])
     assert np.corrcoef(d.camera_truth_mm[:, 0, 0], d.camera_truth_mm[:, 1, 0])[0, 1] < -0.999
 
     report.evaluate_bags([runs["superbit_single"][1], runs["superbit_multi"][1]], tmp_path / "sb")
@@ -123,21 +125,11 @@ def test_rsc_flight_analysis_and_triangle(runs, tmp_path):
 def _plain_bag(result, path):
     """A bag from a plain rosbags writer (sqlite3 storage) with only the FGS topics, no /fgs/scenario."""
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    msgdir = os.path.join(REPO, "fgs_msgs", "msg")
-    types = {}
-    for f in sorted(os.listdir(msgdir)):
-        if f.endswith(".msg"):
-            with open(os.path.join(msgdir, f)) as fh:
-                types.update(get_types_from_msg(fh.read(), f"fgs_msgs/msg/{f[:-4]}"))
-    ts.register(types)
+    ts = typestore()
     T = ts.types
 
     def hdr(t):
-        ns = int(round(t * 1e9))
-        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
-                                        frame_id="x")
+        return T["std_msgs/msg/Header"](stamp=stamp_from_s(t, T["builtin_interfaces/msg/Time"]), frame_id="x")
     names = list(result.cameras)
     with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
         ct = w.add_connection("/fgs/plant/truth", "fgs_msgs/msg/PlantTruth", typestore=ts)
@@ -145,7 +137,7 @@ def _plain_bag(result, path):
         cams = {n: w.add_connection(f"/fgs/{n}/centroid", "fgs_msgs/msg/Centroid", typestore=ts) for n in names}
         ce = w.add_connection("/fgs/estimator/estimate", "fgs_msgs/msg/Estimate", typestore=ts)
         for k, t in enumerate(result.t_s):
-            ns = int(round(t * 1e9)) + 12345  # log time = receive time, a little after the stamp
+            ns = ns_from_s(t) + 12345  # log time = receive time, a little after the stamp
             m = T["fgs_msgs/msg/PlantTruth"](header=hdr(t), step=k, fsm_tip_rad=0.0, fsm_tilt_rad=0.0,
                                              camera_names=names, camera_x_mm=result.camera_truth_mm[k, :, 0].copy(),
                                              camera_y_mm=result.camera_truth_mm[k, :, 1].copy(),
@@ -167,7 +159,7 @@ def _plain_bag(result, path):
                                                frame_seq=int(c.frame_seq[i]), valid=True, x_px=float(c.x_px[i]),
                                                y_px=float(c.y_px[i]), x_mm=float(c.x_mm[i]), y_mm=float(c.y_mm[i]),
                                                exposure_start=hdr(c.stamp_s[i]).stamp, exposure_s=0.0)
-                w.write(cams[n], int(round(c.stamp_s[i] * 1e9)) + 999, ts.serialize_cdr(m, "fgs_msgs/msg/Centroid"))
+                w.write(cams[n], ns_from_s(c.stamp_s[i]) + 999, ts.serialize_cdr(m, "fgs_msgs/msg/Centroid"))
     return path
 
 
@@ -175,7 +167,7 @@ def test_foreign_bag_without_scenario_still_evaluates(runs, tmp_path, capsys):
     from fgs_nodes.cli import main
     result = runs["superbit_single"][0]
     bag = _plain_bag(result, tmp_path / "foreign")
-    d = bagio.read_bag(bag)
+    d = read_bag(bag)
     assert not d.has_scenario and d.attitude_rad.shape == (0, 3)
     m, _ = bagmetrics.evaluate(d)
     ref = result.metrics()

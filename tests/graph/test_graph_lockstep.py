@@ -7,7 +7,8 @@ import pytest
 from conftest import REPO_ROOT, allocate_domain_id
 
 from fgs_nodes import bag as B
-from fgs_nodes.evaluate.bagio import read_bag
+from fgs_nodes.bag import read_bag
+from fgs_nodes.evaluate import bagmetrics
 from fgs_nodes import topics as T
 from fgs_nodes.core.engine import run
 from fgs_nodes.graph.run import run_scenario
@@ -63,7 +64,7 @@ def test_lockstep_equals_reference_engine(runs, name):
             assert np.abs(getattr(g, key) - getattr(rec, key)).max() <= TOL, (cam, key)
         assert np.abs(g.stamp_s - rec.stamp_s).max() <= 1e-9  # ns stamps
     # the graph's metrics equal the engine's
-    gm, em = B.bag_metrics(s.bag_path, sc), ref.metrics()
+    gm, em = bagmetrics.evaluate(read_bag(s.bag_path), scenario=sc)[0], ref.metrics()
     assert gm['sigma_sci_arcsec'] == pytest.approx(em['sigma_sci_arcsec'], rel=1e-9)
 
 

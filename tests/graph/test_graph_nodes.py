@@ -9,22 +9,18 @@ import sys
 from pathlib import Path
 
 import pytest
-import yaml
 
 from conftest import REPO_ROOT, wait_for
 
 from fgs_nodes import bag as B
-from fgs_nodes.evaluate.bagio import read_bag
-from fgs_nodes import graph_params as G
+from fgs_nodes.bag import read_bag
 from fgs_nodes import topics as T
 from fgs_nodes.core.scenario import load_scenario
-from fgs_nodes.graph.run import executable, graph_nodes
+from fgs_nodes.graph import NodeSpec, executable, graph_nodes, write_params
 
 
-def _params_file(tmp_path, name, params, sim_time=True):
-    p = tmp_path / f'{name}.yaml'
-    p.write_text(yaml.safe_dump(G.params_file_doc(name, params, use_sim_time=sim_time)))
-    return p
+def _params_file(tmp_path, name, params):
+    return write_params(tmp_path, NodeSpec(name, name, params), time_mode='lockstep')
 
 
 def test_nodes_start_ros2_run_style_and_talk(tmp_path, procs, ros_env):
@@ -32,10 +28,10 @@ def test_nodes_start_ros2_run_style_and_talk(tmp_path, procs, ros_env):
     sc = load_scenario(f'{REPO_ROOT}/scenarios/superbit_multi.yaml', duration_s=1.0)
     (tmp_path / 'scenario.yaml').write_text(sc.to_yaml())
     started = {}
-    for spec in graph_nodes(sc, 'lockstep', tmp_path):
+    for spec in graph_nodes(sc, tmp_path):
         exe = executable(spec.exe)
         assert exe.parent.name == 'fgs_nodes' and exe.parent.parent.name == 'lib'
-        pf = _params_file(tmp_path, spec.name, spec.params, sim_time=spec.name != 'lockstep_clock')
+        pf = write_params(tmp_path, spec, time_mode='lockstep')
         started[spec.name] = procs.start([exe, '--ros-args', '-r', f'__node:={spec.name}', '--params-file', pf],
                                          env=ros_env, name=spec.name)
     rec, clock = started['recorder'], started['lockstep_clock']
@@ -101,7 +97,7 @@ def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env):
 ])
 def test_bad_parameter_refused(tmp_path, ros_env, key, value, expect):
     sc = load_scenario(f'{REPO_ROOT}/scenarios/superbit_single.yaml', duration_s=1.0)
-    params = G.node_params(sc, 'fsc1', 'lockstep')
+    params = sc.ros_parameters('fsc1')
     params[key] = value
     pf = _params_file(tmp_path, 'fsc1', params)
     r = subprocess.run([str(executable('fsc_camera')), '--ros-args', '-r', '__node:=fsc1', '--params-file', str(pf)],
@@ -112,7 +108,7 @@ def test_bad_parameter_refused(tmp_path, ros_env, key, value, expect):
 
 def test_missing_required_parameter_refused(tmp_path, ros_env):
     sc = load_scenario(f'{REPO_ROOT}/scenarios/superbit_single.yaml', duration_s=1.0)
-    params = G.node_params(sc, 'estimator', 'lockstep')
+    params = sc.ros_parameters('estimator')
     del params['decay_s']
     pf = _params_file(tmp_path, 'estimator', params)
     r = subprocess.run([str(executable('estimator')), '--ros-args', '--params-file', str(pf)],

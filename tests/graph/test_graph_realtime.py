@@ -9,6 +9,7 @@ import pytest
 from conftest import REPO_ROOT
 
 from fgs_nodes import bag as B
+from fgs_nodes.evaluate import bagmetrics
 from fgs_nodes import topics as T
 from fgs_nodes.core.engine import run
 from fgs_nodes.graph.run import run_scenario
@@ -43,5 +44,5 @@ def test_realtime_rates_and_sigma(tmp_path, ros_domain):
         got = _rate([x[0] for x in raw[T.centroid_topic(cam)]])
         assert got == pytest.approx(nominal, rel=0.02), (cam, got, nominal)
         assert got == pytest.approx(sc.nodes[cam]['rate_hz'], rel=0.15), cam   # ~8 Hz / ~20 Hz with jitter
-    gm, em = B.bag_metrics(s.bag_path, sc), ref.metrics()
+    gm, em = bagmetrics.evaluate(B.read_bag(s.bag_path), scenario=sc)[0], ref.metrics()
     assert gm['sigma_sci_arcsec'] == pytest.approx(em['sigma_sci_arcsec'], rel=0.10)

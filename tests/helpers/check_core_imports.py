@@ -1,5 +1,5 @@
-"""Import every module of a package and report forbidden modules that got
-loaded as a side effect.
+"""Import every module of a package (or one module) and report forbidden
+modules that got loaded as a side effect.
 
   check_core_imports.py PACKAGE FORBIDDEN...
 prints one line per module imported, then `FORBIDDEN <name>` for each
@@ -14,7 +14,7 @@ def main():
     package, forbidden = sys.argv[1], sys.argv[2:]
     pkg = importlib.import_module(package)
     modules = [package]
-    for info in pkgutil.walk_packages(pkg.__path__, prefix=package + '.'):
+    for info in pkgutil.walk_packages(getattr(pkg, '__path__', []), prefix=package + '.'):
         importlib.import_module(info.name)
         modules.append(info.name)
     for m in modules:

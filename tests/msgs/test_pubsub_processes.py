@@ -17,12 +17,13 @@ HELPER = os.path.join(HELPERS_DIR, 'pubsub_node.py')
 def exchange(tmp_path_factory):
     """Run one pub process and one sub process for all types; return
     {name: received bytes} (types that did not arrive are missing)."""
-    from conftest import ProcessGroup, allocate_domain_id, ros_env_for
+    from conftest import ProcessGroup, allocate_domain_id
+    from fgs_nodes.graph import ros_env
 
     lease = allocate_domain_id()
     group = ProcessGroup(tmp_path_factory.mktemp('pubsub'))
     try:
-        env = ros_env_for(lease.domain_id)
+        env = ros_env(lease.domain_id)
         assert env.get('RMW_IMPLEMENTATION') == 'rmw_fastrtps_cpp'
         sub = group.start([sys.executable, HELPER, 'sub', *NAMES], env=env, name='sub')
         pub = group.start([sys.executable, HELPER, 'pub', *NAMES], env=env, name='pub')

@@ -14,11 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REPO_ROOT, ros_env_for
+from conftest import REPO_ROOT
 
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
-from fgs_nodes.replay.bagsource import ReplayError
+from fgs_nodes.graph import ros_env
+from fgs_nodes.bag import BagError
+from fgs_nodes.evaluate import bagmetrics
+from fgs_nodes.replay import ReplayError
 from fgs_nodes.replay.hil import compare, plan, run_hil
 
 SCEN = Path(REPO_ROOT) / 'scenarios'
@@ -86,29 +89,33 @@ def test_bad_input_before_anything_starts(recorded, tmp_path):
         plan(recorded, ['fsc1', 'fsc9'])
     with pytest.raises(ReplayError, match=r"estimator inputs \['fsc2'\] are not replaced"):
         plan(recorded, ['fsc1'])
-    with pytest.raises(ReplayError, match='no such bag'):
+    with pytest.raises(BagError, match='no such bag'):
         plan(tmp_path / 'nope', ['fsc1'])
     r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'hil', str(tmp_path / 'nope'), '--replace', 'fsc1',
-                        '--out', str(tmp_path / 'o')], capture_output=True, text=True, timeout=60, env=ros_env_for(0))
+                        '--out', str(tmp_path / 'o')], capture_output=True, text=True, timeout=60, env=ros_env(0))
     assert r.returncode == 2 and 'no such bag' in r.stderr and not (tmp_path / 'o').exists()
+
+
+def _sigma_sci_recorded_and_rerun(recorded, doc, out_dir, domain_id):
+    """sigma_sci [arcsec] of the recorded bag and of scenario document ``doc`` run on the graph."""
+    from fgs_nodes.core.scenario import from_document
+    from fgs_nodes.graph.run import run_scenario
+    s = run_scenario(from_document(doc), out_dir=out_dir, progress=False, domain_id=domain_id)
+    assert s.ok, s.message
+    return tuple(bagmetrics.evaluate(B.read_bag(p))[0]['sigma_sci_arcsec'] for p in (recorded, s.bag_path))
 
 
 def test_attitude_replay_on_the_graph(recorded, tmp_path, ros_domain):
     """Attitude replay from a bag topic: export the recorded attitude (fgs attitude-csv), play it through
     disturbance.attitude_csv on the node graph; the run reproduces the synthetic one (sigma_sci within 1 %)."""
-    from fgs_nodes.core.scenario import from_document
-    from fgs_nodes.graph.run import run_scenario
     csv = tmp_path / 'att.csv'
     r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'attitude-csv', str(recorded), '--out', str(csv)],
-                       capture_output=True, text=True, timeout=60, env=ros_env_for(0))
+                       capture_output=True, text=True, timeout=60, env=ros_env(0))
     assert r.returncode == 0, r.stderr
     sc = B.bag_scenario(recorded)
     doc = sc.to_document()
     doc['disturbance']['ros__parameters']['attitude_csv'] = str(csv)
-    s = run_scenario(from_document(doc), out_dir=tmp_path / 'run', progress=False, domain_id=ros_domain)
-    assert s.ok, s.message
-    m0 = B.bag_metrics(recorded)['sigma_sci_arcsec']
-    m1 = B.bag_metrics(s.bag_path)['sigma_sci_arcsec']
+    m0, m1 = _sigma_sci_recorded_and_rerun(recorded, doc, tmp_path / 'run', ros_domain)
     print(f'graph: synthetic sigma_sci {m0:.6f}", attitude CSV from the bag {m1:.6f}" ({(m1 - m0) / m0:+.2e})')
     assert abs(m1 - m0) / m0 < 0.01
 
@@ -118,17 +125,12 @@ def test_study_roll_csv_on_the_graph(recorded, tmp_path, ros_domain):
     disturbance node: the graph run's sigma_sci equals the synthetic graph run's within 1 %."""
     from fgs_nodes.core.attitude_series import write_attitude_csv
     from fgs_nodes.core.model import disturbance_modes
-    from fgs_nodes.core.scenario import from_document
-    from fgs_nodes.graph.run import run_scenario
     sc = B.bag_scenario(recorded)
     t = np.arange(0.0, sc.duration_s + 1e-9, 0.04)
     csv = write_attitude_csv(tmp_path / 'roll_25hz.csv', t, disturbance_modes(sc.nodes['disturbance']).attitude_rad(t))
     doc = sc.to_document()
     doc['disturbance']['ros__parameters'].update(attitude_csv=str(csv), attitude_interpolation='cubic')
-    s = run_scenario(from_document(doc), out_dir=tmp_path / 'run', progress=False, domain_id=ros_domain)
-    assert s.ok, s.message
-    m0 = B.bag_metrics(recorded)['sigma_sci_arcsec']
-    m1 = B.bag_metrics(s.bag_path)['sigma_sci_arcsec']
+    m0, m1 = _sigma_sci_recorded_and_rerun(recorded, doc, tmp_path / 'run', ros_domain)
     print(f'graph: synthetic sigma_sci {m0:.6f}", 25 Hz cubic CSV {m1:.6f}" ({(m1 - m0) / m0:+.2e})')
     assert abs(m1 - m0) / m0 < 0.01
 
@@ -136,14 +138,14 @@ def test_study_roll_csv_on_the_graph(recorded, tmp_path, ros_domain):
 def test_fgs_hil_cli(recorded, tmp_path):
     r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'hil', str(recorded), '--replace', 'fsc1,fsc2',
                         '--out', str(tmp_path / 'hil'), '--quiet', '--expect-identical'],
-                       capture_output=True, text=True, timeout=180, env=ros_env_for(0))
+                       capture_output=True, text=True, timeout=180, env=ros_env(0))
     assert r.returncode == 0, r.stderr[-3000:]
     assert json.loads(r.stdout)['identical'] is True
     assert 'commands identical to the recorded ones' in r.stderr
     assert (tmp_path / 'hil' / 'bag' / 'metadata.yaml').is_file()
     r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'hil', str(recorded), '--replace', 'fsc1,fsc2',
                         '--estimator', 'multi', '--out', str(tmp_path / 'hil2'), '--quiet', '--expect-identical'],
-                       capture_output=True, text=True, timeout=180, env=ros_env_for(0))
+                       capture_output=True, text=True, timeout=180, env=ros_env(0))
     assert r.returncode == 1 and 'differ from 0.0 s' in r.stderr, r.stderr[-3000:]
 
 

@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REPO_ROOT, ros_env_for, wait_for
+from conftest import REPO_ROOT, wait_for
 
-from fgs_nodes.replay.bagsource import ReplayError, open_bag, parse_remaps, select
+from fgs_nodes.graph import ros_env
+from fgs_nodes.bag import BagError, open_bag, parse_remaps, select
 
 REPLAY_EXE = Path(REPO_ROOT) / 'ros2_ws' / 'install' / 'fgs_nodes' / 'lib' / 'fgs_nodes' / 'replay'
 TOPIC = '/test/chatter'
@@ -105,7 +106,7 @@ def listener_factory(ros_domain):
 
 def start_replay(procs, ros_domain, *args, name='replay'):
     assert REPLAY_EXE.is_file(), f'{REPLAY_EXE} missing (make setup)'
-    return procs.start([REPLAY_EXE, *map(str, args)], env=ros_env_for(ros_domain), name=name)
+    return procs.start([REPLAY_EXE, *map(str, args)], env=ros_env(ros_domain), name=name)
 
 
 def replay_done(proc):
@@ -285,7 +286,7 @@ def test_loop_plays_twice(tmp_path, procs, ros_domain, listener_factory):
 
 def _fgs(*args):
     return subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', *map(str, args)], capture_output=True, text=True,
-                          timeout=60, env=ros_env_for(0))
+                          timeout=60, env=ros_env(0))
 
 
 def test_missing_bag(tmp_path):
@@ -298,7 +299,7 @@ def test_truncated_bag(tmp_path):
     f = next((tmp_path / 'bag').glob('*.mcap'))
     data = f.read_bytes()
     f.write_bytes(data[: len(data) // 2])
-    with pytest.raises(ReplayError, match='truncated'):
+    with pytest.raises(BagError, match='truncated'):
         open_bag(tmp_path / 'bag')
     r = _fgs('replay', tmp_path / 'bag')
     assert r.returncode == 2 and 'truncated' in r.stderr and 'REPLAY_READY' not in r.stdout
@@ -309,7 +310,7 @@ def test_truncated_sqlite3_bag(tmp_path):
     f = next((tmp_path / 'bag').glob('*.db3'))
     data = f.read_bytes()
     f.write_bytes(data[: len(data) // 3])
-    with pytest.raises(ReplayError, match='truncated or corrupt|truncated'):
+    with pytest.raises(BagError, match='truncated or corrupt|truncated'):
         open_bag(tmp_path / 'bag')
 
 
@@ -321,7 +322,7 @@ def test_topic_not_in_bag_and_bad_options(tmp_path):
     assert r.returncode == 2 and '/not/there is not in' in r.stderr
     r = _fgs('replay', tmp_path / 'bag', '--rate', '0')
     assert r.returncode == 2 and '--rate' in r.stderr
-    with pytest.raises(ReplayError, match='old:=new'):
+    with pytest.raises(BagError, match='old:=new'):
         parse_remaps(['/a=/b'])
     r = _fgs('replay', tmp_path / 'bag', '--start-offset', '100')
     assert r.returncode == 2 and 'beyond' in r.stderr
@@ -329,7 +330,7 @@ def test_topic_not_in_bag_and_bad_options(tmp_path):
 
 def test_not_a_bag(tmp_path):
     (tmp_path / 'x').mkdir()
-    with pytest.raises(ReplayError, match='metadata.yaml missing'):
+    with pytest.raises(BagError, match='metadata.yaml missing'):
         open_bag(tmp_path / 'x')
 
 
@@ -361,7 +362,7 @@ def test_types_from_the_bags_own_definitions(tmp_path, procs, ros_domain, listen
     replay skips it with a warning (an error when it is asked for by --topics) and plays the rest."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-    from fgs_nodes.replay.bagsource import decoder
+    from fgs_nodes.bag import decoder
     ts = get_typestore(Stores.ROS2_JAZZY)
     ts.register(get_types_from_msg('float64 speed_m_s\nstring label\n', 'balloon_msgs/msg/Wind'))
     Wind, String = ts.types['balloon_msgs/msg/Wind'], ts.types['std_msgs/msg/String']

@@ -39,12 +39,12 @@ def cmd_compare(args) -> int:
 def cmd_record(args) -> int:
     from ..core.engine import print_progress, run
     from ..core.scenario import load_scenario
-    from ..evaluate import engine_bag
+    from ..bag import write_result
     over = {k: v for k, v in (("duration_s", args.duration_s), ("seed", args.seed)) if v is not None}
     sc = load_scenario(args.scenario, **over)
     print(f"running {sc.name} in the reference engine ({sc.duration_s:g} s)", file=sys.stderr)
     result = run(sc, progress=print_progress("engine"))
-    engine_bag.write_result(result, args.out, overwrite=args.overwrite, progress=print_progress("bag"))
+    write_result(result, args.out, overwrite=args.overwrite, progress=print_progress("bag"))
     print(f"wrote {args.out} (sigma_sci = {result.metrics()['sigma_sci_arcsec']:.4f} arcsec)")
     return 0
 

@@ -11,7 +11,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..replay.bagsource import ReplayError
+from ..bag import BagError
+from ..replay import ReplayError
 
 
 def _csv_list(text: str) -> list[str]:
@@ -42,7 +43,7 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
 
 def prepare_replay(args):
     """Validate every input before ROS starts: (bag contents, selected messages, remaps)."""
-    from ..replay.bagsource import open_bag, parse_remaps, select
+    from ..bag import open_bag, parse_remaps, select
     if not args.rate > 0:
         raise ReplayError(f'--rate: expected > 0, got {args.rate}')
     remap = parse_remaps(args.remap)
@@ -50,7 +51,7 @@ def prepare_replay(args):
     for old in remap:
         if old not in bag.topics:
             raise ReplayError(f'--remap: topic {old} is not in {bag.path} (topics: {", ".join(sorted(bag.topics))})')
-    msgs = select(bag, args.topics, args.exclude, args.start_offset)
+    msgs = select(bag, topics=args.topics, exclude=args.exclude, start_offset_s=args.start_offset)
     if not msgs:
         raise ReplayError(f'{bag.path}: nothing to play with these options')
     return bag, msgs, remap
@@ -59,7 +60,7 @@ def prepare_replay(args):
 def run_replay(args, ros_args=None) -> int:
     try:
         bag, msgs, remap = prepare_replay(args)
-    except ReplayError as exc:
+    except BagError as exc:
         print(f'fgs replay: error: {exc}', file=sys.stderr)
         return 2
     import rclpy
@@ -80,7 +81,7 @@ def run_replay(args, ros_args=None) -> int:
         if args.summary_json:
             args.summary_json.write_text(json.dumps(summary, indent=2))
         player.node.destroy_node()
-    except ReplayError as exc:
+    except BagError as exc:
         print(f'fgs replay: error: {exc}', file=sys.stderr)
         rc = 2
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -114,7 +115,7 @@ def cmd_hil(args) -> int:
     try:
         report = run_hil(args.bag, replace=args.replace, estimator=args.estimator, out_dir=args.out,
                          tolerance_rad=args.tolerance_rad, timeout_s=args.timeout_s, progress=not args.quiet)
-    except (ReplayError, HilError) as exc:
+    except (BagError, HilError) as exc:
         print(f'fgs hil: error: {exc}', file=sys.stderr)
         return 2
     c = report['comparison']
@@ -132,7 +133,7 @@ def cmd_attitude_csv(args) -> int:
     from ..replay.attitude import bag_attitude_csv
     try:
         path, n = bag_attitude_csv(args.bag, args.out, topic=args.topic, unit=args.unit)
-    except ReplayError as exc:
+    except BagError as exc:
         print(f'fgs attitude-csv: error: {exc}', file=sys.stderr)
         return 2
     print(f'wrote {n} samples to {path}')

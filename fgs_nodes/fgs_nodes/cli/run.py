@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from ..graph.run import run_scenario
+    from ..graph import run_scenario
     try:
         s = run_scenario(args.scenario, out_dir=args.out, time_mode=args.time_mode, domain_id=args.domain_id,
                          duration_s=args.duration_s, progress=not args.quiet)

@@ -18,7 +18,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     over = {k: v for k, v in (("duration_s", args.duration_s), ("seed", args.seed)) if v is not None}
     open_loop = study.load_scenario(study.SCENARIOS / "open_loop_roll.yaml", **over)
     if args.graph:
-        from ..evaluate.bagio import read_bag
+        from ..bag import read_bag
         runner = graph_study_runner(args)
         label = "node graph"
         m = runner(open_loop)
@@ -83,7 +83,8 @@ def _unique(path: Path) -> Path:
 def graph_study_runner(args: argparse.Namespace):
     """A study runner: Scenario -> metrics dict, each scenario run on the node graph and recorded."""
     from .. import bag as B
-    from ..graph.run import run_scenario
+    from ..evaluate import bagmetrics
+    from ..graph import run_scenario
     out = Path(getattr(args, 'out', None) or 'runs/study')
     time_mode = getattr(args, 'time_mode', None) or 'lockstep'
     runs = []
@@ -95,7 +96,7 @@ def graph_study_runner(args: argparse.Namespace):
         s = run_scenario(scenario, out_dir=run_dir, time_mode=time_mode, progress=True)
         if not s.ok:
             raise SystemExit(f'fgs study --graph: {scenario.name}: {s.message} (see {run_dir})')
-        m = B.bag_metrics(s.bag_path, scenario)
+        m = bagmetrics.evaluate(B.read_bag(s.bag_path), scenario=scenario)[0]
         m['bag'] = str(s.bag_path)
         m['graph'] = {k: s.data[k] for k in ('mode', 'sim_s', 'run_wall_s', 'sim_s_per_wall_s')}
         runs.append(str(run_dir))

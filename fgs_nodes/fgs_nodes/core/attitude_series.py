@@ -147,17 +147,8 @@ class AttitudeSeries:
                 f"the run needs {t0_s:.6g}..{t1_s:.6g} s (shorten duration_s or supply a longer series)")
 
     def attitude_rad(self, t_s: ArrayLike) -> NDArray[np.float64]:
-        """Attitude at times ``t_s`` by the stated interpolation.
-
-        Parameters
-        ----------
-        t_s : float or array_like, shape (T,)
-
-        Returns
-        -------
-        ndarray, shape (3,) or (T, 3)
-            [pitch, cross-pitch, roll] [rad].
-        """
+        """:meth:`~.disturbance.AttitudeSource.attitude_rad` by the stated interpolation (the run
+        must lie inside the recorded span)."""
         t = np.asarray(t_s, float)
         scalar = t.ndim == 0
         tt = np.atleast_1d(t).ravel()

@@ -12,14 +12,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-ROLES = ("active", "passive", "estimator_input", "roll_sensor")
+from .params import ROLES, check_fields, resolve, schema_fields
+
 ROLE_CODES = {name: code for code, name in enumerate(ROLES)}  # = fgs_msgs/Centroid ROLE_* (tested)
 TIME_EPS_S = 1e-9  # [s] tolerance when comparing a step time with a frame time
 
 
 @dataclass(frozen=True)
 class CameraParams:
-    """Frozen parameters of one camera (see :data:`fgs_nodes.core.params.SCHEMA` ``fsc_camera``)."""
+    """Frozen parameters of one camera (``fsc_camera`` in :data:`fgs_nodes.core.params.SCHEMA`: units,
+    defaults and ranges there; every field is checked against it on construction)."""
 
     name: str
     camera_id: int
@@ -30,10 +32,13 @@ class CameraParams:
     rate_hz: float
     rate_sigma_hz: float
     noise_px: float
-    min_rate_hz: float = 0.5
-    exposure_s: float = 0.0
-    start_offset_s: float = 0.0
-    dropout_probability: float = 0.0
+    min_rate_hz: float
+    exposure_s: float
+    start_offset_s: float
+    dropout_probability: float
+
+    def __post_init__(self) -> None:
+        check_fields(self, "fsc_camera")
 
     @property
     def pixel_mm(self) -> float:
@@ -41,8 +46,8 @@ class CameraParams:
 
     @classmethod
     def from_params(cls, name: str, p: dict) -> "CameraParams":
-        fields = cls.__dataclass_fields__
-        return cls(name=name, **{k: v for k, v in p.items() if k in fields and k != "name"})
+        """From a camera block (``fsc_camera`` keys; missing ones take the schema's defaults)."""
+        return cls(name=name, **resolve("fsc_camera", p, keys=schema_fields(cls, "fsc_camera")))
 
 
 class CameraState(NamedTuple):

@@ -5,23 +5,32 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from .params import check_fields, resolve
+
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Frozen PI gains (already multiplied by ``gain_scale``) and FSM parameters."""
+    """Frozen PI gains (already multiplied by ``gain_scale``) and FSM parameters
+    (``fsm_controller`` in :data:`fgs_nodes.core.params.SCHEMA`; checked against it)."""
 
     kp_x_rad_per_mm: float
     kp_y_rad_per_mm: float
     ki_x_rad_per_mm_s: float
     ki_y_rad_per_mm_s: float
     tau_s: float
-    limit_rad: float = 0.1
+    limit_rad: float
+
+    def __post_init__(self) -> None:
+        check_fields(self, "fsm_controller")
 
     @classmethod
     def from_params(cls, p: dict) -> "ControllerParams":
-        g = p.get("gain_scale", 1.0)
-        return cls(g * p["kp_x_rad_per_mm"], g * p["kp_y_rad_per_mm"], g * p["ki_x_rad_per_mm_s"],
-                   g * p["ki_y_rad_per_mm_s"], p["tau_s"], p.get("limit_rad", 0.1))
+        """From an ``fsm_controller`` block (missing keys take the schema's defaults)."""
+        v = resolve("fsm_controller", p, keys=("kp_x_rad_per_mm", "kp_y_rad_per_mm", "ki_x_rad_per_mm_s",
+                                                "ki_y_rad_per_mm_s", "gain_scale", "tau_s", "limit_rad"))
+        g = v["gain_scale"]
+        return cls(g * v["kp_x_rad_per_mm"], g * v["kp_y_rad_per_mm"], g * v["ki_x_rad_per_mm_s"],
+                   g * v["ki_y_rad_per_mm_s"], v["tau_s"], v["limit_rad"])
 
 
 class PiState(NamedTuple):

@@ -3,12 +3,30 @@ or random phases, and PSD-shaped random disturbances synthesised as many modes."
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 ARCSEC_TO_RAD = np.pi / (180.0 * 3600.0)
 AXES = ("pitch", "cross_pitch", "roll")
+
+
+class AttitudeSource(Protocol):
+    """What drives the plant: synthetic :class:`Modes` or a recorded ``attitude_series.AttitudeSeries``."""
+
+    def attitude_rad(self, t_s: ArrayLike) -> NDArray[np.float64]:
+        """Disturbance rotation vector at times ``t_s``.
+
+        Parameters
+        ----------
+        t_s : float or array_like, shape (T,)
+
+        Returns
+        -------
+        ndarray, shape (3,) or (T, 3)
+            [pitch, cross-pitch, roll] [rad].
+        """
 
 
 @dataclass(frozen=True)
@@ -34,17 +52,7 @@ class Modes:
         object.__setattr__(self, "_mix", mix)
 
     def attitude_rad(self, t_s: ArrayLike) -> NDArray[np.float64]:
-        """Disturbance rotation vector at times ``t_s``.
-
-        Parameters
-        ----------
-        t_s : float or array_like, shape (T,)
-
-        Returns
-        -------
-        ndarray, shape (3,) or (T, 3)
-            [pitch, cross-pitch, roll] [rad].
-        """
+        """:meth:`AttitudeSource.attitude_rad`: the sum of the modes."""
         t = np.asarray(t_s, dtype=float)
         arg = 2.0 * np.pi * np.multiply.outer(t, self.frequency_hz) + self.phase_rad
         return np.sin(arg) @ self._mix

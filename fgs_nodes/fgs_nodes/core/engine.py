@@ -22,30 +22,49 @@ from numpy.typing import NDArray
 from . import camera as cam
 from . import estimator as est
 from .control import FsmState, PiState, fsm_update, pi_update
-from .metrics import fsm_stats, motion_rms, rotation_centre_mm, sigma_sci
+from .metrics import RunInfo, compute_metrics
 from .model import camera_params, controller_params, disturbance_modes, estimator_params, scenario_plant_model
 from .rng import stream
 from .scenario import Scenario
 
 
-def n_steps(scenario: Scenario) -> int:
-    """Number of plant steps, ``round(duration_s / dt_s)``; step k is at ``t = k dt``."""
-    return int(round(scenario.duration_s / scenario.dt_s))
-
-
 @dataclass
 class CameraRecord:
-    """Every readout of one camera, as arrays of length F."""
+    """Every readout of one camera, arrays of length F: from an engine run, or read from a bag.
+
+    Attributes
+    ----------
+    name : str
+    camera_id : int
+        ``fgs_msgs/Centroid.camera_id`` (1 FSC1, 2 FSC2, 3 RSC).
+    role : str
+        One of :data:`fgs_nodes.core.camera.ROLES`.
+    stamp_s : ndarray, shape (F,)
+        [s] readout time (end of exposure).
+    frame_seq : ndarray of int64, shape (F,)
+    valid : ndarray of bool, shape (F,)
+    x_px, y_px : ndarray, shape (F,)
+        [px] measured centroid, camera pixel frame.
+    x_mm, y_mm : ndarray, shape (F,)
+        [mm] the same on the focal plane.
+    exposure_s : ndarray, shape (F,)
+        [s] exposure length of each frame.
+    step : ndarray of int64, shape (F,), or None
+        Plant step of each readout (engine runs; None when read from a bag).
+    """
 
     name: str
-    stamp_s: NDArray[np.float64]
-    step: NDArray[np.int64]
-    frame_seq: NDArray[np.int64]
-    valid: NDArray[np.bool_]
-    x_px: NDArray[np.float64]
-    y_px: NDArray[np.float64]
-    x_mm: NDArray[np.float64]
-    y_mm: NDArray[np.float64]
+    camera_id: int
+    role: str
+    stamp_s: NDArray[np.float64]                # (F,) [s]
+    frame_seq: NDArray[np.int64]                # (F,) [-]
+    valid: NDArray[np.bool_]                    # (F,)
+    x_px: NDArray[np.float64]                   # (F,) [px]
+    y_px: NDArray[np.float64]                   # (F,) [px]
+    x_mm: NDArray[np.float64]                   # (F,) [mm]
+    y_mm: NDArray[np.float64]                   # (F,) [mm]
+    exposure_s: NDArray[np.float64]             # (F,) [s]
+    step: NDArray[np.int64] | None = None       # (F,) [-], engine runs only
 
 
 @dataclass
@@ -78,51 +97,9 @@ class Result:
 
     def metrics(self) -> dict:
         """The spec's metrics as a JSON-ready dict (arcsec unless the key says otherwise)."""
-        return compute_metrics(self.scenario, self.t_s, self.camera_truth_mm, self.science_truth_mm,
-                               self.science_mm, self.command_rad, self.plate_scale_arcsec_per_mm,
-                               {n: c.stamp_s for n, c in self.cameras.items()})
-
-
-def compute_metrics(scenario: Scenario, t_s, camera_truth_mm, science_truth_mm, science_mm, command_rad,
-                    plate_scale_arcsec_per_mm: float, frame_stamps: dict[str, NDArray]) -> dict:
-    """Metrics from recorded arrays (shared by the engine and bag evaluation)."""
-    keep = np.asarray(t_s) >= scenario.settings["settle_s"] - 1e-12
-    k = plate_scale_arcsec_per_mm
-    fsc, rsc = {}, {}
-    cam_rms_mm = motion_rms(np.asarray(camera_truth_mm)[keep])
-    rsc_scale = scenario.nodes["optics_plant"].get("rsc_arcsec_per_px", float("nan"))
-    for i, name in enumerate(scenario.cameras):
-        p = scenario.nodes.get(name, {})
-        if p.get("role") == "roll_sensor":
-            # the RSC sees roll as translation on its own detector: px, and sky arcsec of roll
-            px = float(cam_rms_mm[i, 0] / (p["pixel_um"] * 1e-3))
-            rsc[name] = {"x_px": px, "roll_arcsec": px * rsc_scale}
-            continue
-        r = cam_rms_mm[i] * k
-        fsc[name] = {"x_arcsec": float(r[0]), "y_arcsec": float(r[1]), "total_arcsec": float(np.hypot(*r))}
-    sci = np.asarray(science_truth_mm)[keep]
-    rates = {}
-    for name, stamps in frame_stamps.items():
-        iv = np.diff(stamps)
-        rates[name] = {"frames": int(len(stamps)),
-                       "mean_rate_hz": float(1.0 / iv.mean()) if len(iv) else float("nan"),
-                       "interval_mean_s": float(iv.mean()) if len(iv) else float("nan"),
-                       "interval_std_s": float(iv.std()) if len(iv) else float("nan")}
-    return {
-        "scenario": scenario.name,
-        "geometry": scenario.settings["geometry"],
-        "estimator": scenario.nodes["estimator"]["mode"],
-        "projection": scenario.nodes["optics_plant"]["projection"],
-        "seed": scenario.seed,
-        "duration_s": scenario.duration_s,
-        "sigma_sci_arcsec": sigma_sci(sci, k),
-        "science_rms_arcsec": (motion_rms(sci) * k).tolist(),
-        "fsc_rms": fsc,
-        "rsc_rms": rsc,
-        "fsm_command": fsm_stats(np.asarray(command_rad)[keep]),
-        "rotation_centre_mm": rotation_centre_mm(science_mm, sci).tolist(),
-        "camera_rates": rates,
-    }
+        return compute_metrics(RunInfo.from_scenario(self.scenario), self.t_s, self.camera_truth_mm,
+                               self.science_truth_mm, self.science_mm, self.command_rad,
+                               self.plate_scale_arcsec_per_mm, {n: c.stamp_s for n, c in self.cameras.items()})
 
 
 def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) -> Result:
@@ -140,7 +117,7 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
     """
     wall0 = time.perf_counter()
     dt = scenario.dt_s
-    K = n_steps(scenario)
+    K = scenario.n_steps
     closed = scenario.settings["loop_closed"]
     modes = disturbance_modes(scenario.nodes["disturbance"])
     plant = scenario_plant_model(scenario)
@@ -207,8 +184,10 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
     records = {}
     for c, fr in zip(cams, frames):
         a = np.array(fr, dtype=float).reshape(-1, 8)
-        records[c.name] = CameraRecord(c.name, a[:, 0], a[:, 1].astype(np.int64), a[:, 2].astype(np.int64),
-                                       a[:, 3].astype(bool), a[:, 4], a[:, 5], a[:, 6], a[:, 7])
+        records[c.name] = CameraRecord(c.name, c.camera_id, c.role, stamp_s=a[:, 0],
+                                       frame_seq=a[:, 2].astype(np.int64), valid=a[:, 3].astype(bool),
+                                       x_px=a[:, 4], y_px=a[:, 5], x_mm=a[:, 6], y_mm=a[:, 7],
+                                       exposure_s=np.full(len(a), float(c.exposure_s)), step=a[:, 1].astype(np.int64))
     return Result(scenario, t_all, att_all, fsm_rad, command, integ, est_xy, est_valid, weights, ages,
                   records, camera_truth, science_truth, plant.science_mm, plant.plate_scale_arcsec_per_mm,
                   wall_s=time.perf_counter() - wall0)

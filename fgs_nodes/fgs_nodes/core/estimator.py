@@ -11,7 +11,9 @@ import math
 from dataclasses import dataclass
 from typing import Callable, NamedTuple
 
-MODES = ("single", "multi")
+from .params import ESTIMATOR_MODES as MODES
+from .params import check_fields, resolve, schema_fields
+
 MODE_CODES = {name: code for code, name in enumerate(MODES)}  # = fgs_msgs/Estimate MODE_* (tested)
 
 
@@ -38,9 +40,14 @@ class EstimatorParams:
     weights: tuple[float, ...]
     decay_s: float
 
+    def __post_init__(self) -> None:
+        check_fields(self, "estimator")
+
     @classmethod
     def from_params(cls, p: dict) -> "EstimatorParams":
-        return cls(p["mode"], tuple(p["inputs"]), p["active_camera"], tuple(p["weights"]), p["decay_s"])
+        """From an ``estimator`` block (missing keys take the schema's defaults)."""
+        v = resolve("estimator", p, keys=schema_fields(cls, "estimator"))
+        return cls(v["mode"], tuple(v["inputs"]), v["active_camera"], tuple(v["weights"]), v["decay_s"])
 
 
 class Held(NamedTuple):

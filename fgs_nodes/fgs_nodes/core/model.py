@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from .camera import CameraParams
 from .control import ControllerParams
-from .disturbance import ARCSEC_TO_RAD, AxisSpec, Modes, build_modes, AXES
+from .disturbance import ARCSEC_TO_RAD, AXES, AttitudeSource, AxisSpec, build_modes
 from .estimator import EstimatorParams
 from .optics import OpticsParams, OpticsPlant
 from .rng import stream
@@ -35,13 +35,7 @@ def science_layout_mm(layout: str, extent_x_mm: float, extent_y_mm: float,
     return np.array(pts, dtype=float)
 
 
-def optics_params(p: dict) -> OpticsParams:
-    return OpticsParams(fsm_to_focal_plane_mm=p["fsm_to_focal_plane_mm"], fold_alpha_deg=p["fold_alpha_deg"],
-                        mount_beta_deg=p["mount_beta_deg"], empirical_gain=p["empirical_gain"],
-                        projection=p["projection"])
-
-
-def disturbance_modes(p: dict) -> Modes:
+def disturbance_modes(p: dict) -> AttitudeSource:
     """The disturbance's mode table, phases drawn from the ``disturbance`` stream of the seed.
 
     With ``attitude_csv`` set, the recorded series instead (same ``attitude_rad(t_s)``
@@ -142,7 +136,7 @@ def plant_model(optics_plant: dict, cameras: Sequence[CameraParams]) -> PlantMod
                        dtype=float).reshape(-1, 2)
     sci = science_layout_mm(p["science_layout"], p["science_extent_x_mm"], p["science_extent_y_mm"],
                             p["science_x_mm"], p["science_y_mm"])
-    op = optics_params(p)
+    op = OpticsParams.from_params(p)
     rsc = np.array([cameras[i].pixel_mm / (p["rsc_arcsec_per_px"] * ARCSEC_TO_RAD) for i in rolls])
     return PlantModel(tuple(c.name for c in cameras), traced, rolls, OpticsPlant(op, np.vstack([cam_pts, sci])),
                       OpticsPlant(op, cam_pts), sci, rsc, p["plate_scale_arcsec_per_um"] * 1e3)

@@ -29,9 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 import math
 
+from .params import PROJECTIONS, check_fields, resolve, schema_fields
 from .rotations import expm_so3, rot_x, rot_y
-
-PROJECTIONS = ("exact", "uniform")
 
 _C_REF = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 
@@ -60,18 +59,20 @@ class OpticsParams:
     """
 
     fsm_to_focal_plane_mm: float
-    fold_alpha_deg: float = 45.0
-    mount_beta_deg: float = 0.0
-    empirical_gain: float = 1.0
-    projection: str = "exact"
+    fold_alpha_deg: float
+    mount_beta_deg: float
+    empirical_gain: float
+    projection: str
     boresight_ref_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     input_ray_length_mm: float = 1000.0
 
     def __post_init__(self) -> None:
-        if self.projection not in PROJECTIONS:
-            raise ValueError(f"projection must be one of {PROJECTIONS}, got {self.projection!r}")
-        if not self.fsm_to_focal_plane_mm > 0:
-            raise ValueError("fsm_to_focal_plane_mm must be > 0")
+        check_fields(self, "optics_plant")  # ranges and choices from the schema
+
+    @classmethod
+    def from_params(cls, p: dict) -> "OpticsParams":
+        """From an ``optics_plant`` block (missing keys take the schema's defaults)."""
+        return cls(**resolve("optics_plant", p, keys=schema_fields(cls, "optics_plant")))
 
 
 def mirror_normal_m(tip_rad, tilt_rad) -> NDArray[np.float64]:

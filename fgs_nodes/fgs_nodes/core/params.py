@@ -1,17 +1,31 @@
 """The parameter schema, defined once.
 
-Each node type has a table of :class:`ParamSpec`. The scenario loader
-validates YAML against it, the reference engine builds its models from it and
-the ROS nodes declare their parameters (with descriptors) from it.
+Every parameter of the emulator is a :class:`ParamSpec` here, with its unit,
+default, range and meaning: the scenario block's settings
+(:data:`SCENARIO_SETTINGS`), each node type's own keys (:data:`OWN`), and the
+scenario settings each node receives as ROS parameters (:data:`FROM_SCENARIO`);
+:data:`SCHEMA` is every ROS parameter of every node type. The scenario loader
+validates YAML against it, the core's frozen parameter dataclasses take their
+defaults and bounds from it (:func:`resolve`), and the ROS nodes declare their
+parameters (with descriptors) from it.
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
 _MISSING = object()
 
 TYPES = ("float", "int", "bool", "str", "float_list", "str_list")
+
+# Enumerations the schema's choices come from (the message codes are their indices: see
+# core.camera.ROLE_CODES and core.estimator.MODE_CODES, equal to fgs_msgs' constants).
+ROLES = ("active", "passive", "estimator_input", "roll_sensor")
+ESTIMATOR_MODES = ("single", "multi")
+PROJECTIONS = ("exact", "uniform")
+TIME_MODES = ("lockstep", "realtime")
 
 
 @dataclass(frozen=True)
@@ -31,7 +45,10 @@ class ParamSpec:
     read_only: bool = True
 
     def check(self, value: Any) -> Any:
-        """Return ``value`` coerced to this type, or raise ``ValueError`` saying what was expected."""
+        """Return ``value`` coerced to this type, or raise ``ValueError`` saying what was expected.
+
+        Numbers must be finite (NaN and inf are refused everywhere) and within ``min``/``max``.
+        """
         t = self.type
         if t == "float":
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -56,6 +73,8 @@ class ParamSpec:
             value = list(value)
         items = value if t == "float_list" else ([value] if t in ("float", "int") else [])
         for v in items:
+            if not math.isfinite(v):
+                raise ValueError(f"expected a finite number, got {v!r}")
             if self.min is not None and v < self.min:
                 raise ValueError(f"expected >= {self.min}, got {v!r}")
             if self.max is not None and v > self.max:
@@ -69,11 +88,34 @@ def _p(name, type_, description, default=None, **kw) -> ParamSpec:
     return ParamSpec(name, type_, description, default, **kw)
 
 
-COMMON = (
-    _p("seed", "int", "Scenario seed; every random stream derives from it", min=0),
-    _p("dt_s", "float", "[s] plant and control step", min=1e-5, max=1.0),
-    _p("duration_s", "float", "[s] run length", min=0.0),
+# --- the scenario block (``scenario:``) -------------------------------------------------------------
+SEED = _p("seed", "int", "Scenario seed; every random stream derives from it", min=0)
+DT_S = _p("dt_s", "float", "[s] plant and control step", min=1e-5, max=1.0)
+DURATION_S = _p("duration_s", "float", "[s] run length", min=0.0)
+TIME_MODE = _p("time_mode", "str", "Node-graph time mode", "lockstep", choices=TIME_MODES)
+CAMERAS = _p("cameras", "str_list", "Camera node names, each with an fsc_camera block")
+LOOP_CLOSED = _p("loop_closed", "bool", "false: FSM held at zero (open loop)", True)
+
+SCENARIO_SETTINGS: tuple[ParamSpec, ...] = (
+    _p("name", "str", "Scenario name"),
+    _p("description", "str", "What the scenario is for", ""),
+    _p("extends", "str", "Base scenario file, relative to this one", ""),
+    _p("geometry", "str", "Instrument label used in tables (superbit, gigabit, ...)", ""),
+    SEED, DURATION_S, DT_S, TIME_MODE, CAMERAS,
+    _p("settle_s", "float", "[s] metrics ignore the first settle_s of the run", 0.0, min=0.0),
+    LOOP_CLOSED,
 )
+
+# Settings of the scenario block that a node receives as its own ROS parameters. A scenario sets
+# them once, in the scenario block; a node block that repeats one is an error.
+RUN = (SEED, DT_S, DURATION_S, TIME_MODE)
+FROM_SCENARIO: dict[str, tuple[ParamSpec, ...]] = {
+    "disturbance": RUN,
+    "optics_plant": RUN + (CAMERAS,),
+    "fsc_camera": RUN,
+    "estimator": RUN,
+    "fsm_controller": RUN + (LOOP_CLOSED,),
+}
 
 _AXIS = []
 for _ax in ("pitch", "cross_pitch", "roll"):
@@ -85,8 +127,9 @@ for _ax in ("pitch", "cross_pitch", "roll"):
         _p(f"{_ax}_psd_arcsec2_per_hz", "float_list", f"[arcsec^2/Hz] {_ax} PSD values at those frequencies", [], min=0.0),
     ]
 
-SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
-    "disturbance": COMMON + tuple(_AXIS) + (
+# Each node type's own keys (what its ``ros__parameters`` block in a scenario may set).
+OWN: dict[str, tuple[ParamSpec, ...]] = {
+    "disturbance": tuple(_AXIS) + (
         _p("random_phases", "bool", "Draw mode phases uniformly from [0, 2pi) from the seed", False),
         _p("psd_resolution_hz", "float", "[Hz] spacing of PSD-synthesised modes; 0 = 1/duration_s", 0.0, min=0.0),
         _p("attitude_csv", "str", "Recorded attitude CSV to play instead of the synthetic modes ('' = synthetic; "
@@ -95,12 +138,12 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
            choices=("linear", "cubic", "previous")),
         _p("attitude_time_offset_s", "float", "[s] run time 0 = first attitude_csv sample + this offset", 0.0),
     ),
-    "optics_plant": COMMON + (
+    "optics_plant": (
         _p("fsm_to_focal_plane_mm", "float", "[mm] FSM centre to focal plane along the chief ray (d)", min=1.0),
         _p("fold_alpha_deg", "float", "[deg] FSM mounting angle alpha about body x (45 = 45 deg fold)", min=1.0, max=89.0),
         _p("mount_beta_deg", "float", "[deg] FSM mounting angle beta about body y", 0.0, min=-45.0, max=45.0),
         _p("empirical_gain", "float", "[-] empirical FSC gain multiplying every focal-plane displacement", min=0.0),
-        _p("projection", "str", "FSM projection: exact ray trace or uniform field translation", "exact", choices=("exact", "uniform")),
+        _p("projection", "str", "FSM projection: exact ray trace or uniform field translation", "exact", choices=PROJECTIONS),
         _p("plate_scale_arcsec_per_um", "float", "[arcsec/um] focal-plane plate scale for arcsec figures", min=0.0),
         _p("science_layout", "str", "Science-star layout on the science detector", choices=("border5x5", "grid4x4", "custom")),
         _p("science_extent_x_mm", "float", "[mm] science detector extent along focal-plane x", min=0.0),
@@ -109,9 +152,9 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         _p("science_y_mm", "float_list", "[mm] custom science-star y positions", []),
         _p("rsc_arcsec_per_px", "float", "[arcsec/px] roll star camera scale (roll seen as translation); 0 = no RSC", 0.0, min=0.0),
     ),
-    "fsc_camera": COMMON + (
+    "fsc_camera": (
         _p("camera_id", "int", "[-] 1 = FSC1, 2 = FSC2, 3 = RSC", min=1, max=255),
-        _p("role", "str", "What the camera does in the loop", choices=("active", "passive", "estimator_input", "roll_sensor")),
+        _p("role", "str", "What the camera does in the loop", choices=ROLES),
         _p("position_x_mm", "float", "[mm] camera centre on the focal plane, x (0 for the RSC)", 0.0),
         _p("position_y_mm", "float", "[mm] camera centre on the focal plane, y (0 for the RSC)", 0.0),
         _p("pixel_um", "float", "[um] pixel pitch", min=0.01),
@@ -123,14 +166,14 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         _p("start_offset_s", "float", "[s] time of the first readout", 0.0, min=0.0),
         _p("dropout_probability", "float", "[-] probability that a frame loses its star (valid = false)", 0.0, min=0.0, max=1.0),
     ),
-    "estimator": COMMON + (
-        _p("mode", "str", "single: active camera only; multi: age-weighted mean", choices=("single", "multi")),
+    "estimator": (
+        _p("mode", "str", "single: active camera only; multi: age-weighted mean", choices=ESTIMATOR_MODES),
         _p("inputs", "str_list", "Cameras feeding the estimator, in weight order"),
         _p("active_camera", "str", "Single-star: the camera that drives the loop"),
         _p("weights", "float_list", "[-] multi-star base weights w~_i, one per input", min=0.0),
         _p("decay_s", "float", "[s] multi-star age decay constant tau_d", min=1e-6),
     ),
-    "fsm_controller": COMMON + (
+    "fsm_controller": (
         _p("kp_x_rad_per_mm", "float", "[rad/mm] proportional gain, x loop (tilt)", min=0.0),
         _p("kp_y_rad_per_mm", "float", "[rad/mm] proportional gain, y loop (tip)", min=0.0),
         _p("ki_x_rad_per_mm_s", "float", "[rad/(mm s)] integral gain, x loop", min=0.0),
@@ -139,9 +182,77 @@ SCHEMA: dict[str, tuple[ParamSpec, ...]] = {
         _p("tau_s", "float", "[s] FSM first-order time constant", min=1e-6),
         _p("limit_rad", "float", "[rad] FSM angle limit (command is clipped)", 0.1, min=0.0),
     ),
+    # infrastructure nodes: they read the resolved scenario from scenario_file
+    "recorder": (
+        _p("scenario_file", "str", "Resolved scenario YAML of the run (cameras, steps, seed; stored in the bag)"),
+        _p("bag_path", "str", "rosbag2 folder to create (must not exist)"),
+    ),
+    "lockstep_clock": (
+        _p("scenario_file", "str", "Resolved scenario YAML of the run (published on /fgs/scenario)"),
+        _p("connect_timeout_s", "float", "[s] give up when the graph is not connected by then", 60.0, min=0.1),
+    ),
 }
+
+SCENARIO_NODE_TYPES = tuple(FROM_SCENARIO)  # node types a scenario configures with a block
+SCHEMA: dict[str, tuple[ParamSpec, ...]] = {t: FROM_SCENARIO.get(t, ()) + own for t, own in OWN.items()}
+"""Every ROS parameter of every node type: the scenario settings it receives, then its own keys."""
 
 
 def spec_table(node_type: str) -> dict[str, ParamSpec]:
-    """``{name: ParamSpec}`` for ``node_type``."""
+    """``{name: ParamSpec}`` of every parameter of ``node_type`` (see :data:`SCHEMA`)."""
     return {p.name: p for p in SCHEMA[node_type]}
+
+
+def own_table(node_type: str) -> dict[str, ParamSpec]:
+    """``{name: ParamSpec}`` of the keys a scenario block of ``node_type`` may set (see :data:`OWN`)."""
+    return {p.name: p for p in OWN[node_type]}
+
+
+def resolve(node_type: str, values: dict[str, Any], *, keys=None) -> dict[str, Any]:
+    """``values`` checked against ``node_type``'s table and completed with its defaults.
+
+    Parameters
+    ----------
+    node_type : str
+        A key of :data:`SCHEMA`.
+    values : dict
+        Parameter values; unknown names are ignored (callers pick their fields).
+    keys : iterable of str, optional
+        Only these parameters (default: every parameter of the type).
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter and what was expected (a required one missing, a bad value).
+    """
+    table = spec_table(node_type)
+    out = {}
+    for key in (table if keys is None else keys):
+        spec = table[key]
+        if key in values:
+            try:
+                out[key] = spec.check(values[key])
+            except ValueError as exc:
+                raise ValueError(f"{node_type}.{key}: {exc}") from None
+        elif spec.default is None:
+            raise ValueError(f"{node_type}.{key}: required ({spec.description})")
+        else:
+            out[key] = list(spec.default) if isinstance(spec.default, list) else spec.default
+    return out
+
+
+def schema_fields(cls, node_type: str) -> tuple[str, ...]:
+    """The fields of dataclass ``cls`` that are parameters of ``node_type`` (same name)."""
+    table = spec_table(node_type)
+    return tuple(f.name for f in dataclasses.fields(cls) if f.name in table)
+
+
+def check_fields(obj, node_type: str) -> None:
+    """Check a frozen parameter dataclass against the schema: every field that is a parameter of
+    ``node_type`` must satisfy its spec (type, range, choices). Raises ``ValueError`` naming it."""
+    table = spec_table(node_type)
+    for name in schema_fields(type(obj), node_type):
+        try:
+            table[name].check(getattr(obj, name))
+        except ValueError as exc:
+            raise ValueError(f"{node_type}.{name}: {exc}") from None

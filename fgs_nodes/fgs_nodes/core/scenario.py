@@ -14,25 +14,13 @@ from typing import Any
 
 import yaml
 
-from .params import ParamSpec, spec_table
+from .params import FROM_SCENARIO, SCENARIO_NODE_TYPES, SCENARIO_SETTINGS, ParamSpec, own_table, spec_table
+from .timebase import n_steps
 
-FIXED_NODES = ("disturbance", "optics_plant", "estimator", "fsm_controller")
-SCENARIO_KEYS: dict[str, ParamSpec] = {
-    p.name: p for p in (
-        ParamSpec("name", "str", "Scenario name"),
-        ParamSpec("description", "str", "What the scenario is for", ""),
-        ParamSpec("extends", "str", "Base scenario file, relative to this one", ""),
-        ParamSpec("geometry", "str", "Instrument label used in tables (superbit, gigabit, ...)", ""),
-        ParamSpec("seed", "int", "Scenario seed; every random stream derives from it", min=0),
-        ParamSpec("duration_s", "float", "[s] run length", min=0.0),
-        ParamSpec("dt_s", "float", "[s] plant and control step", min=1e-5, max=1.0),
-        ParamSpec("time_mode", "str", "Node-graph time mode", "lockstep", choices=("lockstep", "realtime")),
-        ParamSpec("cameras", "str_list", "Camera node names, each with an fsc_camera block"),
-        ParamSpec("settle_s", "float", "[s] metrics ignore the first settle_s of the run", 0.0, min=0.0),
-        ParamSpec("loop_closed", "bool", "false: FSM held at zero (open loop)", True),
-    )
-}
-COMMON_KEYS = ("seed", "dt_s", "duration_s")
+FIXED_NODES = tuple(t for t in SCENARIO_NODE_TYPES if t != "fsc_camera")
+SCENARIO_KEYS: dict[str, ParamSpec] = {p.name: p for p in SCENARIO_SETTINGS}
+# scenario settings that nodes receive as parameters: set once, in the scenario block
+FROM_SCENARIO_KEYS = frozenset(p.name for specs in FROM_SCENARIO.values() for p in specs)
 
 
 class ScenarioError(ValueError):
@@ -52,7 +40,8 @@ class Scenario:
         The ``scenario:`` block, defaults filled in.
     nodes : dict
         ``{node_name: {param: value}}`` for every node, defaults filled in and
-        the common keys (seed, dt_s, duration_s) copied in from ``settings``.
+        the scenario settings each node receives (``params.FROM_SCENARIO``: seed,
+        dt_s, duration_s, time_mode, ...) copied in from ``settings``.
     node_types : dict
         ``{node_name: node_type}`` (cameras are ``fsc_camera``).
     """
@@ -79,6 +68,15 @@ class Scenario:
     def cameras(self) -> list[str]:
         return list(self.settings["cameras"])
 
+    @property
+    def time_mode(self) -> str:
+        return self.settings["time_mode"]
+
+    @property
+    def n_steps(self) -> int:
+        """Plant steps of the run, ``round(duration_s / dt_s)``; step k is at ``t = k dt_s``."""
+        return n_steps(self.duration_s, self.dt_s)
+
     def with_overrides(self, **settings: Any) -> "Scenario":
         """A copy with ``scenario:`` settings replaced (e.g. ``duration_s``, ``seed``), re-validated."""
         doc = self.to_document()
@@ -90,20 +88,59 @@ class Scenario:
         settings = {k: v for k, v in self.settings.items() if k != "extends"}
         doc: dict[str, Any] = {"scenario": copy.deepcopy(settings)}
         for node, params in self.nodes.items():
-            doc[node] = {"ros__parameters": {k: copy.deepcopy(v) for k, v in params.items() if k not in COMMON_KEYS}}
+            doc[node] = {"ros__parameters": {k: copy.deepcopy(v) for k, v in params.items()
+                                             if k not in FROM_SCENARIO_KEYS}}
         return doc
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.to_document(), sort_keys=False)
+
+    def ros_parameters(self, node: str) -> dict[str, Any]:
+        """The ROS parameters of scenario node ``node`` (``params.SCHEMA`` of its type).
+
+        Its block with the scenario settings it receives (seed, dt_s, duration_s,
+        time_mode, ...); the ``optics_plant`` also gets every camera's own block
+        as the nested parameters ``camera.<name>.<key>``, from which it builds
+        the same plant model as the engine.
+        """
+        p = copy.deepcopy(self.nodes[node])
+        if node == "optics_plant":
+            own = own_table("fsc_camera")
+            p["camera"] = {c: {k: copy.deepcopy(v) for k, v in self.nodes[c].items() if k in own}
+                           for c in self.cameras}
+        return p
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A SafeLoader that refuses a key given twice in one mapping (plain YAML keeps the last, silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _value in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} given twice (first on line {seen[key] + 1})", key_node.start_mark)
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
+def parse_yaml(text: str):
+    """YAML text to Python objects, refusing duplicated keys (``yaml.YAMLError`` naming the line)."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)
 
 
 def _read(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise ScenarioError(f"{path}: scenario file not found")
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = parse_yaml(path.read_text())
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        raise ScenarioError(f"{path}: not valid YAML: {where}{exc.problem or exc}") from None
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {exc}") from exc
+        raise ScenarioError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(doc, dict):
         raise ScenarioError(f"{path}: expected a mapping of blocks at the top level")
     return doc
@@ -131,10 +168,10 @@ def _blocks_of(where: str, doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
             continue
         if not isinstance(body, dict) or set(body) != {"ros__parameters"}:
             raise ScenarioError(f"{where}: {node}: expected a block with exactly one key 'ros__parameters'")
-        table = spec_table(node if node in FIXED_NODES else "fsc_camera")
+        table = own_table(node if node in FIXED_NODES else "fsc_camera")
         params = body["ros__parameters"] or {}
         for key in params if isinstance(params, dict) else ():
-            if key in COMMON_KEYS:
+            if key in FROM_SCENARIO_KEYS:
                 raise ScenarioError(f"{where}: {node}.ros__parameters.{key}: set it in the scenario block, not per node")
         blocks[node] = _check_block(f"{where}: {node}.ros__parameters", params, table)
     return blocks
@@ -206,8 +243,8 @@ def _finish(where: str, settings: dict[str, Any], blocks: dict[str, dict[str, An
             raise ScenarioError(f"{where}: {node}: block missing")
         table = spec_table(node_type)
         for key, spec in table.items():
-            if key in COMMON_KEYS:
-                nodes[node][key] = settings[key]
+            if key in FROM_SCENARIO_KEYS:
+                nodes[node][key] = copy.deepcopy(settings[key])
             elif key not in nodes[node]:
                 if spec.default is None:
                     raise ScenarioError(f"{where}: {node}.ros__parameters.{key}: required key missing ({spec.description})")

@@ -1,8 +1,9 @@
-"""Evaluation from recorded bags (issue 5).
+"""Evaluation from recorded bags (issue 5), on the bag layer :mod:`fgs_nodes.bag`.
 
-- :mod:`.bagio`: rosbags typestore for fgs_msgs and the bag → arrays reader.
-- :mod:`.engine_bag`: record a reference-engine run as a rosbag2 (MCAP) bag.
-- :mod:`.bagmetrics`: the spec §8 metrics of a bag (reuses ``core.engine.compute_metrics``).
-- :mod:`.figures`, :mod:`.report`: PNG figures and the Markdown report.
-- :mod:`.cli`: ``fgs evaluate``, ``fgs compare``, ``fgs engine-record``, ``fgs batch``.
+- :mod:`.bagmetrics`: the spec §8 metrics of a bag (``fgs_nodes.bag.read_bag`` arrays through
+  ``core.metrics.compute_metrics``, the engine's table), the §9 flight-data analysis.
+- :mod:`.figures`, :mod:`.report`: PNG figures, the Markdown report and the compare table.
+- :mod:`.batch`: ``fgs batch``, many engine exposures recorded (``fgs_nodes.bag.write_result``) and analysed.
+
+The commands are in :mod:`fgs_nodes.cli.evaluate`. Nothing here imports rclpy.
 """

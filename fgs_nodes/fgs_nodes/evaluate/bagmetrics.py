@@ -13,16 +13,15 @@ the plate scale from ``default_plate_scale_arcsec_per_um`` (CLI
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import numpy as np
-import yaml
 
+from .. import topics as T
+from ..bag import BagData, parse_scenario
 from ..core import flight_analysis as fa
-from ..core.engine import compute_metrics
+from ..core.metrics import RunInfo, compute_metrics
 from ..core.model import scenario_plant_model
-from ..core.scenario import Scenario, from_document
-from .bagio import BagData
+from ..core.scenario import Scenario
 
 DEFAULT_PLATE_SCALE_ARCSEC_PER_UM = 0.0376  # spec §2, SuperBIT (also kept for GigaBIT)
 RSC_ARCSEC_PER_PX = 2.37                    # spec §2, IMX264 roll star camera
@@ -30,20 +29,34 @@ RSC_ARCSEC_PER_PX = 2.37                    # spec §2, IMX264 roll star camera
 
 @dataclass
 class Context:
-    """What evaluation knows about a bag beyond its arrays."""
+    """What evaluation knows about a bag beyond its arrays.
+
+    Attributes
+    ----------
+    scenario : Scenario or None
+    plate_scale_arcsec_per_mm : float
+        [arcsec/mm]
+    science_mm : ndarray, shape (S, 2)
+        [mm] nominal science-star positions, NaN when unknown.
+    camera_positions_mm : dict[str, tuple[float, float]]
+        [mm] camera name -> nominal (x, y), NaN when unknown.
+    pixel_um : dict[str, float]
+        [µm] camera name -> pixel pitch (from the scenario, else the median x_mm/x_px).
+    missing : list of str
+        What could not be evaluated or was defaulted, for the report.
+    """
 
     scenario: Scenario | None
     plate_scale_arcsec_per_mm: float
-    science_mm: np.ndarray            # (S, 2) nominal science-star positions, NaN when unknown
-    camera_positions_mm: dict         # name -> (x, y), NaN when unknown
-    pixel_um: dict                    # name -> pixel pitch [µm] (from the scenario or x_mm/x_px)
+    science_mm: np.ndarray
+    camera_positions_mm: dict
+    pixel_um: dict
     missing: list[str]
 
 
 def scenario_of(data: BagData) -> Scenario | None:
-    if not data.scenario_yaml:
-        return None
-    return from_document(yaml.safe_load(data.scenario_yaml), source=None)
+    """The scenario the bag carries, or None."""
+    return parse_scenario(data.scenario_yaml) if data.scenario_yaml else None
 
 
 def context(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAULT_PLATE_SCALE_ARCSEC_PER_UM,
@@ -69,16 +82,22 @@ def context(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAULT
                    {n: (np.nan, np.nan) for n in data.cameras}, pix, missing)
 
 
-def _stand_in(data: BagData, duration_s: float) -> SimpleNamespace:
-    """What compute_metrics reads of a Scenario, from the messages alone (bags without /fgs/scenario)."""
-    names = list(data.truth_camera_names) or sorted(data.cameras)
-    nodes = {"estimator": {"mode": data.estimate_mode or "unknown"}, "optics_plant": {"projection": "unknown"}}
+def run_info_of_messages(data: BagData, duration_s: float) -> RunInfo:
+    """The :class:`~fgs_nodes.core.metrics.RunInfo` of a bag without ``/fgs/scenario``, from its messages.
+
+    Camera roles and pixel pitches [µm] (median x_mm/x_px of the valid frames) come from
+    the Centroid messages, the estimator mode from the Estimate messages; the rest is
+    ``'unknown'``, ``settle_s`` 0 and ``duration_s`` [s] as given.
+    """
+    pixel_um = {}
     for n, c in data.cameras.items():
         ok = c.valid & (np.abs(c.x_px) > 0)
-        pixel_um = float(np.median(c.x_mm[ok] / c.x_px[ok]) * 1e3) if ok.any() else float("nan")
-        nodes[n] = {"role": c.role, "pixel_um": pixel_um}  # from the Centroid messages themselves
-    return SimpleNamespace(name="unknown (no /fgs/scenario)", settings={"settle_s": 0.0, "geometry": "unknown"},
-                           nodes=nodes, seed=None, duration_s=duration_s, cameras=names)
+        pixel_um[n] = float(np.median(c.x_mm[ok] / c.x_px[ok]) * 1e3) if ok.any() else float("nan")
+    return RunInfo(name="unknown (no /fgs/scenario)", geometry="unknown",
+                   estimator_mode=data.estimate_mode or "unknown", projection="unknown", seed=None,
+                   duration_s=duration_s, settle_s=0.0,
+                   cameras=tuple(data.truth_camera_names) or tuple(sorted(data.cameras)),
+                   roles={n: c.role for n, c in data.cameras.items()}, pixel_um=pixel_um)
 
 
 def _truth_in_order(data: BagData, names: list[str]) -> np.ndarray:
@@ -122,6 +141,7 @@ def weights_summary(data: BagData) -> dict:
 
 
 def frame_interval_stats(data: BagData) -> dict:
+    """Per camera: frames, invalid frames, role, camera id and frame-interval min/p50/p95/max [s], seq gaps."""
     out = {}
     for n, c in data.cameras.items():
         iv = np.diff(c.stamp_s)
@@ -155,7 +175,25 @@ def rsc_analysis(data: BagData, ctx: Context) -> dict | None:
 
 def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAULT_PLATE_SCALE_ARCSEC_PER_UM,
              scenario: Scenario | None = None) -> tuple[dict, Context]:
-    """All metrics of a bag as a JSON-ready dict (layout of ``compute_metrics`` plus evaluation extras)."""
+    """All metrics of a bag as a JSON-ready dict.
+
+    Parameters
+    ----------
+    data : BagData
+        :func:`fgs_nodes.bag.read_bag` of the bag.
+    default_plate_scale_arcsec_per_um : float
+        [arcsec/µm] plate scale when the bag carries no scenario (``--plate-scale``).
+    scenario : Scenario, optional
+        Use this scenario instead of the one in the bag.
+
+    Returns
+    -------
+    (dict, Context)
+        The table of :func:`fgs_nodes.core.metrics.compute_metrics` (when the bag has the truth
+        and the commands) plus the evaluation's extras (``missing``, ``topics``, frame
+        intervals, estimator weights, measured centroid rms [px], disturbance rms [arcsec],
+        ``flight_analysis`` with an RSC); and what was known of the run.
+    """
     ctx = context(data, default_plate_scale_arcsec_per_um=default_plate_scale_arcsec_per_um, scenario=scenario)
     sc = ctx.scenario
     missing = list(ctx.missing)
@@ -165,17 +203,17 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
         missing.append("/fgs/fsm/command is absent: no FSM command statistics")
     for n in (sc.cameras if sc is not None else []):
         if n not in data.cameras:
-            missing.append(f"/fgs/{n}/centroid is absent")
+            missing.append(f"{T.centroid_topic(n)} is absent")
     out: dict = {"bag": str(data.path), "scenario_in_bag": data.has_scenario, "missing": missing,
                  "topics": data.topics}
     if data.truth_step.size and data.command_step.size:
         t = _series_t(data, data.truth_step, data.truth_t_s, sc)
         names = sc.cameras if sc is not None else list(data.truth_camera_names)
         duration = sc.duration_s if sc is not None else float(t[-1] - t[0] + np.median(np.diff(t)) if len(t) > 1 else 0)
-        scen = sc if sc is not None else _stand_in(data, duration)
+        run = RunInfo.from_scenario(sc) if sc is not None else run_info_of_messages(data, duration)
         # command rows aligned to truth rows by step
         cmd = data.command_rad[np.searchsorted(data.command_step, data.truth_step).clip(0, len(data.command_step) - 1)]
-        m = compute_metrics(scen, t, _truth_in_order(data, names), data.science_truth_mm, ctx.science_mm, cmd,
+        m = compute_metrics(run, t, _truth_in_order(data, names), data.science_truth_mm, ctx.science_mm, cmd,
                             ctx.plate_scale_arcsec_per_mm, frame_stamps_s(data, names, sc))
         if sc is None:
             m["rotation_centre_mm"] = None

@@ -18,7 +18,8 @@ import numpy as np
 
 from ..core.engine import run
 from ..core.scenario import from_document, load_scenario
-from . import bagio, bagmetrics, engine_bag, figures
+from ..bag import read_bag, write_result
+from . import bagmetrics, figures
 
 
 def draw_scenario(base, rng: np.random.Generator, i: int, *, seed: int, duration_s: float,
@@ -56,8 +57,8 @@ def run_batch(*, scenarios: list[Path], n: int, out: Path, seed: int = 0, durati
                                   slow_amplitude_arcsec=slow_amplitude_arcsec)
         bag = out / "bags" / sc.name
         result = run(sc)
-        engine_bag.write_result(result, bag, overwrite=True)
-        m, _ = bagmetrics.evaluate(bagio.read_bag(bag))
+        write_result(result, bag, overwrite=True)
+        m, _ = bagmetrics.evaluate(read_bag(bag))
         fl = m["flight_analysis"]
         for passive, a in fl["by_fsc"].items():
             rows.append({"exposure": i, "scenario": sc.name, "bag": str(bag), "passive": passive,

@@ -11,7 +11,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from ..core import flight_analysis as fa  # noqa: E402
-from .bagio import BagData  # noqa: E402
+from ..bag import BagData  # noqa: E402
 from .bagmetrics import Context  # noqa: E402
 
 ARCSEC_PER_RAD = 180 / np.pi * 3600

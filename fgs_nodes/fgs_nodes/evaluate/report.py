@@ -7,17 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bagio, bagmetrics, figures
+from ..bag import read_bag
+from ..core.engine import print_progress
+from . import bagmetrics, figures
 
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-def _progress(label: str):
-    def report(frac: float) -> None:
-        print(f"  {label}: {frac * 100:3.0f} %", file=sys.stderr, flush=True)
-    return report
 
 
 def _json_default(o):
@@ -29,10 +25,25 @@ def _json_default(o):
 
 
 def load(bag: Path, *, plate_scale: float = bagmetrics.DEFAULT_PLATE_SCALE_ARCSEC_PER_UM, quiet: bool = False):
-    """Read and evaluate one bag: returns (BagData, metrics dict, Context)."""
+    """Read and evaluate one bag.
+
+    Parameters
+    ----------
+    bag : Path
+        rosbag2 folder.
+    plate_scale : float
+        [arcsec/µm] plate scale for a bag without a scenario.
+    quiet : bool
+        No progress or ``missing`` lines on stderr.
+
+    Returns
+    -------
+    (BagData, dict, Context)
+        The arrays, :func:`~fgs_nodes.evaluate.bagmetrics.evaluate`'s metrics and context.
+    """
     if not quiet:
         _log(f"reading {bag}")
-    data = bagio.read_bag(bag, progress=None if quiet else _progress(f"read {Path(bag).name}"))
+    data = read_bag(bag, progress=None if quiet else print_progress(f"read {Path(bag).name}"))
     m, ctx = bagmetrics.evaluate(data, default_plate_scale_arcsec_per_um=plate_scale)
     for msg in m["missing"]:
         _log(f"  {Path(bag).name}: missing: {msg}")

@@ -1,4 +1,4 @@
-"""Shared node plumbing: parameters declared from the schema, validated, read once; stamps."""
+"""Shared node plumbing: parameters declared from the schema, validated, read once; stamps; spinning."""
 from __future__ import annotations
 
 import math
@@ -11,7 +11,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..core.params import SCHEMA, ParamSpec
-from ..graph_params import EXTRA
+from ..core.timebase import stamp_from_s
 
 _PTYPE = {
     'float': ParameterType.PARAMETER_DOUBLE, 'int': ParameterType.PARAMETER_INTEGER,
@@ -28,8 +28,9 @@ class ParameterError(SystemExit):
     """A node parameter is missing or out of range (exits the process with the message)."""
 
 
-def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=spec.name, type=_PTYPE[spec.type], read_only=spec.read_only)
+def descriptor(spec: ParamSpec, name: str | None = None) -> ParameterDescriptor:
+    """The ROS parameter descriptor of ``spec`` (declared as ``name``, default ``spec.name``)."""
+    d = ParameterDescriptor(name=name or spec.name, type=_PTYPE[spec.type], read_only=spec.read_only)
     text = spec.description
     if spec.choices:
         text += f" (one of: {', '.join(spec.choices)})"
@@ -46,57 +47,72 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 
 def to_time(t_s: float) -> Time:
-    """``builtin_interfaces/Time`` for ``t_s`` (rounded to the nanosecond)."""
-    ns = int(round(t_s * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def from_time(t: Time) -> float:
-    return t.sec + t.nanosec * 1e-9
-
-
-def time_ns(t: Time) -> int:
-    return t.sec * 1_000_000_000 + t.nanosec
+    """``builtin_interfaces/Time`` for ``t_s`` [s] (``core.timebase`` rounding)."""
+    return stamp_from_s(t_s, Time)
 
 
 class FgsNode(Node):
-    """A node whose parameters come from ``SCHEMA[node_type]`` (+ graph extras).
+    """A node whose parameters are ``SCHEMA[node_type]`` (:mod:`fgs_nodes.core.params`).
 
-    Every parameter is declared with a descriptor (description, range,
+    Every parameter is declared with a descriptor (description with unit, range,
     read-only), checked by an on-set callback with ``ParamSpec.check`` (bad
     values are refused with the reason) and read once into ``self.p``.
     """
 
     node_type = ''
 
-    def __init__(self, default_name: str, extra: tuple[ParamSpec, ...] = ()):
+    def __init__(self, default_name: str):
         super().__init__(default_name)
-        specs = SCHEMA.get(self.node_type, ()) + EXTRA.get(self.node_type, ()) + tuple(extra)
-        self._specs = {s.name: s for s in specs}
+        self._specs: dict[str, ParamSpec] = {}
         self.add_on_set_parameters_callback(self._on_set)
-        self.p = {}
+        self.p = self.declare_specs(SCHEMA[self.node_type])
+        self.time_mode = self.p.get('time_mode', 'lockstep')
+        self.lockstep = self.time_mode == 'lockstep'
+
+    def declare_specs(self, specs, *, prefix: str = '') -> dict:
+        """Declare ``specs`` as parameters ``<prefix><name>``; returns ``{name: checked value}``.
+
+        A required parameter that is not set, or a bad value, stops the node with a message naming it.
+        """
+        out = {}
         for s in specs:
+            name = prefix + s.name
+            self._specs[name] = s
             try:
-                if s.default is None:
-                    value = _UNSET[s.type]
-                elif isinstance(s.default, (list, tuple)) and not s.default:
+                if s.default is None or (isinstance(s.default, (list, tuple)) and not s.default):
                     value = _UNSET[s.type]
                 else:
                     value = s.default
-                param = self.declare_parameter(s.name, value, descriptor(s))
+                param = self.declare_parameter(name, value, descriptor(s, name))
             except Exception as exc:  # InvalidParameterValueException, type mismatch
-                self._fail(f'parameter {s.name!r}: {exc}')
+                self._fail(f'parameter {name!r}: {exc}')
             v = param.value
             if v is None:
                 if s.default is None:
-                    self._fail(f'parameter {s.name!r} is required ({s.description}) and was not set')
+                    self._fail(f'parameter {name!r} is required ({s.description}) and was not set')
                 v = list(s.default) if isinstance(s.default, (list, tuple)) else s.default
             try:
-                self.p[s.name] = s.check(list(v) if s.type.endswith('_list') else v)
+                out[s.name] = s.check(list(v) if s.type.endswith('_list') else v)
             except ValueError as exc:
-                self._fail(f'parameter {s.name!r}: {exc}')
-        self.time_mode = self.p.get('time_mode', 'lockstep')
+                self._fail(f'parameter {name!r}: {exc}')
+        return out
+
+    def load_run_scenario(self):
+        """The run's resolved scenario from the ``scenario_file`` parameter (infrastructure nodes);
+        an unreadable or invalid file stops the node with a message naming it."""
+        from pathlib import Path
+
+        import yaml
+
+        from ..core.scenario import ScenarioError, from_document
+        path = Path(self.p['scenario_file'])
+        try:
+            sc = from_document(yaml.safe_load(path.read_text()), source=path)
+        except (OSError, yaml.YAMLError, ScenarioError, AttributeError) as exc:
+            self._fail(f'scenario_file {str(path)!r}: {exc}')
+        self.time_mode = sc.time_mode
         self.lockstep = self.time_mode == 'lockstep'
+        return sc
 
     def _fail(self, message: str):
         self.get_logger().error(message)

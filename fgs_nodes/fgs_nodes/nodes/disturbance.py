@@ -19,8 +19,8 @@ from fgs_msgs.msg import Attitude
 from .. import qos as Q
 from .. import topics as T
 from ..core.model import disturbance_modes
-from ..graph_params import n_steps
-from .base import FgsNode, spin_main, time_ns, to_time
+from ..core.timebase import n_steps, stamp_s, step_of_stamp
+from .base import FgsNode, spin_main, to_time
 
 
 class Disturbance(FgsNode):
@@ -30,7 +30,7 @@ class Disturbance(FgsNode):
         super().__init__('disturbance')
         p = self.p
         self.dt = p['dt_s']
-        self.K = n_steps(self.dt, p['duration_s'])
+        self.K = n_steps(p['duration_s'], self.dt)
         modes = disturbance_modes(p)
         # the same batch evaluation as the reference engine
         self.att = (modes.attitude_rad(np.arange(self.K) * self.dt) if self.K else np.zeros((0, 3))).tolist()
@@ -50,13 +50,13 @@ class Disturbance(FgsNode):
 
     def on_clock(self, msg: Clock) -> None:
         if self.lockstep:
-            c = int(round(time_ns(msg.clock) / (self.dt * 1e9)))
+            c = step_of_stamp(msg.clock, self.dt)
             last = min(self.K - 1, c + T.RUN_AHEAD_STEPS)
             while self.next <= last:
                 self.publish_step(self.next, self.next * self.dt)
                 self.next += 1
         elif self._thread is None:
-            self.epoch = msg.clock.sec + msg.clock.nanosec * 1e-9
+            self.epoch = stamp_s(msg.clock)
             self._thread = threading.Thread(target=self._realtime_loop, daemon=True)
             self._thread.start()
 

@@ -17,7 +17,9 @@ from fgs_msgs.msg import Centroid, Estimate, StepAck
 from .. import qos as Q
 from .. import topics as T
 from ..core import estimator as est
-from .base import FgsNode, spin_main, from_time, to_time
+from ..core.timebase import stamp_s
+from .base import FgsNode, spin_main, to_time
+from .stepbuffer import StepBuffer
 
 RT_SKIP_STEPS = 5
 
@@ -31,12 +33,11 @@ class Estimator(FgsNode):
         self.zoh = est.initial_state(self.ep)
         self.dt = self.p['dt_s']
         self.inputs = list(self.ep.inputs)
-        self.mode_code = Estimate.MODE_MULTI if self.ep.mode == 'multi' else Estimate.MODE_SINGLE
-        self.acks = {c: {} for c in self.inputs}      # camera -> {step: (frames_published, stamp)}
+        self.mode_code = est.MODE_CODES[self.ep.mode]
+        self.slot = {c: i for i, c in enumerate(self.inputs)}
+        self.acks = StepBuffer(len(self.inputs))  # step -> (frames_published, stamp) per input; .next: next step
         self.last_ack = {c: -1 for c in self.inputs}
-        self.centroids = {c: {} for c in self.inputs}  # camera -> {frame_seq: msg}
-        self.held = {c: 0 for c in self.inputs}        # frames held so far
-        self.next = 0
+        self.centroids = {c: StepBuffer() for c in self.inputs}  # by frame_seq; .next: frames held so far
         q = self.time_mode
         self.pub = self.create_publisher(Estimate, T.ESTIMATE, Q.qos_for(T.ESTIMATE, q))
         self.subs = [self.create_subscription(Centroid, T.centroid_topic(c), self._centroid_cb(c),
@@ -47,52 +48,47 @@ class Estimator(FgsNode):
 
     def _centroid_cb(self, camera: str):
         def cb(msg: Centroid) -> None:
-            if msg.frame_seq >= self.held[camera]:
-                self.centroids[camera][msg.frame_seq] = msg
+            self.centroids[camera].put(msg.frame_seq, msg)
             self._advance()
         return cb
 
     def on_ack(self, msg: StepAck) -> None:
         c = msg.node_name
-        if c not in self.acks or msg.step < self.next:
+        if c not in self.slot or not self.acks.put(msg.step, (msg.frames_published, msg.header.stamp),
+                                                   slot=self.slot[c]):
             return
-        self.acks[c][msg.step] = (msg.frames_published, msg.header.stamp)
         self.last_ack[c] = max(self.last_ack[c], msg.step)
         self._advance()
 
     def _ready(self, k: int) -> bool:
         if self.lockstep:
+            if not self.acks.complete(k):
+                return False
             for c in self.inputs:
-                a = self.acks[c].get(k)
-                if a is None:
+                buf = self.centroids[c]
+                announced = self.acks.get(k, slot=self.slot[c])[0]
+                if not all(buf.has(seq) for seq in range(buf.next, announced)):
                     return False
-                for seq in range(self.held[c], a[0]):
-                    if seq not in self.centroids[c]:
-                        return False
             return True
-        if all(k in self.acks[c] for c in self.inputs):
-            return True
-        return max(self.last_ack.values()) >= k + RT_SKIP_STEPS
+        return self.acks.complete(k) or max(self.last_ack.values()) >= k + RT_SKIP_STEPS
 
     def _advance(self) -> None:
-        while self._ready(self.next):
-            k = self.next
+        while self._ready(self.acks.next):
+            k = self.acks.next
             t = k * self.dt
             stamp = None
-            for c in self.inputs:
-                a = self.acks[c].pop(k, None)
+            for c, a in zip(self.inputs, self.acks.take_row(k)):  # releases step k (and, realtime, below)
                 if a is not None:
                     stamp = a[1]
                 upto = a[0] if (self.lockstep and a is not None) else None
                 buf = self.centroids[c]
-                for seq in sorted(buf):
+                for seq in buf.indices():
                     if upto is not None and seq >= upto:
                         break
-                    m = buf.pop(seq)
+                    m = buf.take(seq)
                     # lockstep: a centroid read out in step k is stamped t_k exactly
-                    stamp_s = t if self.lockstep else from_time(m.header.stamp) - self.epoch
-                    self.zoh = est.hold(self.ep, self.zoh, c, m.x_mm, m.y_mm, stamp_s, bool(m.valid))
-                    self.held[c] = seq + 1
+                    t_c = t if self.lockstep else stamp_s(m.header.stamp) - self.epoch
+                    self.zoh = est.hold(self.ep, self.zoh, c, m.x_mm, m.y_mm, t_c, bool(m.valid))
             e = est.estimate(self.ep, self.zoh, t)
             out = Estimate()
             out.header.stamp = stamp if stamp is not None else to_time(t)
@@ -106,15 +102,10 @@ class Estimator(FgsNode):
             out.weights = [float(w) for w in e.weights]
             out.ages_s = [float(a) for a in e.ages_s]
             self.pub.publish(out)
-            self.next = k + 1
-            if not self.lockstep:
-                for c in self.inputs:
-                    for s in [s for s in self.acks[c] if s < self.next]:
-                        del self.acks[c][s]
 
     def on_clock(self, msg: Clock) -> None:
         if not self.lockstep:
-            self.epoch = from_time(msg.clock)  # realtime: the start message, t0 of step 0
+            self.epoch = stamp_s(msg.clock)  # realtime: the start message, t0 of step 0
 
 
 def main(args=None):

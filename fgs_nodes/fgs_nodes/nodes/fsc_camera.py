@@ -20,8 +20,9 @@ from .. import qos as Q
 from .. import topics as T
 from ..core import camera as cam
 from ..core.rng import stream
-from ..graph_params import n_steps
-from .base import FgsNode, spin_main, time_ns, to_time
+from ..core.timebase import n_steps, stamp_s, step_of_stamp
+from .base import FgsNode, spin_main, to_time
+from .stepbuffer import StepBuffer
 
 
 class FscCamera(FgsNode):
@@ -34,12 +35,11 @@ class FscCamera(FgsNode):
         self.state = cam.initial_state(self.cp)
         self.rng = stream(self.p['seed'], f'camera/{self.name}')
         self.dt = self.p['dt_s']
-        self.K = n_steps(self.dt, self.p['duration_s'])
+        self.K = n_steps(self.p['duration_s'], self.dt)
         self.role_code = cam.ROLE_CODES[self.cp.role]
         self.index = None
-        self.next = 0
         self.clock_step = -1
-        self.truth = {}
+        self.truth = StepBuffer()  # PlantTruth by step; .next is the next step to process
         self.frames = 0
         self.epoch = 0.0
         q = self.time_mode
@@ -50,34 +50,31 @@ class FscCamera(FgsNode):
 
     def on_clock(self, msg: Clock) -> None:
         if self.lockstep:
-            self.clock_step = int(round(time_ns(msg.clock) / (self.dt * 1e9)))
+            self.clock_step = step_of_stamp(msg.clock, self.dt)
             self._advance()
         else:
-            self.epoch = msg.clock.sec + msg.clock.nanosec * 1e-9
+            self.epoch = stamp_s(msg.clock)
 
     def on_truth(self, msg: PlantTruth) -> None:
         if self.index is None:
             self.index = list(msg.camera_names).index(self.name)
         if self.lockstep:
-            if msg.step >= self.next:
-                self.truth[msg.step] = msg
+            self.truth.put(msg.step, msg)
             self._advance()
-        elif msg.step >= self.next:
-            self.next = msg.step
+        elif msg.step >= self.truth.next:  # realtime: every truth that arrives is processed as its step
+            self.truth.take(msg.step)
             self.step(msg.step, msg)
 
     def _advance(self) -> None:
         limit = min(self.K - 1, self.clock_step + T.RUN_AHEAD_STEPS)
-        while self.next <= limit:
-            k = self.next
-            if cam.is_exposing(self.cp, self.state, k * self.dt):
-                msg = self.truth.pop(k, None)
-                if msg is None:
-                    return
-            else:
-                msg = None
-                self.truth.pop(k, None)
-            self.step(k, msg)
+        while self.truth.next <= limit:
+            k = self.truth.next
+            # a step outside the exposure needs no truth: acked as soon as /clock allows
+            exposing = cam.is_exposing(self.cp, self.state, k * self.dt)
+            if exposing and not self.truth.has(k):
+                return
+            msg = self.truth.take(k)
+            self.step(k, msg if exposing else None)
 
     def step(self, k: int, truth) -> None:
         t = k * self.dt
@@ -87,7 +84,6 @@ class FscCamera(FgsNode):
             if cam.readout_due(self.state, t):
                 c, self.state = cam.read_out(self.cp, self.state, t, self.rng)
                 self.publish_centroid(c, truth.header.stamp)
-        self.next = k + 1
         a = StepAck()
         a.header.stamp = truth.header.stamp if truth is not None else to_time(self.epoch + t)
         a.node_name = self.name

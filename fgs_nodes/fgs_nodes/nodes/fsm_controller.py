@@ -13,7 +13,9 @@ from fgs_msgs.msg import FsmState as FsmStateMsg
 from .. import qos as Q
 from .. import topics as T
 from ..core.control import ControllerParams, FsmState, PiState, fsm_update, pi_update
-from .base import FgsNode, spin_main, from_time, to_time
+from ..core.timebase import stamp_s
+from .base import FgsNode, spin_main, to_time
+from .stepbuffer import StepBuffer
 
 
 class FsmController(FgsNode):
@@ -26,23 +28,21 @@ class FsmController(FgsNode):
         self.dt = self.p['dt_s']
         self.pi = PiState()
         self.fsm = FsmState()
-        self.next = 0
-        self.pending = {}
+        self.estimates = StepBuffer()  # Estimate by step; .next: the next step to control
         q = self.time_mode
         self.cmd_pub = self.create_publisher(FsmCommand, T.FSM_COMMAND, Q.qos_for(T.FSM_COMMAND, q))
         self.state_pub = self.create_publisher(FsmStateMsg, T.FSM_STATE, Q.qos_for(T.FSM_STATE, q))
         self.sub = self.create_subscription(Estimate, T.ESTIMATE, self.on_estimate, Q.qos_for(T.ESTIMATE, q))
 
     def on_estimate(self, msg: Estimate) -> None:
-        if msg.step < self.next:
+        if not self.lockstep:  # realtime: the newest estimate, skipping any that arrive late
+            if msg.step >= self.estimates.next:
+                self.estimates.take(msg.step)
+                self.control(msg)
             return
-        if not self.lockstep:
-            self.next = msg.step
-            self.control(msg)
-            return
-        self.pending[msg.step] = msg
-        while self.next in self.pending:
-            self.control(self.pending.pop(self.next))
+        self.estimates.put(msg.step, msg)
+        for _k, (e,) in self.estimates.pop_ready():
+            self.control(e)
 
     def control(self, e: Estimate) -> None:
         k = e.step
@@ -59,13 +59,12 @@ class FsmController(FgsNode):
         c.integral_y_mm_s = float(self.pi.integral_y_mm_s)
         self.cmd_pub.publish(c)
         s = FsmStateMsg()
-        s.header.stamp = to_time(from_time(e.header.stamp) + self.dt) if not self.lockstep else to_time((k + 1) * self.dt)
+        s.header.stamp = to_time(stamp_s(e.header.stamp) + self.dt) if not self.lockstep else to_time((k + 1) * self.dt)
         s.header.frame_id = 'fsm'
         s.step = k + 1
         s.tip_rad = float(self.fsm.tip_rad)
         s.tilt_rad = float(self.fsm.tilt_rad)
         self.state_pub.publish(s)
-        self.next = k + 1
 
 
 def main(args=None):

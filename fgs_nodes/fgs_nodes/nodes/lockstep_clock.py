@@ -21,10 +21,8 @@ import time
 from pathlib import Path
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -33,8 +31,7 @@ from fgs_msgs.msg import FsmState, StepAck
 
 from .. import qos as Q
 from .. import topics as T
-from ..graph_params import n_steps
-from .base import spin_node, to_time
+from .base import FgsNode, spin_node, to_time
 
 REALTIME_START_DELAY_S = 0.5
 
@@ -51,23 +48,18 @@ def expected_endpoints(cameras, inputs) -> dict[str, tuple[int, int]]:
     return e
 
 
-class LockstepClock(Node):
+class LockstepClock(FgsNode):
+    node_type = 'lockstep_clock'
+
     def __init__(self):
         super().__init__('lockstep_clock')
-
-        def param(name, default, text):
-            return self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True)).value
-        self.time_mode = param('time_mode', 'lockstep', 'lockstep | realtime')
-        self.dt = param('dt_s', 0.01, '[s] step')
-        self.duration = param('duration_s', 0.0, '[s] run length')
-        scenario_file = param('scenario_file', '', 'resolved scenario YAML to publish on /fgs/scenario')
-        cameras = list(param('camera_names', ['fsc1'], 'camera node names'))
-        inputs = list(param('estimator_inputs', ['fsc1'], 'cameras feeding the estimator'))
-        self.connect_timeout = param('connect_timeout_s', 60.0, '[s] give up when the graph is not connected by then')
-        self.K = n_steps(self.dt, self.duration)
-        self.lockstep = self.time_mode == 'lockstep'
-        self.expected = expected_endpoints(cameras, inputs)
-        self.scenario_text = Path(scenario_file).read_text() if scenario_file else ''
+        sc = self.load_run_scenario()
+        self.dt = sc.dt_s
+        self.duration = sc.duration_s
+        self.connect_timeout = self.p['connect_timeout_s']
+        self.K = sc.n_steps
+        self.expected = expected_endpoints(sc.cameras, sc.nodes['estimator']['inputs'])
+        self.scenario_text = Path(self.p['scenario_file']).read_text()
         q = self.time_mode
         self.clock_pub = self.create_publisher(Clock, T.CLOCK, Q.qos_for(T.CLOCK, q))
         self.scenario_pub = self.create_publisher(String, T.SCENARIO, Q.qos_for(T.SCENARIO, q))

@@ -1,5 +1,9 @@
 """optics_plant: ray-traces the applied FSM state and the disturbance into ground truth.
 
+Parameters: the ``optics_plant`` block, ``cameras`` and each camera's own block
+as ``camera.<name>.<key>`` (the same ``fsc_camera`` schema), from which the
+engine's model factory (``core.model.plant_model``) builds the plant.
+
 Subscribes Attitude(k) and FsmState(step=k) (u_0 = 0), publishes PlantTruth(k).
 lockstep: step k is traced only when both Attitude(k) and FsmState(k) are in
 (buffered by step, so cross-topic delivery order does not matter).
@@ -9,14 +13,17 @@ from __future__ import annotations
 
 import math
 
-
 from fgs_msgs.msg import Attitude, FsmState, PlantTruth
 
 from .. import qos as Q
 from .. import topics as T
+from ..core.camera import CameraParams
 from ..core.model import plant_model
-from ..graph_params import plant_camera_params
+from ..core.params import OWN
 from .base import FgsNode, spin_main
+from .stepbuffer import StepBuffer
+
+CAMERA_PREFIX = 'camera.'  # the plant's copy of each camera block: parameters camera.<name>.<key>
 
 
 class OpticsPlant(FgsNode):
@@ -24,17 +31,17 @@ class OpticsPlant(FgsNode):
 
     def __init__(self):
         super().__init__('optics_plant')
+        self.names = list(self.p['cameras'])
         try:
-            cams = plant_camera_params(self.p)
-            self.model = plant_model(self.p, cams)
+            self.cams = [CameraParams.from_params(n, self.declare_specs(OWN['fsc_camera'], prefix=f'{CAMERA_PREFIX}{n}.'))
+                         for n in self.names]
+            self.model = plant_model(self.p, self.cams)
         except ValueError as exc:
             self._fail(str(exc))
-        self.names = list(self.p['camera_names'])
-        self.rsc_index = [i for i, c in enumerate(cams) if c.role == 'roll_sensor']
-        self.att = {}
-        self.fsm = {0: (0.0, 0.0)}
+        self.rsc_index = [i for i, c in enumerate(self.cams) if c.role == 'roll_sensor']
+        self.steps = StepBuffer(2)  # lockstep: step k waits for Attitude(k) (slot 0) and FsmState(k) (slot 1)
+        self.steps.put(0, (0.0, 0.0), slot=1)  # u_0 = 0
         self.latest_fsm = (0.0, 0.0)
-        self.next = 0
         self.pub = self.create_publisher(PlantTruth, T.PLANT_TRUTH, Q.qos_for(T.PLANT_TRUTH, self.time_mode))
         self.sub_att = self.create_subscription(Attitude, T.ATTITUDE, self.on_attitude,
                                                 Q.qos_for(T.ATTITUDE, self.time_mode))
@@ -43,8 +50,7 @@ class OpticsPlant(FgsNode):
 
     def on_attitude(self, msg: Attitude) -> None:
         if self.lockstep:
-            if msg.step >= self.next:
-                self.att[msg.step] = msg
+            self.steps.put(msg.step, msg, slot=0)
             self._advance()
         else:
             self.trace(msg, *self.latest_fsm)
@@ -52,15 +58,12 @@ class OpticsPlant(FgsNode):
     def on_fsm(self, msg: FsmState) -> None:
         self.latest_fsm = (msg.tip_rad, msg.tilt_rad)
         if self.lockstep:
-            if msg.step >= self.next:
-                self.fsm[msg.step] = self.latest_fsm
+            self.steps.put(msg.step, self.latest_fsm, slot=1)
             self._advance()
 
     def _advance(self) -> None:
-        while self.next in self.att and self.next in self.fsm:
-            k = self.next
-            self.trace(self.att.pop(k), *self.fsm.pop(k))
-            self.next = k + 1
+        for _k, (att, fsm) in self.steps.pop_ready():
+            self.trace(att, *fsm)
 
     def trace(self, a: Attitude, tip: float, tilt: float) -> None:
         att = [a.pitch_rad, a.cross_pitch_rad, a.roll_rad]
@@ -78,7 +81,8 @@ class OpticsPlant(FgsNode):
         m.science_x_mm = sci[:, 0].tolist()
         m.science_y_mm = sci[:, 1].tolist()
         if self.rsc_index:
-            m.roll_sensor_x_px = float(cam[self.rsc_index[0]][0]) / (self.p['camera_pixel_um'][self.rsc_index[0]] * 1e-3)
+            i = self.rsc_index[0]
+            m.roll_sensor_x_px = float(cam[i][0]) / self.cams[i].pixel_mm
         else:
             m.roll_sensor_x_px = math.nan
         self.pub.publish(m)

@@ -20,9 +20,7 @@ import time
 from pathlib import Path
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 
@@ -31,28 +29,23 @@ from fgs_msgs.msg import StepAck
 from .. import bag as B
 from .. import qos as Q
 from .. import topics as T
-from ..graph_params import n_steps
-from .base import spin_node, to_time
+from ..msgtypes import message_class
+from .base import FgsNode, spin_node, to_time
 
 PER_STEP = (T.ATTITUDE, T.PLANT_TRUTH, T.ESTIMATE, T.FSM_COMMAND, T.FSM_STATE)
 
 
-class Recorder(Node):
+class Recorder(FgsNode):
+    node_type = 'recorder'
+
     def __init__(self):
         super().__init__('recorder')
-
-        def param(name, default, text):
-            return self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True)).value
-        self.bag_path = param('bag_path', 'bag', 'rosbag2 folder to create (must not exist)')
-        scenario_file = param('scenario_file', '', 'resolved scenario YAML (stored in the bag)')
-        self.cameras = list(param('camera_names', ['fsc1'], 'camera node names'))
-        self.time_mode = param('time_mode', 'lockstep', 'lockstep | realtime')
-        dt = param('dt_s', 0.01, '[s] step')
-        duration = param('duration_s', 0.0, '[s] run length')
-        seed = param('seed', 0, 'scenario seed')
-        self.K = n_steps(dt, duration)
-        self.lockstep = self.time_mode == 'lockstep'
-        text = Path(scenario_file).read_text() if scenario_file else ''
+        sc = self.load_run_scenario()
+        self.bag_path = self.p['bag_path']
+        self.cameras = sc.cameras
+        self.K = sc.n_steps
+        seed = sc.seed
+        text = Path(self.p['scenario_file']).read_text()
         self.topics = T.all_topics(self.cameras)
         self.writer = B.BagWriter(self.bag_path, self.topics, scenario_yaml=text, seed=seed, time_mode=self.time_mode)
         self.last_frames = {}
@@ -60,16 +53,10 @@ class Recorder(Node):
         self.acked = 0
         self.done = Future()
         self.ack_pub = self.create_publisher(StepAck, T.LOCKSTEP_ACK, Q.qos_for(T.LOCKSTEP_ACK, self.time_mode))
-        self.subs = [self.create_subscription(self._cls(ty), topic, self._cb(topic),
+        self.subs = [self.create_subscription(message_class(ty), topic, self._cb(topic),
                                               Q.qos_for(topic, self.time_mode), raw=True)
                      for topic, ty in self.topics.items()]
         self.get_logger().info(f'recording {len(self.topics)} topics to {self.bag_path}')
-
-    @staticmethod
-    def _cls(ty: str):
-        pkg, _, name = ty.split('/')
-        mod = __import__(f'{pkg}.msg', fromlist=[name])
-        return getattr(mod, name)
 
     def _cb(self, topic: str):
         is_ack = topic == T.LOCKSTEP_ACK
@@ -77,7 +64,7 @@ class Recorder(Node):
         is_clock = topic == T.CLOCK
 
         def cb(raw: bytes) -> None:
-            if not self.writer._open:
+            if not self.writer.is_open:
                 return
             if is_ack:
                 a = deserialize_message(raw, StepAck)
@@ -119,7 +106,7 @@ class Recorder(Node):
         return all(c[T.centroid_topic(n)] >= self.last_frames[n] for n in self.cameras)
 
     def finish(self, why: str) -> None:
-        if self.writer._open:
+        if self.writer.is_open:
             self.writer.close()
             print('RECORDER_DONE ' + json.dumps({'why': why, 'counts': self.writer.counts}), flush=True)
         if not self.done.done():

@@ -20,7 +20,19 @@ synthetic modes): scenario ``disturbance.attitude_csv`` (format in
 ``core/attitude_series.py``; ``attitude_interpolation`` linear | cubic | previous),
 or from a bag topic via ``fgs attitude-csv BAG --out att.csv``.
 
-Modules: ``bagsource`` (reading + validation, ROS-free), ``player`` (realtime
-replay, rclpy), ``hil`` (lockstep driver + comparison), ``attitude`` (bag topic ->
-CSV), ``cli`` (parsers: ``add_parsers(subparsers)``).
+Reading and validating the bag (``open_bag``, ``select``, ``parse_remaps``,
+``decoder``) is the bag layer's (:mod:`fgs_nodes.bag`, ROS-free). Modules:
+``player`` (realtime replay, rclpy), ``hil`` (lockstep driver + comparison),
+``attitude`` (bag topic -> CSV); the commands are in :mod:`fgs_nodes.cli.replay`.
 """
+from __future__ import annotations
+
+from ..bag import BagError
+
+
+class ReplayError(BagError):
+    """Bad replay or HIL input (an option, a unit, a recorded run unfit for it); the message says what.
+
+    A :class:`~fgs_nodes.bag.BagError`, so one ``except BagError`` handles it and the bag
+    layer's own errors (missing, truncated or corrupt bag, unknown topic, bad remap).
+    """

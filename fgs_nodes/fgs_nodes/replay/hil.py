@@ -19,16 +19,16 @@ a changed unit (``--estimator multi``) is tested open loop on that data.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from .bagsource import ReplayError, decoder, open_bag
+from .. import bag as B
+from ..core import timebase as TB
+from . import ReplayError
 
 UNITS = ('estimator', 'fsm_controller')
 
@@ -53,10 +53,9 @@ def plan(bag_path, replace, estimator=None):
     ``steps``: list over k of [(topic, raw), ...] to publish at step k (centroids then acks),
     ``recorded_cmd`` (K, 2) [tip, tilt] rad.
     """
-    from .. import bag as B
     from .. import topics as T
     from ..core.scenario import ScenarioError, from_document
-    bag = open_bag(bag_path)
+    bag = B.open_bag(bag_path)
     try:
         sc = B.bag_scenario(bag.path)
     except Exception as exc:
@@ -85,7 +84,7 @@ def plan(bag_path, replace, estimator=None):
     if live:
         raise ReplayError(f'estimator inputs {live} are not replaced: fgs hil runs no live cameras '
                           f'(add them to --replace)')
-    ts = decoder(bag)
+    ts = B.decoder(bag)
     dt = sc.dt_s
     cmd = {}
     cent = {c: [] for c in replace}           # (frame_seq, stamp_step, raw)
@@ -102,14 +101,14 @@ def plan(bag_path, replace, estimator=None):
             for c in replace:
                 if topic == T.centroid_topic(c):
                     m = ts.deserialize_cdr(raw, bag.topics[topic].msgtype)
-                    stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-                    cent[c].append((int(m.frame_seq), int(round(stamp / dt)), raw))
-    K = min(_steps_of(cmd), int(round(sc.duration_s / dt)))
+                    cent[c].append((int(m.frame_seq), TB.step_of_stamp(m.header.stamp, dt), raw))
+    K = min(_steps_of(cmd), TB.n_steps(sc.duration_s, dt))
     if K == 0:
         raise ReplayError(f'{bag.path}: no recorded commands')
     steps = [[] for _ in range(K)]
-    from rclpy.serialization import serialize_message
-    from fgs_msgs.msg import StepAck
+    out_ts = B.typestore()   # acks are built with rosbags: CDR bytes equal to rclpy's
+    StepAck, Header, Time = (out_ts.types[t] for t in (T.MSG_TYPES[T.LOCKSTEP_ACK], 'std_msgs/msg/Header',
+                                                       'builtin_interfaces/msg/Time'))
     for c in replace:
         frames = sorted(cent[c])
         if [f[0] for f in frames] != list(range(len(frames))):
@@ -123,10 +122,9 @@ def plan(bag_path, replace, estimator=None):
                 fp = announced
                 while fp < len(frames) and frames[fp][1] <= k:
                     fp += 1
-                a = StepAck()
-                a.header.stamp.sec, a.header.stamp.nanosec = divmod(int(round(k * dt * 1e9)), 1_000_000_000)
-                a.node_name, a.step, a.frames_published = c, k, fp
-                raw_ack = bytes(serialize_message(a))
+                a = StepAck(header=Header(stamp=TB.stamp_from_s(k * dt, Time), frame_id=''), node_name=c, step=k,
+                            frames_published=fp)
+                raw_ack = bytes(out_ts.serialize_cdr(a, T.MSG_TYPES[T.LOCKSTEP_ACK]))
             if fp > len(frames):
                 raise ReplayError(f'{c}: step {k} announces {fp} frames, the bag holds {len(frames)}')
             steps[k].extend((T.centroid_topic(c), frames[j][2]) for j in range(announced, fp))
@@ -167,9 +165,9 @@ class _Driver:
         from rclpy.context import Context
         from rclpy.node import Node
         from rclpy.serialization import serialize_message
+        from builtin_interfaces.msg import Time
         from rosgraph_msgs.msg import Clock
         from fgs_msgs.msg import Centroid, Estimate, FsmCommand, FsmState, StepAck
-        from .. import bag as B
         from .. import qos as Q
         from .. import topics as T
         self.T = T
@@ -177,7 +175,7 @@ class _Driver:
         self.K = p['K']
         self.dt = p['scenario'].dt_s
         self._ser = serialize_message
-        self._Clock = Clock
+        self._Clock, self._Time = Clock, Time
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self.node = Node('hil_driver', context=self.ctx)
@@ -205,13 +203,9 @@ class _Driver:
         self.done = threading.Event()
         self.t_start = None
 
-    def _now_ns(self, k: int) -> int:
-        return int(round(k * self.dt * 1e9))
-
     def _rec(self, topic, msg, k=None):
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self.lock:
-            self.writer.write(topic, stamp, bytes(self._ser(msg)))
+            self.writer.write(topic, TB.stamp_ns(msg.header.stamp), bytes(self._ser(msg)))
 
     def _on_cmd(self, msg) -> None:
         self._rec(self.T.FSM_COMMAND, msg)
@@ -233,9 +227,8 @@ class _Driver:
         T = self.T
         while self.next_step < self.K and self.next_step <= self.completed + T.RUN_AHEAD_STEPS:
             k = self.next_step
-            ns = self._now_ns(k)
-            c = self._Clock()
-            c.clock.sec, c.clock.nanosec = divmod(ns, 1_000_000_000)
+            ns = TB.ns_from_s(k * self.dt)
+            c = self._Clock(clock=TB.stamp_from_ns(ns, self._Time))
             self.clock_pub.publish(c)
             with self.lock:
                 self.writer.write(T.CLOCK, ns, bytes(self._ser(c)))
@@ -306,8 +299,7 @@ class _Driver:
 def run_hil(bag_path, *, replace, estimator=None, out_dir, tolerance_rad=0.0, timeout_s=None, progress=True,
             domain_id=None) -> dict:
     """Run the units under test on a recorded run; returns the report (also ``<out>/report.json``)."""
-    from .. import graph_params as G
-    from ..graph import run as L
+    from .. import graph as L
     p = plan(bag_path, replace, estimator)
     sc = p['scenario']
     try:
@@ -318,10 +310,6 @@ def run_hil(bag_path, *, replace, estimator=None, out_dir, tolerance_rad=0.0, ti
     if domain_id is None:
         lease = L.lease_domain()
         domain_id = lease.domain_id
-    env = dict(os.environ)
-    env.update({'ROS_DOMAIN_ID': str(domain_id), 'PYTHONUNBUFFERED': '1'})
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     if timeout_s is None:
         timeout_s = 120.0 + 2.0 * p['K'] * sc.dt_s
     procs = []
@@ -329,13 +317,8 @@ def run_hil(bag_path, *, replace, estimator=None, out_dir, tolerance_rad=0.0, ti
     info = {}
     error = None
     try:
-        for unit in UNITS:
-            params = G.node_params(sc, unit, 'lockstep')
-            pf = out / 'params' / f'{unit}.yaml'
-            pf.write_text(yaml.safe_dump(G.params_file_doc(unit, params, use_sim_time=True), sort_keys=False))
-            args = [L.executable(unit), '--ros-args', '-r', f'__node:={unit}', '--params-file', pf]
-            procs.append(L._Proc(L.NodeSpec(unit, unit, params), args, env, out / 'logs' / f'{unit}.log',
-                                 progress, lambda proc, line: True))
+        L.start_nodes([L.NodeSpec(u, u, sc.ros_parameters(u)) for u in UNITS], out,
+                      time_mode='lockstep', env=L.ros_env(domain_id), echo=progress, started=procs)
         driver = _Driver(p, domain_id, out / 'bag')
         if progress:
             print(f'fgs hil: {p["bag"].path} -> {out}: {p["K"]} steps, replacing {",".join(p["replace"])}, '
@@ -344,7 +327,7 @@ def run_hil(bag_path, *, replace, estimator=None, out_dir, tolerance_rad=0.0, ti
     except HilError as exc:
         error = str(exc)
     finally:
-        L.stop_processes(procs)
+        L.stop(procs)
         for pr in procs:
             pr.close()
         if driver is not None:

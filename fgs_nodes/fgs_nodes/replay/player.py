@@ -20,30 +20,19 @@ class cannot be published by rclpy — such topics are skipped with a warning
 """
 from __future__ import annotations
 
-import importlib
 import json
 import threading
 import time
 
 import numpy as np
 
-from .bagsource import BagContents, ReplayError
+from ..bag import TIME_MODE_KEY
+from ..msgtypes import message_class
+from ..bag import BagContents
+from . import ReplayError
 
 SPIN_S = 0.002
 SETTLE_S = 0.2
-
-
-def message_class(msgtype: str):
-    """The installed Python class of 'pkg/msg/Name', or None."""
-    parts = msgtype.split('/')
-    if len(parts) == 2:
-        parts = [parts[0], 'msg', parts[1]]
-    if len(parts) != 3:
-        return None
-    try:
-        return getattr(importlib.import_module(f'{parts[0]}.{parts[1]}'), parts[2])
-    except (ImportError, AttributeError):
-        return None
 
 
 def _recorded_qos(qos):
@@ -103,7 +92,7 @@ class Player:
         self.loop = loop
         self.clock_hz = clock_hz
         self.wait_subscribers_s = wait_subscribers_s
-        mode = qos_mode or bag.custom_data.get('fgs.time_mode') or 'realtime'
+        mode = qos_mode or bag.custom_data.get(TIME_MODE_KEY) or 'realtime'
         remap = dict(remap or {})
         used = {m[1] for m in messages}
         if clock_hz is not None and T.CLOCK in used:

@@ -1,0 +1,227 @@
+"""A bag's FGS topics as numpy arrays (:func:`read_bag`), for evaluation and the graph tests.
+
+Works on bags written by :func:`~fgs_nodes.bag.write.write_result`, by the node
+graph's recorder, or by ``ros2 bag record`` (MCAP or sqlite3). Times come from
+the header stamps (not the log time), in seconds; camera readouts are the
+engine's :class:`~fgs_nodes.core.engine.CameraRecord`.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import topics as T
+from ..core.camera import ROLES
+from ..core.engine import CameraRecord
+from ..core.estimator import MODES
+from ..core.timebase import stamp_s
+from .metadata import read_metadata
+from .read import decoder, messages, topic_infos
+
+CENTROID_SUFFIX = '/centroid'
+PER_STEP = (T.ATTITUDE, T.PLANT_TRUTH, T.ESTIMATE, T.FSM_COMMAND, T.FSM_STATE, T.SCENARIO)
+
+
+@dataclass
+class BagData:
+    """The arrays of one bag (names as in :class:`~fgs_nodes.core.engine.Result`).
+
+    Per-step series are sorted by step, each topic with its own ``*_step`` (K,) [-]
+    and header-stamp ``*_t_s`` (K,) [s]; empty (length 0) when the topic is absent.
+
+    Attributes
+    ----------
+    path : Path
+        The rosbag2 folder.
+    topics : dict[str, int]
+        Topic -> message count.
+    scenario_yaml : str or None
+        ``/fgs/scenario``, else the custom metadata's scenario.
+    attitude_rad : (K, 3) [rad]
+        Pitch, cross-pitch, roll.
+    truth_camera_names : list of str
+        Column order of ``camera_truth_mm``.
+    camera_truth_mm : (K, C, 2) [mm]
+    science_truth_mm : (K, S, 2) [mm]
+    truth_fsm_rad : (K, 2) [rad]
+        Tip, tilt the plant applied.
+    roll_sensor_x_px : (K,) [px]
+    estimate_mm : (K, 2) [mm]
+    estimate_valid : (K,) bool
+    estimate_mode : str or None
+        ``core.estimator.MODES`` name of the last estimate.
+    estimate_inputs : list of str
+        Column order of ``weights`` and ``ages_s``.
+    weights : (K, I) [-]
+    ages_s : (K, I) [s]
+    command_rad : (K, 2) [rad]
+        FSM command tip, tilt.
+    integral_mm_s : (K, 2) [mm s]
+    fsm_rad : (K, 2) [rad]
+        FSM state tip, tilt (``/fgs/fsm/state``).
+    cameras : dict[str, CameraRecord]
+        Every centroid per camera, sorted by (stamp, frame_seq); ``step`` is None.
+    """
+
+    path: Path
+    topics: dict[str, int]
+    scenario_yaml: str | None
+    attitude_step: NDArray[np.int64]            # (K,) [-]
+    attitude_t_s: NDArray[np.float64]           # (K,) [s]
+    attitude_rad: NDArray[np.float64]           # (K, 3) [rad]
+    truth_step: NDArray[np.int64]               # (K,) [-]
+    truth_t_s: NDArray[np.float64]              # (K,) [s]
+    truth_camera_names: list[str]               # C names
+    camera_truth_mm: NDArray[np.float64]        # (K, C, 2) [mm]
+    science_truth_mm: NDArray[np.float64]       # (K, S, 2) [mm]
+    truth_fsm_rad: NDArray[np.float64]          # (K, 2) [rad]
+    roll_sensor_x_px: NDArray[np.float64]       # (K,) [px]
+    estimate_step: NDArray[np.int64]            # (K,) [-]
+    estimate_t_s: NDArray[np.float64]           # (K,) [s]
+    estimate_mm: NDArray[np.float64]            # (K, 2) [mm]
+    estimate_valid: NDArray[np.bool_]           # (K,)
+    estimate_mode: str | None
+    estimate_inputs: list[str]                  # I names
+    weights: NDArray[np.float64]                # (K, I) [-]
+    ages_s: NDArray[np.float64]                 # (K, I) [s]
+    command_step: NDArray[np.int64]             # (K,) [-]
+    command_t_s: NDArray[np.float64]            # (K,) [s]
+    command_rad: NDArray[np.float64]            # (K, 2) [rad]
+    integral_mm_s: NDArray[np.float64]          # (K, 2) [mm s]
+    state_step: NDArray[np.int64]               # (K,) [-]
+    state_t_s: NDArray[np.float64]              # (K,) [s]
+    fsm_rad: NDArray[np.float64]                # (K, 2) [rad]
+    cameras: dict[str, CameraRecord] = field(default_factory=dict)
+
+    @property
+    def has_scenario(self) -> bool:
+        """True when the bag carries the resolved scenario."""
+        return bool(self.scenario_yaml)
+
+
+def _sorted(steps, *arrays):
+    steps = np.asarray(steps, dtype=np.int64)
+    order = np.argsort(steps, kind="stable")
+    return (steps[order],) + tuple(np.asarray(a)[order] for a in arrays)
+
+
+def _cols(rows, n):
+    return [np.array([r[i] for r in rows]) for i in range(n)] if rows else [np.zeros(0)] * n
+
+
+def _by_step(rows, widths):
+    """Rows ``(step, t, *fields)`` -> step, t and one array per field group of ``widths`` (stacked), by step."""
+    n = 2 + sum(widths)
+    c = _cols(rows, n)
+    groups, i = [], 2
+    for w in widths:
+        groups.append(np.column_stack(c[i:i + w]) if rows else np.zeros((0, w)))
+        i += w
+    return _sorted(c[0], c[1], *groups)
+
+
+def _stacked(rows, shapes):
+    """Rows ``(step, t, *items)`` whose items are arrays (stacked per item), by step; ``shapes`` when empty."""
+    if not rows:
+        return (np.zeros(0, np.int64), np.zeros(0)) + tuple(np.zeros(s) for s in shapes)
+    items = [np.stack([r[2 + j] for r in rows]) if isinstance(rows[0][2 + j], np.ndarray)
+             else np.array([r[2 + j] for r in rows]) for j in range(len(shapes))]
+    return _sorted([r[0] for r in rows], [r[1] for r in rows], *items)
+
+
+def _camera(name, cid, role, rows) -> CameraRecord:
+    rows.sort(key=lambda r: (r[0], r[1]))
+    r = _cols(rows, 8)
+    return CameraRecord(name, cid, role, stamp_s=r[0].astype(float), frame_seq=r[1].astype(np.int64),
+                        valid=r[2].astype(bool), x_px=r[3].astype(float), y_px=r[4].astype(float),
+                        x_mm=r[5].astype(float), y_mm=r[6].astype(float), exposure_s=r[7].astype(float))
+
+
+def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
+    """Read every FGS topic of the bag at ``path`` into arrays.
+
+    Parameters
+    ----------
+    path : path-like
+        rosbag2 folder (metadata.yaml + .mcap/.db3), or its data file.
+    progress : callable(float), optional
+        Called with the fraction of messages read, about every 10 %.
+
+    Returns
+    -------
+    BagData
+
+    Raises
+    ------
+    BagError
+        Not a bag, or its storage is truncated or corrupt.
+    """
+    meta = read_metadata(path)
+    infos = topic_infos(meta.folder)
+    ts = decoder(infos)
+    att, tru, est, cmd, st = [], [], [], [], []
+    cams: dict[str, list] = {}
+    cam_meta: dict[str, tuple[int, str]] = {}
+    truth_names: list[str] = []
+    est_inputs: list[str] = []
+    est_mode = None
+    scenario_yaml = None
+    wanted = [t for t in infos if t.startswith(T.NS + '/') and (t in PER_STEP or t.endswith(CENTROID_SUFFIX))]
+    total = max(1, sum(infos[t].count for t in wanted))
+    done, next_report = 0, 0.1
+    for _t, topic, raw in messages(meta.folder, topics=wanted):
+        m = ts.deserialize_cdr(raw, infos[topic].msgtype)
+        if topic == T.ATTITUDE:
+            att.append((m.step, stamp_s(m.header.stamp), m.pitch_rad, m.cross_pitch_rad, m.roll_rad))
+        elif topic == T.PLANT_TRUTH:
+            if not truth_names:
+                truth_names = list(m.camera_names)
+            tru.append((m.step, stamp_s(m.header.stamp), m.fsm_tip_rad, m.fsm_tilt_rad, m.roll_sensor_x_px,
+                        np.column_stack([m.camera_x_mm, m.camera_y_mm]),
+                        np.column_stack([m.science_x_mm, m.science_y_mm])))
+        elif topic == T.ESTIMATE:
+            if not est_inputs:
+                est_inputs = list(m.camera_names)
+            est_mode = MODES[int(m.mode)] if int(m.mode) < len(MODES) else str(m.mode)
+            est.append((m.step, stamp_s(m.header.stamp), m.x_mm, m.y_mm, m.valid,
+                        np.asarray(m.weights, float), np.asarray(m.ages_s, float)))
+        elif topic == T.FSM_COMMAND:
+            cmd.append((m.step, stamp_s(m.header.stamp), m.tip_rad, m.tilt_rad, m.integral_x_mm_s,
+                        m.integral_y_mm_s))
+        elif topic == T.FSM_STATE:
+            st.append((m.step, stamp_s(m.header.stamp), m.tip_rad, m.tilt_rad))
+        elif topic == T.SCENARIO:
+            scenario_yaml = m.data
+        else:
+            name = topic[len(T.NS) + 1:-len(CENTROID_SUFFIX)]
+            role = ROLES[int(m.role)] if int(m.role) < len(ROLES) else str(m.role)
+            cam_meta.setdefault(name, (int(m.camera_id), role))
+            cams.setdefault(name, []).append((stamp_s(m.header.stamp), m.frame_seq, m.valid, m.x_px, m.y_px,
+                                              m.x_mm, m.y_mm, m.exposure_s))
+        done += 1
+        if progress is not None and done / total >= next_report:
+            progress(done / total)
+            next_report += 0.1
+
+    a_step, a_t, a_rad = _by_step(att, (3,))
+    t_step, t_t, t_fsm, t_rsc, t_cam, t_sci = _stacked(
+        [(r[0], r[1], (r[2], r[3]), r[4], r[5], r[6]) for r in tru], ((0, 2), (0,), (0, 0, 2), (0, 0, 2)))
+    e_step, e_t, e_xy, e_valid, e_w, e_age = _stacked(
+        [(r[0], r[1], (r[2], r[3]), r[4], r[5], r[6]) for r in est], ((0, 2), (0,), (0, 0), (0, 0)))
+    c_step, c_t, c_ang, c_int = _by_step(cmd, (2, 2))
+    s_step, s_t, s_ang = _by_step(st, (2,))
+    return BagData(
+        path=meta.folder, topics={t: i.count for t, i in infos.items()},
+        scenario_yaml=scenario_yaml or meta.scenario_yaml,
+        attitude_step=a_step, attitude_t_s=a_t, attitude_rad=a_rad,
+        truth_step=t_step, truth_t_s=t_t, truth_camera_names=truth_names, camera_truth_mm=t_cam,
+        science_truth_mm=t_sci, truth_fsm_rad=t_fsm, roll_sensor_x_px=t_rsc,
+        estimate_step=e_step, estimate_t_s=e_t, estimate_mm=e_xy, estimate_valid=e_valid.astype(bool),
+        estimate_mode=est_mode, estimate_inputs=est_inputs, weights=e_w, ages_s=e_age,
+        command_step=c_step, command_t_s=c_t, command_rad=c_ang, integral_mm_s=c_int,
+        state_step=s_step, state_t_s=s_t, fsm_rad=s_ang,
+        cameras={n: _camera(n, *cam_meta[n], rows) for n, rows in cams.items()})

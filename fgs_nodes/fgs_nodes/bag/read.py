@@ -1,0 +1,328 @@
+"""Reading a bag: the one storage reader, and what is built on it (rosbags only; no rclpy).
+
+Every read goes through :func:`messages` (and :func:`topic_infos`), which open the
+storage in :func:`_records` — the one place a truncated bag is detected, and
+where recovering one will go (issue 10). On top of it:
+
+* :func:`raw_messages`, :func:`read_messages`, :func:`topic_counts`, :func:`bag_scenario`;
+* :func:`open_bag` — the whole bag, validated against the metadata's counts,
+  with each topic's type, definition and recorded QoS (for replay), and
+  :func:`select` / :func:`parse_remaps` for replay's options;
+* :func:`decoder` — a typestore for a bag's types (its own definitions added in a
+  separate store, the shared one untouched).
+
+MCAP and sqlite3 storage. Errors are :class:`~fgs_nodes.bag.metadata.BagError`.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..core.timebase import NS_PER_S, ns_from_s
+from .metadata import BagError, bag_folder, parse_scenario, read_metadata
+from .typestore import with_definitions
+
+Message = tuple[int, str, bytes]   # (log time [ns], topic, raw CDR bytes)
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a bag.
+
+    Attributes
+    ----------
+    topic, msgtype : str
+        Topic name and type (``'pkg/msg/Name'``).
+    msgdef, msgdef_format : str
+        The bag's own definition text and its format (``'msg'``, ``'idl'``; ``''`` if none).
+    count : int
+        Messages the bag's index lists for the topic.
+    qos : tuple of int, optional
+        Recorded offered QoS ``(reliability, durability, depth)`` in rosbag2 codes
+        (reliability 1 reliable, 2 best effort; durability 1 transient local, 2 volatile).
+    """
+
+    topic: str
+    msgtype: str
+    msgdef: str
+    msgdef_format: str
+    count: int
+    qos: tuple | None = None
+
+
+@dataclass
+class BagContents:
+    """A whole bag in memory, validated (:func:`open_bag`).
+
+    Attributes
+    ----------
+    path : Path
+        The rosbag2 folder.
+    storage : str
+        ``'mcap'`` or ``'sqlite3'``.
+    topics : dict[str, TopicInfo]
+    messages : list of (int, str, bytes)
+        ``(log time [ns], topic, raw CDR)`` in log-time order (stable).
+    custom_data : dict[str, str]
+        The metadata's custom data (scenario YAML, seed, time mode).
+    """
+
+    path: Path
+    storage: str
+    topics: dict[str, TopicInfo]
+    messages: list[Message]
+    custom_data: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def start_ns(self) -> int:
+        """Log time of the first message [ns] (0 when empty)."""
+        return self.messages[0][0] if self.messages else 0
+
+    @property
+    def end_ns(self) -> int:
+        """Log time of the last message [ns] (0 when empty)."""
+        return self.messages[-1][0] if self.messages else 0
+
+
+def _qos_of(conn) -> tuple | None:
+    """(reliability, durability, depth) of the first recorded offered QoS profile, or None."""
+    ext = getattr(conn, 'ext', None)
+    profs = getattr(ext, 'offered_qos_profiles', None) if ext is not None else None
+    if not profs:
+        return None
+    if isinstance(profs, str):
+        import yaml
+        try:
+            profs = yaml.safe_load(profs)
+        except yaml.YAMLError:
+            return None
+    q = profs[0] if isinstance(profs, (list, tuple)) and profs else None
+    if q is None:
+        return None
+
+    def get(name, default):
+        v = q.get(name, default) if isinstance(q, dict) else getattr(q, name, default)
+        v = getattr(v, 'value', v)
+        try:
+            return int(v)
+        except (TypeError, ValueError):
+            return {'reliable': 1, 'best_effort': 2, 'transient_local': 1, 'volatile': 2}.get(str(v).lower(), default)
+    return (get('reliability', 1), get('durability', 2), get('depth', 10))
+
+
+def _merge_connections(connections) -> dict[str, TopicInfo]:
+    """Connections merged per topic (counts summed); a topic recorded with two types is an error."""
+    out: dict[str, TopicInfo] = {}
+    for c in connections:
+        md = c.msgdef
+        text = getattr(md, 'data', md if isinstance(md, str) else '') or ''
+        fmt = getattr(getattr(md, 'format', None), 'name', '') if md is not None else ''
+        prev = out.get(c.topic)
+        if prev is not None and prev.msgtype != c.msgtype:
+            raise BagError(f'topic {c.topic} recorded with two types ({prev.msgtype}, {c.msgtype})')
+        out[c.topic] = TopicInfo(c.topic, c.msgtype, text, fmt.lower(),
+                                 (prev.count if prev else 0) + int(c.msgcount or 0), _qos_of(c))
+    return out
+
+
+def _records(folder: Path, topics: Iterable[str] | None = None, *, infos: dict | None = None) -> Iterator[Message]:
+    """Every message of the bag's storage, in storage order — the one reader of storage files.
+
+    Fills ``infos`` (if given) with the topics before the first message.
+
+    Recovery seam (issue 10, ``fgs repair``): a truncated MCAP — the recorder killed
+    before it wrote the summary, or a file cut short — fails here, on open or part-way
+    (``BagError('... truncated or corrupt ...')``), or yields fewer messages than the
+    metadata lists (``BagError('... truncated: metadata lists N messages, M readable')``).
+    Recovering such a file (reading its complete chunks without the summary, then
+    rewriting the index) is to be added *here* and only here, so that every reader of
+    this module (and replay, evaluation, HIL) gets the recovered messages.
+    """
+    from rosbags.rosbag2 import Reader
+    try:
+        with Reader(folder) as r:
+            merged = _merge_connections(r.connections)
+            if infos is not None:
+                infos.update(merged)
+            wanted = None if topics is None else set(topics)
+            conns = [c for c in r.connections if wanted is None or c.topic in wanted]
+            n = 0
+            if conns:
+                for conn, t, raw in r.messages(connections=conns):
+                    n += 1
+                    yield int(t), conn.topic, bytes(raw)
+            expected = sum(int(c.msgcount or 0) for c in conns)
+            if n < expected:
+                raise BagError(f'bag is truncated: metadata lists {expected} messages, {n} readable')
+    except BagError as exc:
+        raise BagError(f'{folder}: {exc}') from None
+    except Exception as exc:  # rosbags raises various errors on truncated / corrupt storage files
+        raise BagError(f'{folder}: bag is truncated or corrupt ({type(exc).__name__}: {exc})') from None
+
+
+def topic_infos(path) -> dict[str, TopicInfo]:
+    """``{topic: TopicInfo}`` of the bag at ``path`` (folder or data file), from its storage index."""
+    infos: dict[str, TopicInfo] = {}
+    for _ in _records(bag_folder(path), (), infos=infos):
+        pass
+    return infos
+
+
+def messages(path, *, topics: Iterable[str] | None = None) -> Iterator[Message]:
+    """Iterate ``(log time [ns], topic, raw CDR bytes)`` of the bag, in storage order.
+
+    Parameters
+    ----------
+    path : path-like
+        rosbag2 folder, or its ``.mcap`` / ``.db3`` file.
+    topics : iterable of str, optional
+        Only these topics (all when None).
+    """
+    yield from _records(bag_folder(path), topics)
+
+
+def raw_messages(path) -> dict[str, list[tuple[int, bytes]]]:
+    """``{topic: [(log time [ns], raw CDR bytes), ...]}`` in bag order (every topic, even empty)."""
+    infos: dict[str, TopicInfo] = {}
+    out: dict[str, list] = {}
+    for t, topic, raw in _records(bag_folder(path), infos=infos):
+        out.setdefault(topic, []).append((t, raw))
+    return {topic: out.get(topic, []) for topic in infos}
+
+
+def read_messages(path) -> dict[str, list]:
+    """``{topic: [deserialised rosbags message, ...]}`` in bag order (every topic, even empty)."""
+    infos = topic_infos(path)
+    ts = decoder(infos)
+    out: dict[str, list] = {t: [] for t in infos}
+    for _t, topic, raw in messages(path):
+        out[topic].append(ts.deserialize_cdr(raw, infos[topic].msgtype))
+    return out
+
+
+def topic_counts(path) -> dict[str, int]:
+    """``{topic: message count}`` from the bag's storage index."""
+    return {t: i.count for t, i in topic_infos(path).items()}
+
+
+def bag_scenario(path):
+    """The resolved :class:`~fgs_nodes.core.scenario.Scenario` of a recorded run.
+
+    From the bag's custom metadata, else its first ``/fgs/scenario`` message.
+
+    Raises
+    ------
+    BagError
+        Neither holds a scenario.
+    """
+    from .. import topics as T
+    meta = read_metadata(path)
+    text = meta.scenario_yaml
+    if not text:
+        for _t, _topic, raw in messages(path, topics=[T.SCENARIO]):
+            text = decoder({}).deserialize_cdr(raw, T.MSG_TYPES[T.SCENARIO]).data
+            break
+    if not text:
+        raise BagError(f'{meta.folder}: no scenario recorded (none in the custom data, no {T.SCENARIO} message)')
+    return parse_scenario(text)
+
+
+def open_bag(path) -> BagContents:
+    """Read and validate a whole bag into memory.
+
+    Parameters
+    ----------
+    path : path-like
+        rosbag2 folder (MCAP or sqlite3), or its data file.
+
+    Returns
+    -------
+    BagContents
+        Messages in log-time order.
+
+    Raises
+    ------
+    BagError
+        Missing folder or metadata, a data file missing, truncated or corrupt,
+        fewer messages than the metadata lists, a topic recorded with two types.
+    """
+    meta = read_metadata(path)
+    infos: dict[str, TopicInfo] = {}
+    msgs = sorted(_records(meta.folder, infos=infos), key=lambda m: m[0])
+    return BagContents(meta.folder, meta.storage, infos, msgs, dict(meta.custom))
+
+
+def decoder(bag):
+    """A rosbags Typestore that decodes every topic of ``bag``.
+
+    Parameters
+    ----------
+    bag : BagContents or dict[str, TopicInfo]
+
+    Returns
+    -------
+    Typestore
+        The shared one (Jazzy + fgs_msgs) when it knows every type; else a separate
+        store with the bag's own definitions of the missing types added.
+
+    Raises
+    ------
+    BagError
+        The bag's definition of a missing type does not parse.
+    """
+    infos = bag.topics if isinstance(bag, BagContents) else bag
+    try:
+        return with_definitions((t.msgtype, t.msgdef, t.msgdef_format) for t in infos.values())
+    except ValueError as exc:
+        where = f'{bag.path}: ' if isinstance(bag, BagContents) else ''
+        raise BagError(f'{where}{exc}') from None
+
+
+def select(bag: BagContents, *, topics=None, exclude=None, start_offset_s: float = 0.0) -> list[Message]:
+    """The messages to play: only ``topics`` (all if None), minus ``exclude``, from start + offset.
+
+    Parameters
+    ----------
+    bag : BagContents
+    topics, exclude : list of str, optional
+        Topic names (``--topics``, ``--exclude``); each must be in the bag.
+    start_offset_s : float
+        [s] skip this long from the first message (``--start-offset``), >= 0.
+
+    Raises
+    ------
+    BagError
+        A named topic is not in the bag (the message lists those that are), a negative
+        offset, or an offset beyond the bag's length.
+    """
+    for name, lst in (('--topics', topics), ('--exclude', exclude)):
+        for t in lst or ():
+            if t not in bag.topics:
+                raise BagError(f'{name}: topic {t} is not in {bag.path} (topics: {", ".join(sorted(bag.topics))})')
+    if start_offset_s < 0:
+        raise BagError(f'--start-offset: expected >= 0, got {start_offset_s}')
+    keep = set(topics) if topics else set(bag.topics)
+    keep -= set(exclude or ())
+    t_from = bag.start_ns + ns_from_s(start_offset_s)
+    if bag.messages and start_offset_s > 0 and t_from > bag.end_ns:
+        raise BagError(f'--start-offset {start_offset_s} s is beyond the bag\'s length '
+                       f'({(bag.end_ns - bag.start_ns) / NS_PER_S:.3f} s)')
+    return [m for m in bag.messages if m[1] in keep and m[0] >= t_from]
+
+
+def parse_remaps(items) -> dict[str, str]:
+    """``['/a:=/b', ...]`` -> ``{'/a': '/b'}``.
+
+    Raises
+    ------
+    BagError
+        An item is not ``old:=new`` with both sides non-empty.
+    """
+    out = {}
+    for it in items or ():
+        old, sep, new = it.partition(':=')
+        if not sep or not old or not new:
+            raise BagError(f'--remap {it!r}: expected old:=new')
+        out[old] = new
+    return out

@@ -1,0 +1,120 @@
+"""The message types of the bag layer: one rosbags Typestore, and the raw-CDR stamp.
+
+* :func:`typestore` — ROS 2 Jazzy plus every ``fgs_msgs`` type from its ``.msg``
+  file; built once per process and shared (treat it as read-only).
+* :func:`with_definitions` — a *separate* typestore that also knows types only a
+  bag defines (the shared one is never registered into).
+* :func:`stamp_ns` — the header stamp of a raw CDR message, without decoding it.
+"""
+from __future__ import annotations
+
+import os
+import struct
+from functools import lru_cache
+from pathlib import Path
+
+from ..core.timebase import NS_PER_S
+
+MSG_NAMES = ('Attitude', 'Centroid', 'Estimate', 'FsmCommand', 'FsmState', 'PlantTruth', 'StepAck')
+
+
+def msg_dir() -> Path:
+    """Directory holding fgs_msgs' ``.msg`` files (installed share, else the source tree).
+
+    Raises
+    ------
+    FileNotFoundError
+        Neither ``AMENT_PREFIX_PATH`` nor the source tree has them.
+    """
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        d = Path(prefix) / 'share' / 'fgs_msgs' / 'msg'
+        if prefix and (d / 'Centroid.msg').is_file():
+            return d
+    for up in Path(__file__).resolve().parents:
+        d = up / 'fgs_msgs' / 'msg'
+        if (d / 'Centroid.msg').is_file():
+            return d
+    raise FileNotFoundError('fgs_msgs/msg/*.msg not found (AMENT_PREFIX_PATH or source tree)')
+
+
+def _new_typestore(*, fgs_msgs: bool = True):
+    """A fresh (unshared) ROS 2 Jazzy Typestore, with the fgs_msgs types unless ``fgs_msgs=False``."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    if fgs_msgs:
+        d = msg_dir()
+        types = {}
+        for name in MSG_NAMES:
+            types.update(get_types_from_msg((d / f'{name}.msg').read_text(), f'fgs_msgs/msg/{name}'))
+        ts.register(types)
+    return ts
+
+
+@lru_cache(maxsize=1)
+def typestore():
+    """The shared rosbags Typestore: ROS 2 Jazzy with the fgs_msgs types registered.
+
+    Returns
+    -------
+    rosbags.typesys.store.Typestore
+        The same object on every call; readers, writers and the recorder use it. Never
+        ``register`` into it — :func:`with_definitions` gives a separate one.
+    """
+    return _new_typestore()
+
+
+def with_definitions(definitions) -> object:
+    """A typestore that decodes every type of ``definitions``, not the shared one mutated.
+
+    Parameters
+    ----------
+    definitions : iterable of (msgtype, text, format)
+        A bag's own message definitions: ``'pkg/msg/Name'``, the definition text and its
+        format (``'msg'`` / ``'ros2msg'``, or ``'idl'`` / ``'ros2idl'``). Types the shared
+        store already has, and entries with no text, are ignored.
+
+    Returns
+    -------
+    Typestore
+        :func:`typestore` itself when nothing is missing, else a new typestore (ROS 2
+        Jazzy, the fgs_msgs types if their files are found, and the missing types).
+
+    Raises
+    ------
+    ValueError
+        A definition does not parse; the message names the type.
+    """
+    from rosbags.typesys import get_types_from_idl, get_types_from_msg
+    try:
+        base = typestore()
+    except FileNotFoundError:
+        base = None
+    known = base.fielddefs if base is not None else _new_typestore(fgs_msgs=False).fielddefs
+    missing = {}
+    for msgtype, text, fmt in definitions:
+        if msgtype in known or msgtype in missing or not text:
+            continue
+        try:
+            missing.update(get_types_from_idl(text) if 'idl' in fmt else get_types_from_msg(text, msgtype))
+        except Exception as exc:  # noqa: BLE001 - rosbags raises several parser errors
+            raise ValueError(f'cannot parse the definition of {msgtype} ({exc})') from None
+    if base is not None and not missing:
+        return base
+    ts = _new_typestore(fgs_msgs=base is not None)
+    ts.register(missing)
+    return ts
+
+
+def stamp_ns(raw: bytes) -> int:
+    """The first field's Time (``header.stamp``, ``Clock.clock``) of a raw CDR message [ns].
+
+    Parameters
+    ----------
+    raw : bytes
+        CDR bytes (4-byte encapsulation header, then the message); 0 when shorter than 12.
+    """
+    if len(raw) < 12:
+        return 0
+    endian = '<' if raw[1] == 1 else '>'
+    sec, nsec = struct.unpack_from(endian + 'iI', raw, 4)
+    return sec * NS_PER_S + nsec

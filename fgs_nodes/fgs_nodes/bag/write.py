@@ -1,0 +1,209 @@
+"""Writing a bag: :class:`BagWriter`, the one writer (rosbag2 folder, MCAP storage, format version 9).
+
+Used by the graph's recorder and the HIL driver (raw CDR bytes as received)
+and by :func:`write_result`, which records an in-process reference-engine run
+in the node graph's topic format (``fgs engine-record``), so it can be
+evaluated like any recording.
+"""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from .. import topics as T
+from ..core.camera import ROLE_CODES
+from ..core.estimator import MODE_CODES
+from ..core.timebase import ns_from_s, stamp_from_ns
+from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY
+from .typestore import typestore
+
+
+class BagWriter:
+    """A new rosbag2 bag folder (MCAP storage) written message by message.
+
+    Parameters
+    ----------
+    path : path-like
+        Folder to create; its parent is created if needed.
+    topics : dict[str, str]
+        ``{topic: 'pkg/msg/Type'}``, one connection each, in this order.
+    scenario_yaml : str, optional
+        Resolved scenario, stored as custom metadata (:data:`~fgs_nodes.bag.metadata.SCENARIO_KEY`).
+    seed : int, optional
+        Scenario seed, stored as custom metadata.
+    time_mode : str, optional
+        ``'lockstep'`` / ``'realtime'``, stored as custom metadata.
+    overwrite : bool
+        Replace an existing ``path`` (default: an existing path is an error).
+
+    Raises
+    ------
+    FileExistsError
+        ``path`` exists and ``overwrite`` is False.
+
+    Notes
+    -----
+    ``metadata.yaml`` is written by :meth:`close` (also on leaving a ``with`` block);
+    ``counts`` holds the messages written per topic.
+    """
+
+    def __init__(self, path, topics: dict[str, str], *, scenario_yaml: str = '', seed: int | None = None,
+                 time_mode: str = '', overwrite: bool = False):
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        self.path = Path(path)
+        if self.path.exists():
+            if not overwrite:
+                raise FileExistsError(f'{self.path}: exists (use overwrite)')
+            shutil.rmtree(self.path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.typestore = typestore()
+        self._w = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        for key, value in ((SCENARIO_KEY, scenario_yaml), (SEED_KEY, '' if seed is None else str(seed)),
+                           (TIME_MODE_KEY, time_mode)):
+            if value:
+                self._w.set_custom_data(key, value)
+        self._w.open()
+        self.types = dict(topics)
+        self._conns = {t: self._w.add_connection(t, ty, typestore=self.typestore) for t, ty in topics.items()}
+        self.counts = {t: 0 for t in topics}
+        self._open = True
+
+    def write(self, topic: str, timestamp_ns: int, raw: bytes) -> None:
+        """Append raw CDR bytes to ``topic`` with log time ``timestamp_ns`` [ns]."""
+        self._w.write(self._conns[topic], int(timestamp_ns), raw)
+        self.counts[topic] += 1
+
+    def write_msg(self, topic: str, timestamp_ns: int, msg) -> None:
+        """Serialise the rosbags message ``msg`` (of the topic's type) and append it."""
+        self.write(topic, timestamp_ns, self.typestore.serialize_cdr(msg, self.types[topic]))
+
+    @property
+    def is_open(self) -> bool:
+        """False once :meth:`close` ran."""
+        return self._open
+
+    def close(self) -> None:
+        """Finalise the bag (index and ``metadata.yaml``); later calls do nothing."""
+        if self._open:
+            self._open = False
+            self._w.close()
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+FRAME_IDS = {T.ATTITUDE: 'gondola', T.PLANT_TRUTH: 'focal_plane', T.ESTIMATE: 'focal_plane',
+             T.FSM_COMMAND: 'fsm', T.FSM_STATE: 'fsm'}
+
+
+def write_result(result, path, *, overwrite: bool = False, include_scenario: bool = True, progress=None) -> Path:
+    """Write a reference-engine run to the rosbag2 folder ``path``, as the node graph would record it.
+
+    Header stamps and log times are the step times ``t_s`` (readout times for centroids)
+    rounded to the nanosecond; ``/fgs/scenario`` is at log time 0.
+
+    Parameters
+    ----------
+    result : fgs_nodes.core.engine.Result
+    path : path-like
+        Output folder (must not exist unless ``overwrite``).
+    overwrite : bool
+        Replace an existing folder.
+    include_scenario : bool
+        Publish the resolved scenario on ``/fgs/scenario`` and store it (and the seed) as
+        custom metadata; False mimics a foreign bag.
+    progress : callable(float), optional
+        Called with the fraction of steps written, about every 10 %.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    from ..core.model import camera_params, estimator_params
+    sc = result.scenario
+    names = list(sc.cameras)
+    recs = [result.cameras[n] for n in names]
+    ep = estimator_params(sc)
+    topics = ({T.SCENARIO: T.MSG_TYPES[T.SCENARIO]} if include_scenario else {})
+    topics.update({T.ATTITUDE: T.MSG_TYPES[T.ATTITUDE], T.PLANT_TRUTH: T.MSG_TYPES[T.PLANT_TRUTH]})
+    topics.update({T.centroid_topic(n): T.CENTROID_TYPE for n in names})
+    topics.update({t: T.MSG_TYPES[t] for t in (T.ESTIMATE, T.FSM_COMMAND, T.FSM_STATE)})
+    ts = typestore()
+    M = ts.types
+    Time = M['builtin_interfaces/msg/Time']
+
+    def header(ns: int, frame: str):
+        return M['std_msgs/msg/Header'](stamp=stamp_from_ns(ns, Time), frame_id=frame)
+
+    def f64(a):
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    rsc = [i for i, r in enumerate(recs) if r.role == 'roll_sensor']
+    rsc_pixel_mm = {c.name: c.pixel_mm for c in camera_params(sc)}[names[rsc[0]]] if rsc else None
+    due: dict[int, list[tuple[int, int]]] = {}     # step -> [(camera index, frame index)]
+    for ci, r in enumerate(recs):
+        for fi, k in enumerate(r.step):
+            due.setdefault(int(k), []).append((ci, fi))
+    K = len(result.t_s)
+    next_report = 0.1
+    with BagWriter(path, topics, scenario_yaml=sc.to_yaml() if include_scenario else '',
+                   seed=sc.seed if include_scenario else None, overwrite=overwrite) as w:
+        if include_scenario:
+            w.write_msg(T.SCENARIO, 0, M['std_msgs/msg/String'](data=sc.to_yaml()))
+        for k in range(K):
+            ns = ns_from_s(result.t_s[k])
+            a = result.attitude_rad[k]
+            w.write_msg(T.ATTITUDE, ns, M['fgs_msgs/msg/Attitude'](
+                header=header(ns, FRAME_IDS[T.ATTITUDE]), step=k, pitch_rad=float(a[0]),
+                cross_pitch_rad=float(a[1]), roll_rad=float(a[2])))
+            ct = result.camera_truth_mm[k]
+            w.write_msg(T.PLANT_TRUTH, ns, M['fgs_msgs/msg/PlantTruth'](
+                header=header(ns, FRAME_IDS[T.PLANT_TRUTH]), step=k, fsm_tip_rad=float(result.fsm_rad[k, 0]),
+                fsm_tilt_rad=float(result.fsm_rad[k, 1]), camera_names=names,
+                camera_x_mm=f64(ct[:, 0]), camera_y_mm=f64(ct[:, 1]),
+                science_x_mm=f64(result.science_truth_mm[k, :, 0]), science_y_mm=f64(result.science_truth_mm[k, :, 1]),
+                roll_sensor_x_px=float(ct[rsc[0], 0] / rsc_pixel_mm) if rsc else float('nan')))
+            for ci, fi in due.get(k, ()):
+                r = recs[ci]
+                sns = ns_from_s(r.stamp_s[fi])
+                ens = max(0, ns_from_s(r.stamp_s[fi] - r.exposure_s[fi]))
+                w.write_msg(T.centroid_topic(r.name), sns, M['fgs_msgs/msg/Centroid'](
+                    header=header(sns, r.name), camera_id=r.camera_id, role=ROLE_CODES[r.role],
+                    frame_seq=int(r.frame_seq[fi]), valid=bool(r.valid[fi]), x_px=float(r.x_px[fi]),
+                    y_px=float(r.y_px[fi]), x_mm=float(r.x_mm[fi]), y_mm=float(r.y_mm[fi]),
+                    exposure_start=stamp_from_ns(ens, Time), exposure_s=float(r.exposure_s[fi])))
+            w.write_msg(T.ESTIMATE, ns, M['fgs_msgs/msg/Estimate'](
+                header=header(ns, FRAME_IDS[T.ESTIMATE]), step=k, mode=MODE_CODES[ep.mode],
+                valid=bool(result.estimate_valid[k]), x_mm=float(result.estimate_mm[k, 0]),
+                y_mm=float(result.estimate_mm[k, 1]), camera_names=list(ep.inputs),
+                weights=f64(result.weights[k]), ages_s=f64(result.ages_s[k])))
+            w.write_msg(T.FSM_COMMAND, ns, M['fgs_msgs/msg/FsmCommand'](
+                header=header(ns, FRAME_IDS[T.FSM_COMMAND]), step=k, tip_rad=float(result.command_rad[k, 0]),
+                tilt_rad=float(result.command_rad[k, 1]), integral_x_mm_s=float(result.integral_mm_s[k, 0]),
+                integral_y_mm_s=float(result.integral_mm_s[k, 1])))
+            w.write_msg(T.FSM_STATE, ns, M['fgs_msgs/msg/FsmState'](
+                header=header(ns, FRAME_IDS[T.FSM_STATE]), step=k, tip_rad=float(result.fsm_rad[k, 0]),
+                tilt_rad=float(result.fsm_rad[k, 1])))
+            if progress is not None and K and (k + 1) / K >= next_report:
+                progress((k + 1) / K)
+                next_report += 0.1
+    return Path(path)
+
+
+def record(scenario, path, *, overwrite: bool = False, include_scenario: bool = True, progress=None):
+    """Run ``scenario`` in the reference engine and :func:`write_result` it to ``path``.
+
+    Returns
+    -------
+    (fgs_nodes.core.engine.Result, Path)
+    """
+    from ..core.engine import run
+    result = run(scenario)
+    return result, write_result(result, path, overwrite=overwrite, include_scenario=include_scenario,
+                                progress=progress)

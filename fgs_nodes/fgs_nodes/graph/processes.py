@@ -1,0 +1,575 @@
+"""Starting, supervising and stopping node processes: the one place that knows how.
+
+Every node is its own process, started like ``ros2 run`` does: the executable
+under ``lib/fgs_nodes/`` with ``--ros-args -r __node:=<name> --params-file
+<run>/params/<name>.yaml``, in its own session (so a signal reaches its
+children too), stdout and stderr into ``<run>/logs/<name>.log`` and, if asked,
+echoed to stderr as ``[name] line``. Stopping is SIGINT -> SIGTERM -> SIGKILL
+with timeouts, like ROS 2 launch.
+
+Used by :func:`fgs_nodes.graph.run.run_scenario` (``fgs run``),
+:func:`fgs_nodes.replay.hil.run_hil` (``fgs hil``), the ROS 2 launch file and
+the tests. No rclpy here: this module only spawns processes.
+
+The rules said once:
+
+* the ROS environment of a run: :func:`ros_env`;
+* the params file and ``use_sim_time`` (true in lockstep for every node but
+  ``lockstep_clock``, which publishes ``/clock``): :func:`write_params`;
+* when a run is over (a node died, the clock finished, the recorder completed
+  the bag, the time ran out): :func:`supervise`;
+* the ROS_DOMAIN_ID lease the launcher and the tests share: :func:`lease_domain`.
+"""
+from __future__ import annotations
+
+import fcntl
+import itertools
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Optional
+
+import yaml
+
+from ..core.params import TIME_MODES
+
+REPO = Path(__file__).resolve().parents[3]
+DOMAIN_MIN, DOMAIN_MAX = 1, 101
+SIGINT_TIMEOUT_S = 5.0
+SIGTERM_TIMEOUT_S = 3.0
+SIGKILL_TIMEOUT_S = 5.0
+RECORDER_GRACE_S = 30.0
+CLOCK_NODE = 'lockstep_clock'
+RECORDER_NODE = 'recorder'
+_counter = itertools.count()
+
+
+# ---------------------------------------------------------------- domain lease
+
+class DomainLease:
+    """A held ROS_DOMAIN_ID (an exclusive flock on ``<lock dir>/fgs-ros-domain-<id>.lock``).
+
+    Attributes
+    ----------
+    domain_id : int
+        The leased id, in ``DOMAIN_MIN..DOMAIN_MAX``.
+    """
+
+    def __init__(self, domain_id: int, fd: Optional[int] = None):
+        self.domain_id, self._fd = domain_id, fd
+
+    def release(self) -> None:
+        """Give the id back (idempotent)."""
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+
+def lease_domain() -> DomainLease:
+    """A ROS_DOMAIN_ID no other flock-honouring process (launcher or test) holds.
+
+    The lock files live in ``$FGS_DOMAIN_LOCK_DIR`` (default ``/tmp``); the
+    search starts at a pid-derived offset to keep contention low.
+
+    Returns
+    -------
+    DomainLease
+        Call :meth:`DomainLease.release` when the run is over.
+
+    Raises
+    ------
+    RuntimeError
+        If every id in ``DOMAIN_MIN..DOMAIN_MAX`` is leased.
+    """
+    lock_dir = os.environ.get('FGS_DOMAIN_LOCK_DIR', '/tmp')
+    n = DOMAIN_MAX - DOMAIN_MIN + 1
+    start = (os.getpid() * 53 + next(_counter) * 11) % n
+    for k in range(n):
+        did = DOMAIN_MIN + (start + k) % n
+        fd = os.open(os.path.join(lock_dir, f'fgs-ros-domain-{did}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        return DomainLease(did, fd)
+    raise RuntimeError(f'all ROS domain ids {DOMAIN_MIN}..{DOMAIN_MAX} are leased')
+
+
+# ---------------------------------------------------------------- environment, run folder, params
+
+def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
+    """The environment of a node process: ``os.environ`` plus the run's ROS settings.
+
+    Parameters
+    ----------
+    domain_id : int
+        ``ROS_DOMAIN_ID`` of the run.
+    extra : dict, optional
+        Applied last, over everything (e.g. a test's ``FGS_*`` switches).
+
+    Returns
+    -------
+    dict
+        A new dict (``os.environ`` is not changed): ``ROS_DOMAIN_ID``,
+        ``PYTHONUNBUFFERED=1`` (output is line by line), and, unless already
+        set, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
+        ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``.
+    """
+    env = dict(os.environ)
+    env.update({'ROS_DOMAIN_ID': str(int(domain_id)), 'PYTHONUNBUFFERED': '1'})
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env.update({k: str(v) for k, v in (extra or {}).items()})
+    return env
+
+
+def prepare_run_dir(out_dir, scenario) -> Path:
+    """Create a run folder with ``params/``, ``logs/`` and the resolved ``scenario.yaml``.
+
+    Parameters
+    ----------
+    out_dir : path
+        The run folder (created with its parents).
+    scenario : Scenario
+        Written as ``scenario.yaml`` (``Scenario.to_yaml()``).
+
+    Raises
+    ------
+    FileExistsError
+        If it already holds a ``bag/`` (a run never overwrites a recording).
+    """
+    run_dir = Path(out_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if (run_dir / 'bag').exists():
+        raise FileExistsError(f'{run_dir / "bag"} already exists; choose a new --out folder')
+    (run_dir / 'params').mkdir(exist_ok=True)
+    (run_dir / 'logs').mkdir(exist_ok=True)
+    (run_dir / 'scenario.yaml').write_text(scenario.to_yaml())
+    return run_dir
+
+
+def executable(name) -> Path:
+    """The node executable ``<prefix>/lib/fgs_nodes/<name>``.
+
+    Parameters
+    ----------
+    name : str or path
+        An executable name (searched in ``AMENT_PREFIX_PATH``, then the repo's
+        ``ros2_ws/install``), or a path to an executable file (used as is).
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no such executable (the workspace is not built).
+    """
+    if os.sep in str(name):
+        p = Path(name)
+        if p.is_file():
+            return p
+        raise FileNotFoundError(f'executable {name} not found')
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        p = Path(prefix) / 'lib' / 'fgs_nodes' / name
+        if prefix and p.is_file():
+            return p
+    p = REPO / 'ros2_ws' / 'install' / 'fgs_nodes' / 'lib' / 'fgs_nodes' / name
+    if p.is_file():
+        return p
+    raise FileNotFoundError(f'executable {name} not found under lib/fgs_nodes (run make setup)')
+
+
+@dataclass
+class NodeSpec:
+    """One node process of a run.
+
+    Attributes
+    ----------
+    name : str
+        The ROS node name (``__node:=``); also the params and log file names.
+    exe : str
+        The executable (see :func:`executable`), e.g. ``fsc_camera`` for every camera.
+    params : dict
+        ROS parameters, ``{name: value}`` (without ``use_sim_time``).
+    """
+    name: str
+    exe: str
+    params: dict = field(default_factory=dict)
+
+
+def uses_sim_time(node: str, time_mode: str) -> bool:
+    """``use_sim_time`` of a node: true in lockstep for every node but the clock (it publishes ``/clock``)."""
+    if time_mode not in TIME_MODES:
+        raise ValueError(f'time_mode: expected lockstep or realtime, got {time_mode!r}')
+    return time_mode == 'lockstep' and node != CLOCK_NODE
+
+
+def params_document(node: str, params: dict, *, use_sim_time: bool) -> dict:
+    """A ``--params-file`` document ``{node: {ros__parameters: {...}}}`` of ``params`` (nested dicts are
+    nested parameters: ``{'camera': {'fsc1': {...}}}`` declares ``camera.fsc1.*``).
+
+    Empty lists are left out: rcl's YAML parser cannot type them, and the node's declared default
+    is ``[]``. A non-finite number is an error (``ValueError`` naming it): a params file carries what
+    the scenario says or nothing.
+    """
+    def clean(d: dict, where: str) -> dict:
+        out = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                out[k] = clean(v, f'{where}{k}.')
+            elif isinstance(v, (list, tuple)):
+                if len(v) == 0:
+                    continue
+                if any(isinstance(x, float) and not math.isfinite(x) for x in v):
+                    raise ValueError(f'{node}: parameter {where}{k}: non-finite value in {list(v)}')
+                out[k] = list(v)
+            else:
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise ValueError(f'{node}: parameter {where}{k}: non-finite value {v}')
+                out[k] = v
+        return out
+    body = clean(params, '')
+    body['use_sim_time'] = bool(use_sim_time)
+    return {node: {'ros__parameters': body}}
+
+
+def write_params(run_dir, spec: NodeSpec, *, time_mode: str) -> Path:
+    """Write the node's ``--params-file``: ``<run_dir>/params/<name>.yaml``.
+
+    Parameters
+    ----------
+    run_dir : path
+        The run folder (``params/`` is created if missing).
+    spec : NodeSpec
+        The node; its ``params`` are written with ``use_sim_time`` added.
+    time_mode : {"lockstep", "realtime"}
+        Keyword only; decides ``use_sim_time`` (:func:`uses_sim_time`).
+
+    Returns
+    -------
+    Path
+        The file, a ``{name: {ros__parameters: {...}}}`` YAML document
+        (:func:`params_document`).
+    """
+    sim = uses_sim_time(spec.name, time_mode)
+    pf = Path(run_dir) / 'params' / f'{spec.name}.yaml'
+    pf.parent.mkdir(parents=True, exist_ok=True)
+    pf.write_text(yaml.safe_dump(params_document(spec.name, spec.params, use_sim_time=sim), sort_keys=False))
+    return pf
+
+
+def node_command(spec: NodeSpec, params_file) -> list[str]:
+    """The ``ros2 run``-style command line of a node: ``exe --ros-args -r __node:=<name> --params-file <file>``."""
+    return [str(executable(spec.exe)), '--ros-args', '-r', f'__node:={spec.name}', '--params-file', str(params_file)]
+
+
+# ---------------------------------------------------------------- processes
+
+def _signal_group(popen: subprocess.Popen, sig: int) -> None:
+    if popen.poll() is None:
+        try:
+            os.killpg(popen.pid, sig)
+        except ProcessLookupError:
+            pass
+
+
+class NodeProcess:
+    """A started node process: its ``Popen`` (own session), its log, the thread pumping its output.
+
+    Parameters
+    ----------
+    name : str
+        Used in the ``[name]`` echo prefix and by :func:`supervise` / :func:`stop`.
+    args : sequence
+        The command line (converted with ``str``).
+    env : dict
+        The process environment (see :func:`ros_env`).
+    log_path : path
+        Every output line (stdout and stderr, merged) is written here.
+    echo : bool
+        Keyword only: echo lines to stderr as ``[name] line`` (those ``on_line`` accepts).
+    on_line : callable, optional
+        Keyword only: ``on_line(proc, line) -> bool`` for every line, from the pump
+        thread; a false return suppresses the echo of that line. Default: echo all.
+    spec : NodeSpec, optional
+        Keyword only: the node this process runs.
+    """
+
+    def __init__(self, name: str, args, *, env: dict, log_path, echo: bool = False,
+                 on_line: Optional[Callable[['NodeProcess', str], bool]] = None, spec: Optional[NodeSpec] = None):
+        self.name = name
+        self.spec = spec
+        self.log_path = Path(log_path)
+        self.echo = echo
+        self.on_line = on_line
+        self.log = open(self.log_path, 'w', encoding='utf-8')
+        try:
+            self.popen = subprocess.Popen([str(a) for a in args], env=env, stdin=subprocess.DEVNULL,
+                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                          start_new_session=True, bufsize=1)
+        except BaseException:
+            self.log.close()
+            raise
+        self.thread = threading.Thread(target=self._pump, name=f'pump-{name}', daemon=True)
+        self.thread.start()
+
+    def _pump(self) -> None:
+        for line in self.popen.stdout:
+            line = line.rstrip('\n')
+            self.log.write(line + '\n')
+            self.log.flush()
+            show = self.on_line(self, line) if self.on_line is not None else True
+            if show and self.echo:
+                print(f'[{self.name}] {line}', file=sys.stderr, flush=True)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def poll(self) -> Optional[int]:
+        """The exit code (negative: killed by that signal), or None while it runs."""
+        return self.popen.poll()
+
+    def signal(self, sig: int) -> None:
+        """Send ``sig`` to the process's session (it and its children), if it still runs."""
+        _signal_group(self.popen, sig)
+
+    def wait_output(self, timeout_s: float = 2.0) -> bool:
+        """Wait until every output line is pumped (the process closed its output); True if so."""
+        self.thread.join(timeout=timeout_s)
+        return not self.thread.is_alive()
+
+    def close(self) -> None:
+        """After the process ended: finish pumping its output and close the log."""
+        self.wait_output(2.0)
+        if self.popen.stdout and not self.thread.is_alive():
+            self.popen.stdout.close()
+        self.log.close()
+
+
+def spawn(spec: NodeSpec, params_file, *, env: dict, log_path, echo: bool = False,
+          on_line: Optional[Callable[[NodeProcess, str], bool]] = None) -> NodeProcess:
+    """Start one node like ``ros2 run``: ``exe --ros-args -r __node:=<name> --params-file <file>``.
+
+    Parameters
+    ----------
+    spec : NodeSpec
+        The node (its ``exe`` is resolved with :func:`executable`).
+    params_file : path
+        Its ``--params-file`` (see :func:`write_params`).
+    env, log_path, echo, on_line
+        Keyword only; see :class:`NodeProcess`.
+
+    Returns
+    -------
+    NodeProcess
+    """
+    return NodeProcess(spec.name, node_command(spec, params_file), env=env, log_path=log_path,
+                       echo=echo, on_line=on_line, spec=spec)
+
+
+def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict, echo: bool = False,
+                on_line=None, started: Optional[list] = None) -> list[NodeProcess]:
+    """Write each node's params file and spawn it, in order; logs in ``<run_dir>/logs/<name>.log``.
+
+    Parameters
+    ----------
+    specs : iterable of NodeSpec
+    run_dir : path
+        The run folder (:func:`prepare_run_dir`).
+    time_mode : {"lockstep", "realtime"}
+        Keyword only, for :func:`write_params`.
+    env, echo, on_line
+        Keyword only; see :class:`NodeProcess`.
+    started : list, optional
+        Keyword only: each process is appended as soon as it runs, so that the
+        caller can stop the ones already started if a later one fails to start.
+
+    Returns
+    -------
+    list of NodeProcess
+        ``started`` (a new list if not given).
+    """
+    started = [] if started is None else started
+    for spec in specs:
+        pf = write_params(run_dir, spec, time_mode=time_mode)
+        started.append(spawn(spec, pf, env=env, log_path=Path(run_dir) / 'logs' / f'{spec.name}.log',
+                             echo=echo, on_line=on_line))
+    return started
+
+
+def stop(procs, *, sigint_timeout_s: float = SIGINT_TIMEOUT_S, sigterm_timeout_s: float = SIGTERM_TIMEOUT_S,
+         sigkill_timeout_s: float = SIGKILL_TIMEOUT_S) -> dict[str, str]:
+    """Stop processes like ROS 2 launch: SIGINT, then SIGTERM, then SIGKILL to those still running.
+
+    Each signal goes to the process's session (its children too); the next
+    stage starts when the stage's timeout [s] has passed with some still alive.
+
+    Parameters
+    ----------
+    procs : sequence
+        Objects with ``name`` and ``popen`` (:class:`NodeProcess`, or the tests' processes).
+    sigint_timeout_s, sigterm_timeout_s, sigkill_timeout_s : float
+        Keyword only: how long each stage waits [s].
+
+    Returns
+    -------
+    dict
+        ``{name: 'SIGINT' | 'SIGTERM' | 'SIGKILL'}``: the last signal each
+        process was sent (processes that had already ended are not listed).
+    """
+    procs = list(procs)
+    how = {}
+    for stage, sig, timeout in (('SIGINT', signal.SIGINT, sigint_timeout_s),
+                                ('SIGTERM', signal.SIGTERM, sigterm_timeout_s),
+                                ('SIGKILL', signal.SIGKILL, sigkill_timeout_s)):
+        alive = [p for p in procs if p.popen.poll() is None]
+        if not alive:
+            break
+        for p in alive:
+            _signal_group(p.popen, sig)
+            how[p.name] = stage
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(p.popen.poll() is None for p in alive):
+            time.sleep(0.02)
+    for p in procs:
+        try:
+            p.popen.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            pass
+    return how
+
+
+# ---------------------------------------------------------------- supervision
+
+class GraphEvents:
+    """The status lines the nodes print (``TAG {json}``), the last payload of each kind.
+
+    Kinds (``key``: tag): ``progress``: ``PROGRESS`` (``step``, ``steps``,
+    ``sim_s``, ``wall_s``), ``clock_done``: ``CLOCK_DONE``, ``recorder_done``:
+    ``RECORDER_DONE`` (``why``), ``connected``: ``GRAPH_CONNECTED`` (``wait_s``).
+
+    Parameters
+    ----------
+    on_progress : callable, optional
+        ``on_progress(proc, payload)`` for each progress line, which is then
+        not echoed raw. Default: progress lines are echoed like any other.
+    """
+    TAGS = {'progress': 'PROGRESS ', 'clock_done': 'CLOCK_DONE ', 'recorder_done': 'RECORDER_DONE ',
+            'connected': 'GRAPH_CONNECTED '}
+
+    def __init__(self, on_progress: Optional[Callable[[NodeProcess, dict], None]] = None):
+        self._on_progress = on_progress
+        self._lock = threading.Lock()
+        self._last = dict.fromkeys(self.TAGS)
+
+    def get(self, key: str) -> Optional[dict]:
+        """The last payload of that kind, or None."""
+        with self._lock:
+            return self._last[key]
+
+    def on_line(self, proc, line: str) -> bool:
+        """A :class:`NodeProcess` ``on_line`` callback: record tagged lines; returns whether to echo."""
+        for key, tag in self.TAGS.items():
+            if line.startswith(tag):
+                try:
+                    payload = json.loads(line[len(tag):])
+                except ValueError:
+                    return True
+                with self._lock:
+                    self._last[key] = payload
+                if key == 'progress' and self._on_progress is not None:
+                    self._on_progress(proc, payload)
+                    return False
+                return True
+        return True
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How a supervised run ended.
+
+    Attributes
+    ----------
+    status : {"complete", "failed", "timeout"}
+    failed : tuple of str
+        The nodes that failed (``("timeout",)`` on a timeout), empty if complete.
+    message : str
+        Why, e.g. ``node fsc1 exited unexpectedly with code -9``; '' if complete.
+    """
+    status: str
+    failed: tuple = ()
+    message: str = ''
+
+    @property
+    def ok(self) -> bool:
+        return self.status == 'complete'
+
+
+def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, since: Optional[float] = None,
+              poll_s: float = 0.05, recorder_grace_s: float = RECORDER_GRACE_S) -> Outcome:
+    """Wait until the run is over; the caller then stops the processes (:func:`stop`).
+
+    The rules: the run fails as soon as a node other than the clock and the
+    recorder exits (any code), the recorder exits without having reported a
+    complete bag (``RECORDER_DONE {"why": "complete"}`` and code 0), or the
+    clock exits non-zero. When the clock exits 0 the run is complete
+    (realtime), or complete once the recorder has finished the bag, which it
+    must within ``recorder_grace_s`` (lockstep). Otherwise it times out.
+
+    Parameters
+    ----------
+    procs : sequence of NodeProcess
+        Must include ``lockstep_clock`` and ``recorder``.
+    events : GraphEvents
+        Their status lines (the processes' ``on_line``).
+    time_mode : {"lockstep", "realtime"}
+        Keyword only.
+    timeout_s : float
+        Keyword only: give up this long [s] after ``since``.
+    since : float, optional
+        Keyword only: ``time.monotonic()`` the timeout counts from (default: now).
+    poll_s, recorder_grace_s : float
+        Keyword only: poll interval [s]; how long [s] the recorder may take to
+        finish the bag after the clock is done (lockstep).
+
+    Returns
+    -------
+    Outcome
+        A signal handler that raises (Ctrl-C) ends the wait with that exception.
+    """
+    t0 = time.monotonic() if since is None else since
+    by_name = {p.name: p for p in procs}
+    clock, rec = by_name[CLOCK_NODE], by_name[RECORDER_NODE]
+    others = [p for p in procs if p not in (clock, rec)]
+    clock_exit_t = None
+    while True:
+        time.sleep(poll_s)
+        dead = [p for p in others if p.poll() is not None]
+        if dead:
+            return Outcome('failed', tuple(p.name for p in dead),
+                           ', '.join(f'node {p.name} exited unexpectedly with code {p.poll()}' for p in dead))
+        if rec.poll() is not None:
+            rec.wait_output(2.0)  # its RECORDER_DONE line may still be in the pipe
+            if not ((events.get('recorder_done') or {}).get('why') == 'complete' and rec.poll() == 0):
+                return Outcome('failed', (RECORDER_NODE,), f'node recorder exited unexpectedly with code {rec.poll()}')
+        rc = clock.poll()
+        if rc is not None:
+            if rc != 0:
+                return Outcome('failed', (CLOCK_NODE,), f'node lockstep_clock exited with code {rc}')
+            if time_mode == 'realtime' or rec.poll() is not None:
+                return Outcome('complete')
+            clock_exit_t = clock_exit_t or time.monotonic()
+            if time.monotonic() - clock_exit_t > recorder_grace_s:
+                return Outcome('failed', (RECORDER_NODE,),
+                               f'node recorder did not complete the bag within {recorder_grace_s:.0f} s of the end')
+        if time.monotonic() - t0 > timeout_s:
+            return Outcome('timeout', ('timeout',), f'run did not finish within {timeout_s:.0f} s '
+                                                    f'(step {(events.get("progress") or {}).get("step")})')

@@ -1,0 +1,283 @@
+"""The node-start API (fgs_nodes.graph.processes) on its own, with tiny sh scripts
+standing in for nodes: the ROS environment, the params file and its use_sim_time
+rule, spawn (command line, merged log, echo), stop's SIGINT -> SIGTERM -> SIGKILL,
+supervise's outcomes, and the ROS 2 launch file's use of the same functions."""
+import importlib.util
+import json
+import os
+import signal
+import sys
+import types
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import REPO_ROOT, wait_for
+
+from fgs_nodes.graph import (GraphEvents, NodeSpec, graph_nodes, load_run_scenario, ros_env, spawn, stop, supervise,
+                             uses_sim_time, write_params)
+from fgs_nodes.graph.processes import params_document
+
+LONG = 'exec sleep 30'  # a node that runs until stopped (sleep dies on SIGINT)
+
+
+def _script(tmp_path, name, body):
+    p = tmp_path / 'bin' / f'{name}.sh'
+    p.parent.mkdir(exist_ok=True)
+    p.write_text('#!/bin/sh\n' + body + '\n')
+    p.chmod(0o755)
+    return p
+
+
+def _start(tmp_path, bodies, events=None, lines=None, echo=False):
+    """Spawn one script per {name: sh body}; returns the processes (in order)."""
+    (tmp_path / 'logs').mkdir(exist_ok=True)
+
+    def on_line(proc, line):
+        if lines is not None:
+            lines.setdefault(proc.name, []).append(line)
+        return events.on_line(proc, line) if events is not None else not line.startswith('quiet')
+    out = []
+    for name, body in bodies.items():
+        spec = NodeSpec(name, str(_script(tmp_path, name, body)), {'x': 1.0})
+        pf = write_params(tmp_path, spec, time_mode='lockstep')
+        out.append(spawn(spec, pf, env=ros_env(0), log_path=tmp_path / 'logs' / f'{name}.log', echo=echo,
+                         on_line=on_line))
+    return out
+
+
+@pytest.fixture
+def started():
+    """Processes a test spawns: always stopped and closed at the end."""
+    procs = []
+    yield procs
+    stop(procs, sigint_timeout_s=1.0, sigterm_timeout_s=1.0)
+    for p in procs:
+        p.close()
+
+
+# ---------------------------------------------------------------- ros_env
+
+def test_ros_env_defaults(monkeypatch):
+    monkeypatch.delenv('RMW_IMPLEMENTATION', raising=False)
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    monkeypatch.setenv('FGS_TEST_MARKER', 'kept')
+    env = ros_env(17)
+    assert env['ROS_DOMAIN_ID'] == '17'
+    assert env['PYTHONUNBUFFERED'] == '1'
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert env['RMW_IMPLEMENTATION'] == 'rmw_fastrtps_cpp'
+    assert env['FGS_TEST_MARKER'] == 'kept'          # os.environ is the base
+    assert 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ  # ... and is not changed
+
+
+def test_ros_env_keeps_users_choice_and_extra_wins(monkeypatch):
+    monkeypatch.setenv('RMW_IMPLEMENTATION', 'rmw_cyclonedds_cpp')
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    monkeypatch.setenv('ROS_DOMAIN_ID', '99')
+    env = ros_env(3, extra={'FGS_X': 5, 'PYTHONUNBUFFERED': '0'})
+    assert env['RMW_IMPLEMENTATION'] == 'rmw_cyclonedds_cpp'
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert env['ROS_DOMAIN_ID'] == '3'               # the run's id, not the shell's
+    assert env['FGS_X'] == '5' and env['PYTHONUNBUFFERED'] == '0'
+
+
+# ---------------------------------------------------------------- write_params
+
+@pytest.mark.parametrize('node,mode,sim', [
+    ('estimator', 'lockstep', True), ('recorder', 'lockstep', True), ('lockstep_clock', 'lockstep', False),
+    ('estimator', 'realtime', False), ('lockstep_clock', 'realtime', False),
+])
+def test_write_params_file_and_use_sim_time(tmp_path, node, mode, sim):
+    spec = NodeSpec(node, node, {'rate_hz': 12.5, 'camera_names': ['fsc1', 'fsc2'], 'empty': []})
+    pf = write_params(tmp_path / 'run', spec, time_mode=mode)
+    assert pf == tmp_path / 'run' / 'params' / f'{node}.yaml'
+    doc = yaml.safe_load(pf.read_text())
+    assert doc == {node: {'ros__parameters': {'rate_hz': 12.5, 'camera_names': ['fsc1', 'fsc2'],
+                                              'use_sim_time': sim}}}
+    assert uses_sim_time(node, mode) is sim
+    assert spec.params == {'rate_hz': 12.5, 'camera_names': ['fsc1', 'fsc2'], 'empty': []}  # not changed
+
+
+def test_params_document_nests_drops_empty_lists_and_refuses_non_finite():
+    doc = params_document('optics_plant', {'a_mm': 1.5, 'science_x_mm': [], 'names': ('x',),
+                                           'camera': {'fsc1': {'pixel_um': 3.45, 'role': 'passive'}}},
+                          use_sim_time=True)
+    assert doc == {'optics_plant': {'ros__parameters': {'a_mm': 1.5, 'names': ['x'], 'camera': {
+        'fsc1': {'pixel_um': 3.45, 'role': 'passive'}}, 'use_sim_time': True}}}
+    with pytest.raises(ValueError, match=r'optics_plant: parameter camera.fsc1.pixel_um: non-finite value nan'):
+        params_document('optics_plant', {'camera': {'fsc1': {'pixel_um': float('nan')}}}, use_sim_time=False)
+    with pytest.raises(ValueError, match=r'disturbance: parameter roll_amplitudes_arcsec: non-finite'):
+        params_document('disturbance', {'roll_amplitudes_arcsec': [1.0, float('inf')]}, use_sim_time=False)
+
+
+def test_write_params_refuses_unknown_time_mode(tmp_path):
+    with pytest.raises(ValueError, match='lockstep or realtime'):
+        write_params(tmp_path, NodeSpec('estimator', 'estimator', {}), time_mode='fast')
+
+
+# ---------------------------------------------------------------- spawn, stop
+
+def test_spawn_runs_ros2_run_style_with_merged_log_and_echo(tmp_path, started, capsys):
+    started += _start(tmp_path, {'talker': 'echo "$@"; echo quiet line; echo to-stderr >&2; exit 4'}, echo=True)
+    p = started[0]
+    wait_for(lambda: p.poll() is not None, 10, 'the script to exit')
+    p.close()
+    assert p.poll() == 4
+    log = (tmp_path / 'logs' / 'talker.log').read_text().splitlines()
+    pf = tmp_path / 'params' / 'talker.yaml'
+    assert log[0] == f'--ros-args -r __node:=talker --params-file {pf}'
+    assert set(log[1:]) == {'quiet line', 'to-stderr'}      # stderr is in the log too
+    err = capsys.readouterr().err
+    assert '[talker] to-stderr' in err and '[talker] --ros-args' in err
+    assert 'quiet line' not in err                            # on_line returned False: not echoed
+
+
+def test_stop_escalates_sigint_sigterm_sigkill(tmp_path, started):
+    lines = {}
+    started += _start(tmp_path, {
+        'polite': 'echo ready; ' + LONG,
+        'deaf_to_int': "trap '' INT; echo ready; while :; do sleep 0.1; done",
+        'deaf_to_both': "trap '' INT TERM; echo ready; while :; do sleep 0.1; done",
+        'done_already': 'exit 0',
+    }, lines=lines)
+    wait_for(lambda: all('ready' in lines.get(n, ()) for n in ('polite', 'deaf_to_int', 'deaf_to_both')), 10,
+             'the scripts to install their traps')
+    wait_for(lambda: started[3].poll() is not None, 10, 'done_already to exit')
+    how = stop(started, sigint_timeout_s=1.0, sigterm_timeout_s=1.0, sigkill_timeout_s=2.0)
+    assert how == {'polite': 'SIGINT', 'deaf_to_int': 'SIGTERM', 'deaf_to_both': 'SIGKILL'}
+    rc = {p.name: p.poll() for p in started}
+    assert rc == {'polite': -signal.SIGINT, 'deaf_to_int': -signal.SIGTERM, 'deaf_to_both': -signal.SIGKILL,
+                  'done_already': 0}
+
+
+# ---------------------------------------------------------------- supervise
+
+DONE = """echo 'RECORDER_DONE {"why": "complete"}'; exit 0"""
+
+
+@pytest.mark.parametrize('mode,bodies,status,failed,message', [
+    ('lockstep', {'recorder': LONG, 'estimator': 'exit 3', 'lockstep_clock': LONG},
+     'failed', ('estimator',), 'node estimator exited unexpectedly with code 3'),
+    ('lockstep', {'recorder': 'exit 0', 'estimator': LONG, 'lockstep_clock': LONG},
+     'failed', ('recorder',), 'node recorder exited unexpectedly with code 0'),
+    ('lockstep', {'recorder': LONG, 'estimator': LONG, 'lockstep_clock': 'exit 2'},
+     'failed', ('lockstep_clock',), 'node lockstep_clock exited with code 2'),
+    # lockstep: complete once the clock is done and the recorder reported a complete bag and exited 0
+    ('lockstep', {'recorder': DONE, 'estimator': LONG, 'lockstep_clock': 'sleep 0.3; exit 0'},
+     'complete', (), ''),
+    # realtime: the clock's exit 0 ends the run, the recorder is then stopped
+    ('realtime', {'recorder': LONG, 'estimator': LONG, 'lockstep_clock': 'exit 0'},
+     'complete', (), ''),
+])
+def test_supervise_outcomes(tmp_path, started, mode, bodies, status, failed, message):
+    events = GraphEvents()
+    started += _start(tmp_path, bodies, events=events)
+    out = supervise(started, events, time_mode=mode, timeout_s=20.0, poll_s=0.02)
+    assert (out.status, out.failed, out.message) == (status, failed, message)
+    assert out.ok is (status == 'complete')
+
+
+def test_supervise_lockstep_recorder_must_finish_the_bag(tmp_path, started):
+    events = GraphEvents()
+    started += _start(tmp_path, {'recorder': LONG, 'estimator': LONG, 'lockstep_clock': 'exit 0'}, events=events)
+    out = supervise(started, events, time_mode='lockstep', timeout_s=20.0, poll_s=0.02, recorder_grace_s=0.5)
+    assert out.status == 'failed' and out.failed == ('recorder',)
+    assert out.message == 'node recorder did not complete the bag within 0 s of the end'
+    assert started[0].poll() is None   # supervise only watches: stopping is the caller's
+
+
+def test_supervise_timeout_names_the_step(tmp_path, started):
+    events = GraphEvents()
+    progress = 'PROGRESS {"step": 7, "steps": 10, "sim_s": 0.07, "wall_s": 0.1}'
+    started += _start(tmp_path, {'recorder': LONG, 'estimator': LONG,
+                                 'lockstep_clock': f"echo '{progress}'; {LONG}"}, events=events)
+    wait_for(lambda: events.get('progress'), 10, 'the progress line')
+    assert events.get('progress')['step'] == 7
+    out = supervise(started, events, time_mode='lockstep', timeout_s=1.0, poll_s=0.02)
+    assert (out.status, out.failed) == ('timeout', ('timeout',))
+    assert out.message == 'run did not finish within 1 s (step 7)'
+    assert all(p.poll() is None for p in started)
+
+
+# ---------------------------------------------------------------- the launch file
+
+def test_launch_file_uses_graph_nodes_and_write_params(tmp_path, monkeypatch):
+    """fgs_graph.launch.py, with stand-ins for the ROS launch packages (not installed here)."""
+    class Action:
+        def __init__(self, *args, **kw):
+            self.args, self.kw = args, kw
+
+    class Node(Action):
+        pass
+
+    class LaunchConfiguration:
+        def __init__(self, name):
+            self.name = name
+
+        def perform(self, context):
+            return context[self.name]
+    mods = {'launch': {'LaunchDescription': Action},
+            'launch.actions': {'DeclareLaunchArgument': Action, 'EmitEvent': Action, 'OpaqueFunction': Action,
+                               'RegisterEventHandler': Action},
+            'launch.event_handlers': {'OnProcessExit': Action}, 'launch.events': {'Shutdown': Action},
+            'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
+            'launch_ros': {}, 'launch_ros.actions': {'Node': Node}}
+    for name, attrs in mods.items():
+        m = types.ModuleType(name)
+        m.__dict__.update(attrs)
+        monkeypatch.setitem(sys.modules, name, m)
+    path = Path(REPO_ROOT) / 'fgs_nodes' / 'launch' / 'fgs_graph.launch.py'
+    spec = importlib.util.spec_from_file_location('fgs_graph_launch', path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    scenario = Path(REPO_ROOT) / 'scenarios' / 'superbit_single.yaml'
+    actions = mod._nodes({'scenario': str(scenario), 'out': str(tmp_path / 'out'), 'time_mode': 'realtime',
+                          'duration_s': '2'})
+    nodes = [a for a in actions if isinstance(a, Node)]
+    sc = load_run_scenario(scenario, 2.0, time_mode='realtime')
+    mode = sc.time_mode
+    expect = graph_nodes(sc, tmp_path / 'out')
+    for n, s in zip(nodes, expect):  # the launch file's params files are fgs run's, node for node
+        written = yaml.safe_load(Path(n.kw['parameters'][0]).read_text())
+        assert written == params_document(s.name, s.params, use_sim_time=uses_sim_time(s.name, mode))
+    assert 'time_mode: realtime' in (tmp_path / 'out' / 'scenario.yaml').read_text()
+    assert [n.kw['name'] for n in nodes] == [s.name for s in expect]
+    assert [n.kw['executable'] for n in nodes] == [s.exe for s in expect]
+    for n, s in zip(nodes, expect):
+        pf = Path(n.kw['parameters'][0])
+        assert pf == tmp_path / 'out' / 'params' / f'{s.name}.yaml'
+        assert yaml.safe_load(pf.read_text())[s.name]['ros__parameters']['use_sim_time'] is uses_sim_time(s.name, mode)
+    assert (tmp_path / 'out' / 'scenario.yaml').is_file()
+    assert actions[-1].args and isinstance(actions[-1].args[0], Action)  # the shutdown-on-clock-exit handler
+
+
+# ---------------------------------------------------------------- run_scenario's shutdown
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig):
+    """SIGTERM / Ctrl-C to `fgs run`: every node is stopped, the recorder by SIGINT with the bag finalised, exit 130."""
+    from fgs_nodes import bag as B
+    run_dir = tmp_path / 'run'
+    p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', f'{REPO_ROOT}/scenarios/superbit_single.yaml',
+                     '--out', run_dir, '--duration-s', '120', '--domain-id', ros_env['ROS_DOMAIN_ID'], '--quiet'],
+                    env=ros_env, name='fgs_run')
+    log = run_dir / 'logs' / 'lockstep_clock.log'
+    wait_for(lambda: (log.is_file() and 'PROGRESS' in log.read_text()) or p.popen.poll() is not None, 90,
+             'the run to make progress')
+    assert p.popen.poll() is None, 'fgs run ended before the signal\n' + procs.describe()
+    p.popen.send_signal(sig)
+    wait_for(lambda: p.popen.poll() is not None, 60, 'fgs run to end\n' + procs.describe())
+    assert p.popen.returncode == 130, procs.describe()
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    assert summary['exit_code'] == 130 and summary['message'] == 'interrupted (Ctrl-C)'
+    assert summary['failed_nodes'] == []
+    status = summary['exit_status']
+    assert set(status) == {'recorder', 'disturbance', 'optics_plant', 'fsc1', 'fsc2', 'estimator', 'fsm_controller',
+                           'lockstep_clock'}
+    assert all(st['returncode'] is not None and st['stopped_by'] for st in status.values()), status
+    assert status['recorder'] == {'returncode': 0, 'stopped_by': 'SIGINT'}
+    assert summary['recorder']['why'] == 'interrupted'
+    assert (run_dir / 'bag' / 'metadata.yaml').is_file()
+    assert B.topic_counts(run_dir / 'bag')['/fgs/plant/truth'] > 0
