@@ -255,14 +255,16 @@ def test_launch_file_uses_graph_nodes_and_write_params(tmp_path, monkeypatch):
 
 # ---------------------------------------------------------------- run_scenario's shutdown
 
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
-def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig):
-    """SIGTERM / Ctrl-C to `fgs run`: every node is stopped, the recorder by SIGINT with the bag finalised, exit 130."""
+def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig, mode):
+    """SIGTERM / Ctrl-C to `fgs run`: every node is stopped by SIGINT and exits 0 with no traceback (the
+    coordinator 130: interrupted), the recorder with the bag finalised; `fgs run` exits 130."""
     from fgs_nodes import bag as B
     run_dir = tmp_path / 'run'
     p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', f'{REPO_ROOT}/scenarios/superbit_single.yaml',
-                     '--out', run_dir, '--duration-s', '120', '--domain-id', ros_env['ROS_DOMAIN_ID'], '--quiet'],
-                    env=ros_env, name='fgs_run')
+                     '--out', run_dir, '--duration-s', '120', '--domain-id', ros_env['ROS_DOMAIN_ID'], '--quiet',
+                     '--time-mode', mode], env=ros_env, name='fgs_run')
     log = run_dir / 'logs' / 'lockstep_clock.log'
     wait_for(lambda: (log.is_file() and 'PROGRESS' in log.read_text()) or p.popen.poll() is not None, 90,
              'the run to make progress')
@@ -276,8 +278,10 @@ def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig)
     status = summary['exit_status']
     assert set(status) == {'recorder', 'disturbance', 'optics_plant', 'fsc1', 'fsc2', 'estimator', 'fsm_controller',
                            'lockstep_clock'}
-    assert all(st['returncode'] is not None and st['stopped_by'] for st in status.values()), status
-    assert status['recorder'] == {'returncode': 0, 'stopped_by': 'SIGINT'}
+    assert status.pop('lockstep_clock') == {'returncode': 130, 'stopped_by': 'SIGINT'}
+    assert status == {n: {'returncode': 0, 'stopped_by': 'SIGINT'} for n in status}, status
+    tracebacks = [f.name for f in (run_dir / 'logs').iterdir() if 'Traceback' in f.read_text()]
+    assert tracebacks == [], tracebacks
     assert summary['recorder']['why'] == 'interrupted'
     assert (run_dir / 'bag' / 'metadata.yaml').is_file()
     assert B.topic_counts(run_dir / 'bag')['/fgs/plant/truth'] > 0

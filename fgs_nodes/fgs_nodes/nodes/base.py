@@ -114,6 +114,9 @@ class FgsNode(Node):
         self.lockstep = self.time_mode == 'lockstep'
         return sc
 
+    def stop_threads(self) -> None:
+        """Stop the node's own threads (called before it is destroyed); nodes with threads override it."""
+
     def _fail(self, message: str):
         self.get_logger().error(message)
         raise ParameterError(f'{self.get_name()}: {message}')
@@ -148,13 +151,23 @@ def spin_node(node: Node, *, until=None) -> None:
 
     Loops ``spin_once`` with a timeout: the EventsExecutor runs no callbacks from a
     timeout-less ``spin_once`` (which is what ``rclpy.spin`` calls), and the timeout
-    lets shutdown be seen.
+    lets shutdown be seen. A SIGINT that lands inside a callback shuts the context
+    down first (rclpy's handler) and may then surface from ``spin_once`` as any
+    exception (the EventsExecutor's pybind layer turns it into a ``RuntimeError``):
+    once the context is shut down, that is the shutdown, not a fault.
     """
     ex = make_executor()
     ex.add_node(node)
     try:
-        while rclpy.ok() and not (until is not None and until.done()):
-            ex.spin_once(timeout_sec=0.1)
+        while rclpy.ok(context=node.context) and not (until is not None and until.done()):
+            try:
+                ex.spin_once(timeout_sec=0.1)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception:
+                if node.context.ok():
+                    raise
+                return
     finally:
         ex.remove_node(node)
 
@@ -170,5 +183,6 @@ def spin_main(node_cls, args=None) -> None:
         pass
     finally:
         if node is not None:
+            node.stop_threads()
             node.destroy_node()
         rclpy.try_shutdown()

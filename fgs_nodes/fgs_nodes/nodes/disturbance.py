@@ -39,6 +39,7 @@ class Disturbance(FgsNode):
         self.pub = self.create_publisher(Attitude, T.ATTITUDE, Q.qos_for(T.ATTITUDE, self.time_mode))
         self.sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, Q.qos_for(T.CLOCK, self.time_mode))
         self._thread = None
+        self._stop = threading.Event()
 
     def publish_step(self, k: int, stamp_s: float) -> None:
         m = Attitude()
@@ -60,17 +61,27 @@ class Disturbance(FgsNode):
             self._thread = threading.Thread(target=self._realtime_loop, daemon=True)
             self._thread.start()
 
+    def stop_threads(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
     def _realtime_loop(self) -> None:
         """Absolute deadlines t0 + k dt; a late wake-up publishes every overdue step at once."""
         k = 0
-        while k < self.K and rclpy.ok():
+        while k < self.K and not self._stop.is_set() and rclpy.ok(context=self.context):
             deadline = self.epoch + k * self.dt
             delay = deadline - time.time()
             if delay > 0:
                 time.sleep(delay)
             now = time.time()
-            while k < self.K and self.epoch + k * self.dt <= now + 1e-6:
-                self.publish_step(k, self.epoch + k * self.dt)
+            while k < self.K and self.epoch + k * self.dt <= now + 1e-6 and not self._stop.is_set():
+                try:
+                    self.publish_step(k, self.epoch + k * self.dt)
+                except Exception:
+                    if self.context.ok():
+                        raise
+                    return  # SIGINT shut the context down under this publish: the run is over
                 k += 1
 
 
