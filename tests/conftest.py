@@ -3,7 +3,8 @@
 - ``ros_domain`` fixture / ``allocate_domain_id()``: every ROS test gets its own
   ROS_DOMAIN_ID. Ids are 1..101 (valid for Fast DDS); each one is held with an
   exclusive flock on /tmp/fgs-ros-domain-<id>.lock for the lifetime of the
-  test, so concurrent pytest runs on one machine never share a domain. The
+  test, so concurrent pytest runs on one machine never share a domain (nor one
+  an fgs run, or the nodes of a killed one, still claims). The
   search starts at a pid-derived offset to keep contention low.
 - ``wait_for(predicate, timeout_s, what)``: poll with a deadline (no bare sleeps).
 - ``procs`` fixture: start subprocesses (own session, stdout lines kept in
@@ -160,3 +161,29 @@ def procs(tmp_path):
         yield group
     finally:
         group.kill_all()
+
+
+def pids_with(text):
+    """Live pids (not this one) whose command line has an argument containing ``text`` (e.g. a node's
+    params file path, which names the run folder)."""
+    out = []
+    for d in os.listdir('/proc'):
+        if d.isdigit() and int(d) != os.getpid():
+            try:
+                cmd = open(f'/proc/{d}/cmdline', 'rb').read().split(b'\0')
+            except OSError:
+                continue
+            if any(text.encode() in a for a in cmd):
+                out.append(int(d))
+    return out
+
+
+@pytest.fixture
+def started():
+    """Node processes a test spawns (``graph.spawn``): always stopped and closed at the end."""
+    from fgs_nodes.graph import stop
+    procs = []
+    yield procs
+    stop(procs, sigint_timeout_s=1.0, sigterm_timeout_s=1.0)
+    for p in procs:
+        p.close()

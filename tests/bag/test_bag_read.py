@@ -41,16 +41,24 @@ def test_open_bag_validated_and_time_ordered(two_topics):
     assert B.open_bag(data_file).path == path
 
 
-@pytest.mark.parametrize('keep_fraction', [0.5, 0.9])
-def test_truncated_mcap_is_refused(tmp_path, keep_fraction):
+@pytest.mark.parametrize('keep_fraction, all_kept', [(0.5, False), (0.9, True)])
+def test_truncated_mcap_is_refused_for_replay_and_recovered_for_reading(tmp_path, keep_fraction, all_kept, capsys):
+    """Metadata lists 300, the file was cut: the readers recover the complete prefix with a warning;
+    replay (open_bag) refuses it unless every listed message was recovered (a cut in the index only,
+    at 90 %) (issue 10; tests/bag/test_bag_recover.py has the rest)."""
     path = plain_bag(tmp_path / 'bag', [(A, STRING, T0 + i * DT_NS, _string(i)) for i in range(300)])
     f = next(path.glob('*.mcap'))
     data = f.read_bytes()
     f.write_bytes(data[:int(len(data) * keep_fraction)])
-    with pytest.raises(B.BagError, match='truncated'):
-        B.open_bag(path)
-    with pytest.raises(B.BagError, match='truncated'):
-        B.raw_messages(path)
+    got = B.raw_messages(path)[A]
+    assert 0 < len(got) <= 300 and (len(got) == 300) == all_kept
+    assert [t for t, _ in got] == [T0 + i * DT_NS for i in range(len(got))]
+    assert 'fgs: warning:' in capsys.readouterr().err
+    if all_kept:
+        assert len(B.open_bag(path).messages) == 300
+    else:
+        with pytest.raises(B.BagError, match=r'truncated: metadata lists 300 messages, \d+ readable.*fgs repair'):
+            B.open_bag(path)
 
 
 def test_corrupt_sqlite3_is_refused(tmp_path):

@@ -53,3 +53,30 @@ def test_command_is_clipped_to_the_limit():
     p = ControllerParams(1.0, 1.0, 0.0, 0.0, tau_s=0.05, limit_rad=1e-3)
     s = pi_update(p, PiState(), True, 10.0, -10.0, 0.01)
     assert (s.tip_rad, s.tilt_rad) == (-1e-3, -1e-3)
+
+
+@pytest.mark.parametrize("x,y", [(float("nan"), 0.1), (0.1, float("inf")), (-float("inf"), float("nan"))])
+def test_a_non_finite_estimate_holds_the_command(x, y):
+    s = pi_update(P, PiState(), True, 0.01, -0.02, 0.01)
+    assert pi_update(P, s, True, x, y, 0.01) == s
+
+
+def test_the_integrator_does_not_wind_up_while_clipped():
+    """A large error held for 10 s: the command sits at the limit and the integrator stops growing, so when the
+    error reverses the command leaves the limit at the next step (a wound-up integrator would hold it for ~10 s)."""
+    p = ControllerParams(1e-3, 1e-3, 1e-3, 1e-3, tau_s=0.05, limit_rad=1e-3)
+    s = PiState()
+    for _ in range(1000):
+        s = pi_update(p, s, True, 5.0, 5.0, 0.01)
+    assert (s.tip_rad, s.tilt_rad) == (1e-3, -1e-3)
+    assert abs(s.integral_y_mm_s) < 0.05 and abs(s.integral_x_mm_s) < 0.05   # 50 mm s if it had wound up
+    s = pi_update(p, s, True, -0.5, -0.5, 0.01)
+    assert -1e-3 < s.tip_rad < 1e-3 and -1e-3 < s.tilt_rad < 1e-3
+
+
+def test_away_from_the_limit_the_arithmetic_is_the_plain_pi():
+    s = PiState(0.3, -0.2, 0.0, 0.0)
+    out = pi_update(P, s, True, 0.01, -0.02, 0.01)
+    iy, ix = -0.2 + -0.02 * 0.01, 0.3 + 0.01 * 0.01
+    assert out == PiState(ix, iy, P.kp_y_rad_per_mm * -0.02 + P.ki_y_rad_per_mm_s * iy,
+                          -P.kp_x_rad_per_mm * 0.01 - P.ki_x_rad_per_mm_s * ix)

@@ -43,3 +43,12 @@ def test_single_star_holds_the_active_camera_last_value():
 def test_no_input_yet_is_invalid():
     for p in (SINGLE, MULTI):
         assert not est.estimate(p, est.initial_state(p), 0.0).valid
+
+
+@pytest.mark.parametrize("bad", [dict(x_mm=float("nan")), dict(y_mm=float("inf")), dict(stamp_s=float("nan"))])
+def test_a_non_finite_centroid_is_not_held(bad):
+    good = dict(x_mm=0.01, y_mm=-0.02, stamp_s=1.0, valid=True)
+    s = est.hold(MULTI, est.initial_state(MULTI), "fsc1", **good)
+    assert est.hold(MULTI, s, "fsc1", **{**good, **bad}) == s
+    e = est.estimate(MULTI, s, 1.1)
+    assert e.valid and (e.x_mm, e.y_mm) == (0.01, -0.02)

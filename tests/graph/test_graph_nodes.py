@@ -6,11 +6,10 @@ import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-from conftest import REPO_ROOT, wait_for
+from conftest import REPO_ROOT, pids_with, wait_for
 
 from fgs_nodes import bag as B
 from fgs_nodes.bag import read_bag
@@ -50,28 +49,17 @@ def test_nodes_start_ros2_run_style_and_talk(tmp_path, procs, ros_env):
         assert p.popen.wait(timeout=15) == 0, f'{name}\n' + p.describe()
 
 
-def _pids_with(arg):
-    out = []
-    for d in os.listdir('/proc'):
-        if d.isdigit():
-            try:
-                cmd = Path(f'/proc/{d}/cmdline').read_bytes().split(b'\0')
-            except OSError:
-                continue
-            if arg.encode() in cmd:
-                out.append(int(d))
-    return out
-
-
-def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env):
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, capsys):
+    """(SIGKILL of the recorder itself: tests/graph/test_graph_crash.py.)"""
     run_dir = tmp_path / 'run'
     p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', f'{REPO_ROOT}/scenarios/superbit_single.yaml',
-                     '--out', run_dir, '--duration-s', '120', '--domain-id', ros_env['ROS_DOMAIN_ID']],
-                    env=ros_env, name='fgs_run')
+                     '--out', run_dir, '--duration-s', '120', '--time-mode', mode,
+                     '--domain-id', ros_env['ROS_DOMAIN_ID']], env=ros_env, name='fgs_run')
     log = run_dir / 'logs' / 'lockstep_clock.log'
     wait_for(lambda: log.is_file() and 'PROGRESS' in log.read_text(), 60, 'the run to make progress\n' + procs.describe())
     target = str(run_dir / 'params' / 'fsc1.yaml')
-    pids = wait_for(lambda: _pids_with(target), 10, 'the fsc1 process')
+    pids = wait_for(lambda: pids_with(target), 10, 'the fsc1 process')
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
     wait_for(lambda: p.popen.poll() is not None, 60, 'fgs run to end\n' + procs.describe())
@@ -80,30 +68,64 @@ def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env):
     summary = json.loads((run_dir / 'summary.json').read_text())
     assert summary['failed_nodes'] == ['fsc1'] and summary['exit_code'] != 0
     assert summary['exit_status']['fsc1']['returncode'] == -signal.SIGKILL
-    # the bag is finalised and readable up to the kill
+    # the bag is finalised and readable up to the kill (no recovery needed), and evaluates as partial
     assert (run_dir / 'bag' / 'metadata.yaml').is_file()
+    capsys.readouterr()
     d = read_bag(run_dir / 'bag')
+    assert 'fgs: warning' not in capsys.readouterr().err
     assert 0 < len(d.truth_step) < 12000
-    assert (d.truth_step == range(len(d.truth_step))).all()
-    assert (d.command_step[:len(d.truth_step) - 1] == range(len(d.truth_step) - 1)).all()
+    if mode == 'lockstep':
+        assert (d.truth_step == range(len(d.truth_step))).all()
+        assert (d.command_step[:len(d.truth_step) - 1] == range(len(d.truth_step) - 1)).all()
+    from fgs_nodes.evaluate import bagmetrics
+    part = bagmetrics.evaluate(d)[0]['partial']
+    assert part['planned_s'] == 120.0 and 0 < part['recorded_s'] < 120.0 and part['bag_recovered'] is None
     # no orphan node processes of this run
-    wait_for(lambda: not _pids_with(str(run_dir / 'params' / 'estimator.yaml')), 10, 'nodes to be stopped')
+    wait_for(lambda: not pids_with(str(run_dir / 'params' / 'estimator.yaml')), 10, 'nodes to be stopped')
 
 
-@pytest.mark.parametrize('key,value,expect', [
-    ('rate_hz', -5.0, "parameter 'rate_hz'"),
-    ('role', 'boss', 'expected one of'),
-    ('noise_px', 'loud', "parameter 'noise_px'"),
+def _set(params, path, value):
+    *outer, last = path.split('.')
+    for k in outer:
+        params = params[k]
+    params[last] = value
+
+
+# (node, parameter path, value, what the refusal says): the schema's own checks, then the cross-key rules of
+# core.checks, which the scenario loader applies too
+@pytest.mark.parametrize('node,key,value,expect', [
+    ('fsc1', 'rate_hz', -5.0, "parameter 'rate_hz'"),
+    ('fsc1', 'role', 'boss', 'expected one of'),
+    ('fsc1', 'noise_px', 'loud', "parameter 'noise_px'"),
+    ('fsc1', 'rate_hz', 250.0, 'above the loop rate 1/dt_s = 100 Hz'),
+    ('estimator', 'weights', [0.0, 0.0], 'expected a positive sum'),
+    ('optics_plant', 'camera.fsc1.position_y_mm', 2000.0, 'not on this focal plane'),
+    ('optics_plant', 'camera.fsc2.pixel_um', 0.0, "parameter 'camera.fsc2.pixel_um': Invalid parameter value (0.0)"),
 ])
-def test_bad_parameter_refused(tmp_path, ros_env, key, value, expect):
+def test_bad_parameter_refused(tmp_path, ros_env, node, key, value, expect):
     sc = load_scenario(f'{REPO_ROOT}/scenarios/superbit_single.yaml', duration_s=1.0)
-    params = sc.ros_parameters('fsc1')
-    params[key] = value
-    pf = _params_file(tmp_path, 'fsc1', params)
-    r = subprocess.run([str(executable('fsc_camera')), '--ros-args', '-r', '__node:=fsc1', '--params-file', str(pf)],
+    params = sc.ros_parameters(node)
+    _set(params, key, value)
+    pf = _params_file(tmp_path, node, params)
+    exe = sc.node_types[node]
+    r = subprocess.run([str(executable(exe)), '--ros-args', '-r', f'__node:={node}', '--params-file', str(pf)],
                        env=ros_env, capture_output=True, text=True, timeout=30)
     assert r.returncode != 0
     assert expect in r.stderr + r.stdout, r.stderr
+
+
+def test_non_finite_parameter_refused(tmp_path, ros_env):
+    """A params file written by hand with .nan: the node refuses it (the launcher never writes one). On a
+    parameter with no declared range (position_x_mm), it is the schema's own check that refuses it."""
+    sc = load_scenario(f'{REPO_ROOT}/scenarios/superbit_single.yaml', duration_s=1.0)
+    pf = _params_file(tmp_path, 'fsc1', sc.ros_parameters('fsc1'))
+    text = pf.read_text()
+    assert 'position_x_mm: 0.0' in text
+    pf.write_text(text.replace('position_x_mm: 0.0', 'position_x_mm: .nan'))
+    r = subprocess.run([str(executable('fsc_camera')), '--ros-args', '-r', '__node:=fsc1', '--params-file', str(pf)],
+                       env=ros_env, capture_output=True, text=True, timeout=30)
+    assert r.returncode != 0
+    assert "position_x_mm: expected a finite number, got nan" in r.stderr + r.stdout, r.stderr
 
 
 def test_missing_required_parameter_refused(tmp_path, ros_env):

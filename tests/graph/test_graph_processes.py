@@ -15,8 +15,8 @@ import yaml
 
 from conftest import REPO_ROOT, wait_for
 
-from fgs_nodes.graph import (GraphEvents, NodeSpec, graph_nodes, load_run_scenario, ros_env, spawn, stop, supervise,
-                             uses_sim_time, write_params)
+from fgs_nodes.graph import (GraphEvents, NodeSpec, domain_holder, graph_nodes, load_run_scenario, ros_env, spawn, stop,
+                             supervise, uses_sim_time, write_params)
 from fgs_nodes.graph.processes import params_document
 
 LONG = 'exec sleep 30'  # a node that runs until stopped (sleep dies on SIGINT)
@@ -45,16 +45,6 @@ def _start(tmp_path, bodies, events=None, lines=None, echo=False):
         out.append(spawn(spec, pf, env=ros_env(0), log_path=tmp_path / 'logs' / f'{name}.log', echo=echo,
                          on_line=on_line))
     return out
-
-
-@pytest.fixture
-def started():
-    """Processes a test spawns: always stopped and closed at the end."""
-    procs = []
-    yield procs
-    stop(procs, sigint_timeout_s=1.0, sigterm_timeout_s=1.0)
-    for p in procs:
-        p.close()
 
 
 # ---------------------------------------------------------------- ros_env
@@ -259,7 +249,8 @@ def test_launch_file_uses_graph_nodes_and_write_params(tmp_path, monkeypatch):
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
 def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig, mode):
     """SIGTERM / Ctrl-C to `fgs run`: every node is stopped by SIGINT and exits 0 with no traceback (the
-    coordinator 130: interrupted), the recorder with the bag finalised; `fgs run` exits 130."""
+    coordinator 130: interrupted), the recorder with the bag finalised; `fgs run` exits 130, saying which
+    signal it was, and its domain claim is gone."""
     from fgs_nodes import bag as B
     run_dir = tmp_path / 'run'
     p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', f'{REPO_ROOT}/scenarios/superbit_single.yaml',
@@ -273,7 +264,9 @@ def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig,
     wait_for(lambda: p.popen.poll() is not None, 60, 'fgs run to end\n' + procs.describe())
     assert p.popen.returncode == 130, procs.describe()
     summary = json.loads((run_dir / 'summary.json').read_text())
-    assert summary['exit_code'] == 130 and summary['message'] == 'interrupted (Ctrl-C)'
+    told = 'interrupted (SIGTERM)' if sig == signal.SIGTERM else 'interrupted (Ctrl-C)'
+    assert summary['exit_code'] == 130 and summary['message'] == told
+    assert domain_holder(int(ros_env['ROS_DOMAIN_ID'])) is None   # released: every node was reaped
     assert summary['failed_nodes'] == []
     status = summary['exit_status']
     assert set(status) == {'recorder', 'disturbance', 'optics_plant', 'fsc1', 'fsc2', 'estimator', 'fsm_controller',

@@ -10,22 +10,28 @@ Below evaluation, replay and the nodes; imports nothing from ``rclpy``,
   issue 10): raw and deserialised messages, counts, the recorded scenario, the
   validated whole bag for replay with ``select`` / ``parse_remaps``, ``decoder``.
 * :mod:`.arrays` — :func:`read_bag`: the FGS topics as numpy arrays (``BagData``).
-* :mod:`.write` — :class:`BagWriter`, the one writer (recorder, HIL driver), and
-  :func:`write_result` / :func:`record` for reference-engine runs.
+* :mod:`.write` — :class:`BagWriter`, the one writer (recorder, HIL driver; ``flush_s`` bounds what
+  a crash loses), and :func:`write_result` / :func:`record` for reference-engine runs.
+* :mod:`.recover` — a cut-short MCAP read sequentially (every complete message), the warning,
+  and :func:`repair` (``fgs repair``).
+* :mod:`.files` — :func:`atomic_write_text`, the one way result files are written.
 """
 from __future__ import annotations
 
 from .arrays import BagData, read_bag
+from .files import atomic_write_text
 from .metadata import (SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, BagMetadata, bag_folder, custom_data,
                        parse_scenario, read_metadata)
+from .recover import Recovery, repair
 from .read import (BagContents, TopicInfo, bag_scenario, decoder, messages, open_bag, parse_remaps, raw_messages,
                    read_messages, select, topic_counts, topic_infos)
 from .typestore import MSG_NAMES, msg_dir, stamp_ns, typestore, with_definitions
 from .write import BagWriter, record, write_result
 
 __all__ = [
-    'BagContents', 'BagData', 'BagError', 'BagMetadata', 'BagWriter', 'MSG_NAMES', 'SCENARIO_KEY', 'SEED_KEY',
-    'TIME_MODE_KEY', 'TopicInfo', 'bag_folder', 'bag_scenario', 'custom_data', 'decoder', 'messages', 'msg_dir',
-    'open_bag', 'parse_remaps', 'parse_scenario', 'raw_messages', 'read_bag', 'read_messages', 'read_metadata',
-    'record', 'select', 'stamp_ns', 'topic_counts', 'topic_infos', 'typestore', 'with_definitions', 'write_result',
+    'BagContents', 'BagData', 'BagError', 'BagMetadata', 'BagWriter', 'MSG_NAMES', 'Recovery', 'SCENARIO_KEY',
+    'SEED_KEY', 'TIME_MODE_KEY', 'TopicInfo', 'atomic_write_text', 'bag_folder', 'bag_scenario', 'custom_data',
+    'decoder', 'messages', 'msg_dir', 'open_bag', 'parse_remaps', 'parse_scenario', 'raw_messages', 'read_bag',
+    'read_messages', 'read_metadata', 'record', 'repair', 'select', 'stamp_ns', 'topic_counts',
+    'topic_infos', 'typestore', 'with_definitions', 'write_result',
 ]

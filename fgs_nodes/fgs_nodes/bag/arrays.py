@@ -21,6 +21,7 @@ from ..core.estimator import MODES
 from ..core.timebase import stamp_s
 from .metadata import read_metadata
 from .read import decoder, messages, topic_infos
+from .recover import needs_recovery, one_warning, recover
 
 CENTROID_SUFFIX = '/centroid'
 PER_STEP = (T.ATTITUDE, T.PLANT_TRUTH, T.ESTIMATE, T.FSM_COMMAND, T.FSM_STATE, T.SCENARIO)
@@ -65,6 +66,9 @@ class BagData:
         FSM state tip, tilt (``/fgs/fsm/state``).
     cameras : dict[str, CameraRecord]
         Every centroid per camera, sorted by (stamp, frame_seq); ``step`` is None.
+    recovered : str or None
+        The bag was cut short and read by recovery (:mod:`fgs_nodes.bag.recover`): what was
+        recovered, in one line; None for a complete bag.
     """
 
     path: Path
@@ -96,6 +100,7 @@ class BagData:
     state_t_s: NDArray[np.float64]              # (K,) [s]
     fsm_rad: NDArray[np.float64]                # (K, 2) [rad]
     cameras: dict[str, CameraRecord] = field(default_factory=dict)
+    recovered: str | None = None
 
     @property
     def has_scenario(self) -> bool:
@@ -141,6 +146,7 @@ def _camera(name, cid, role, rows) -> CameraRecord:
                         x_mm=r[5].astype(float), y_mm=r[6].astype(float), exposure_s=r[7].astype(float))
 
 
+@one_warning
 def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     """Read every FGS topic of the bag at ``path`` into arrays.
 
@@ -158,9 +164,13 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     Raises
     ------
     BagError
-        Not a bag, or its storage is truncated or corrupt.
+        Not a bag, or its storage is corrupt. A bag cut short (MCAP without its footer or
+        ``metadata.yaml``, even one whose metadata lists more messages) is recovered with a
+        warning on stderr, and ``recovered`` says so.
     """
     meta = read_metadata(path)
+    reason = needs_recovery(meta.folder)
+    recovered = recover(meta.folder, reason=reason).describe() if reason else None
     infos = topic_infos(meta.folder)
     ts = decoder(infos)
     att, tru, est, cmd, st = [], [], [], [], []
@@ -224,4 +234,4 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         estimate_mode=est_mode, estimate_inputs=est_inputs, weights=e_w, ages_s=e_age,
         command_step=c_step, command_t_s=c_t, command_rad=c_ang, integral_mm_s=c_int,
         state_step=s_step, state_t_s=s_t, fsm_rad=s_ang,
-        cameras={n: _camera(n, *cam_meta[n], rows) for n, rows in cams.items()})
+        cameras={n: _camera(n, *cam_meta[n], rows) for n, rows in cams.items()}, recovered=recovered)

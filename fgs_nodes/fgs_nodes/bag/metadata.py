@@ -59,10 +59,13 @@ class BagMetadata:
 def bag_folder(path) -> Path:
     """The rosbag2 folder of ``path`` (the folder itself, or the folder of its ``.mcap``/``.db3`` file).
 
+    A folder with ``.mcap`` files but no ``metadata.yaml`` (a recording cut short) is a bag
+    folder too: its messages are recovered (:mod:`fgs_nodes.bag.recover`).
+
     Raises
     ------
     BagError
-        ``path`` does not exist, or is not a rosbag2 folder (no ``metadata.yaml``).
+        ``path`` does not exist, or is not a rosbag2 folder (no ``metadata.yaml`` and no ``.mcap``).
     """
     p = Path(path)
     if not p.exists():
@@ -70,14 +73,23 @@ def bag_folder(path) -> Path:
     if p.is_file():
         if p.suffix in DATA_SUFFIXES and (p.parent / 'metadata.yaml').is_file():
             return p.parent
-        raise BagError(f'{p}: not a rosbag2 bag folder (expected a folder with metadata.yaml)')
+        raise BagError(f'{p}: not a rosbag2 bag folder (expected a folder with metadata.yaml'
+                       + (', or name the folder of a cut-short .mcap' if p.suffix == '.mcap' else '') + ')')
     if not (p / 'metadata.yaml').is_file():
-        raise BagError(f'{p}: not a rosbag2 bag folder (metadata.yaml missing)')
+        if any(x.is_file() for x in p.glob('*.mcap')):
+            return p
+        if any(p.glob('*.db3')):
+            raise BagError(f'{p}: not a rosbag2 bag folder (metadata.yaml missing; a sqlite3 bag cannot be '
+                           'recovered without it)')
+        raise BagError(f'{p}: not a rosbag2 bag folder (metadata.yaml missing, no .mcap file)')
     return p
 
 
 def read_metadata(path) -> BagMetadata:
     """Parse the ``metadata.yaml`` of the bag at ``path`` (folder or data file).
+
+    Without ``metadata.yaml`` (an MCAP recording cut short) the metadata is that of the recovered
+    messages (:func:`fgs_nodes.bag.recover.recover`, with its warning on stderr).
 
     Raises
     ------
@@ -86,12 +98,20 @@ def read_metadata(path) -> BagMetadata:
     """
     import yaml
     folder = bag_folder(path)
+    if not (folder / 'metadata.yaml').is_file():     # a cut-short MCAP recording: recovered in memory
+        from .recover import recover, warn
+        rec = recover(folder)
+        warn(rec)
+        return BagMetadata(folder, 'mcap', rec.total, dict(rec.custom))
     try:
         info = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
         return BagMetadata(folder, str(info.get('storage_identifier', '')), int(info.get('message_count') or 0),
                            {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()})
     except Exception as exc:  # noqa: BLE001 - YAML errors, a missing key, a wrong type
-        raise BagError(f'{folder}: metadata.yaml unreadable ({type(exc).__name__}: {exc})') from None
+        why = ' '.join(str(exc).split())      # one line (YAML errors span several)
+        raise BagError(f'{folder}: metadata.yaml unreadable ({type(exc).__name__}: {why})'
+                       + ('; `fgs repair` rebuilds it from the MCAP data' if any(folder.glob('*.mcap')) else '')
+                       ) from None
 
 
 def custom_data(path) -> dict[str, str]:

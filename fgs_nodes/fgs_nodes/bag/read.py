@@ -1,8 +1,9 @@
 """Reading a bag: the one storage reader, and what is built on it (rosbags only; no rclpy).
 
 Every read goes through :func:`messages` (and :func:`topic_infos`), which open the
-storage in :func:`_records` — the one place a truncated bag is detected, and
-where recovering one will go (issue 10). On top of it:
+storage in :func:`_records` — the one place a truncated bag is detected and
+recovered (:mod:`.recover`, issue 10: every complete message of an MCAP cut
+short, with a warning on stderr). On top of it:
 
 * :func:`raw_messages`, :func:`read_messages`, :func:`topic_counts`, :func:`bag_scenario`;
 * :func:`open_bag` — the whole bag, validated against the metadata's counts,
@@ -21,6 +22,7 @@ from pathlib import Path
 
 from ..core.timebase import NS_PER_S, ns_from_s
 from .metadata import BagError, bag_folder, parse_scenario, read_metadata
+from .recover import one_warning
 from .typestore import with_definitions
 
 Message = tuple[int, str, bytes]   # (log time [ns], topic, raw CDR bytes)
@@ -126,19 +128,63 @@ def _merge_connections(connections) -> dict[str, TopicInfo]:
     return out
 
 
-def _records(folder: Path, topics: Iterable[str] | None = None, *, infos: dict | None = None) -> Iterator[Message]:
+def _recovered_infos(rec) -> dict[str, TopicInfo]:
+    """``{topic: TopicInfo}`` of a :class:`~fgs_nodes.bag.recover.Recovery` (counts: messages recovered)."""
+    from types import SimpleNamespace
+    counts = rec.counts
+    out: dict[str, TopicInfo] = {}
+    for c in rec.channels:
+        prev = out.get(c.topic)
+        if prev is not None:
+            if prev.msgtype != c.msgtype:
+                raise BagError(f'{rec.folder}: topic {c.topic} recorded with two types ({prev.msgtype}, {c.msgtype})')
+            continue
+        qos = None
+        text = c.metadata.get('offered_qos_profiles')
+        if text:
+            try:
+                from rosbags.rosbag2.metadata import parse_qos
+                qos = _qos_of(SimpleNamespace(ext=SimpleNamespace(offered_qos_profiles=parse_qos(text))))
+            except Exception:  # noqa: BLE001 - unparseable QoS text: none recorded
+                qos = None
+        fmt = {'ros2msg': 'msg', 'ros2idl': 'idl', 'omgidl': 'idl'}.get(c.encoding, '')
+        out[c.topic] = TopicInfo(c.topic, c.msgtype, c.msgdef, fmt, counts.get(c.topic, 0), qos)
+    for topic, (msgtype, _n, _h) in rec.listed_topics.items():
+        out.setdefault(topic, TopicInfo(topic, msgtype, '', '', 0))
+    return out
+
+
+def _records(folder: Path, topics: Iterable[str] | None = None, *, infos: dict | None = None,
+             strict: bool = False) -> Iterator[Message]:
     """Every message of the bag's storage, in storage order — the one reader of storage files.
 
     Fills ``infos`` (if given) with the topics before the first message.
 
-    Recovery seam (issue 10, ``fgs repair``): a truncated MCAP — the recorder killed
-    before it wrote the summary, or a file cut short — fails here, on open or part-way
-    (``BagError('... truncated or corrupt ...')``), or yields fewer messages than the
-    metadata lists (``BagError('... truncated: metadata lists N messages, M readable')``).
-    Recovering such a file (reading its complete chunks without the summary, then
-    rewriting the index) is to be added *here* and only here, so that every reader of
-    this module (and replay, evaluation, HIL) gets the recovered messages.
+    Recovery (issue 10): an MCAP bag without ``metadata.yaml``, or whose data file has no
+    summary and footer (the recorder killed, a full disk, a file cut short), is read
+    sequentially by :func:`fgs_nodes.bag.recover.recover`: every complete message, in memory,
+    with a one-line warning on stderr naming the bag and what was recovered; the bag is not
+    changed (``fgs repair`` rewrites it). With ``strict`` (replay's :func:`open_bag`, which must
+    play complete data) a bag whose ``metadata.yaml`` lists more messages than were recovered
+    stays an error. A finished MCAP (footer present) or a sqlite3 bag is read with rosbags; a
+    storage error or fewer messages than the metadata lists is a ``BagError`` there.
     """
+    from . import recover as R
+    reason = R.needs_recovery(folder)
+    if reason is not None:
+        rec = R.recover(folder, reason=reason)
+        if strict and rec.short_of_metadata:
+            raise BagError(f'{folder}: bag is truncated: metadata lists {rec.listed} messages, {rec.total} readable '
+                           f'({reason}); `fgs repair {folder}` rewrites it with those {rec.total}')
+        R.warn(rec)
+        merged = _recovered_infos(rec)
+        if infos is not None:
+            infos.update(merged)
+        wanted = None if topics is None else set(topics)
+        for m in rec.messages:
+            if wanted is None or m[1] in wanted:
+                yield m
+        return
     from rosbags.rosbag2 import Reader
     try:
         with Reader(folder) as r:
@@ -158,9 +204,12 @@ def _records(folder: Path, topics: Iterable[str] | None = None, *, infos: dict |
     except BagError as exc:
         raise BagError(f'{folder}: {exc}') from None
     except Exception as exc:  # rosbags raises various errors on truncated / corrupt storage files
-        raise BagError(f'{folder}: bag is truncated or corrupt ({type(exc).__name__}: {exc})') from None
+        raise BagError(f'{folder}: bag is truncated or corrupt ({type(exc).__name__}: {exc})'
+                       + ('; `fgs repair` rewrites an MCAP bag from its complete messages'
+                          if any(folder.glob('*.mcap')) else '')) from None
 
 
+@one_warning
 def topic_infos(path) -> dict[str, TopicInfo]:
     """``{topic: TopicInfo}`` of the bag at ``path`` (folder or data file), from its storage index."""
     infos: dict[str, TopicInfo] = {}
@@ -182,6 +231,7 @@ def messages(path, *, topics: Iterable[str] | None = None) -> Iterator[Message]:
     yield from _records(bag_folder(path), topics)
 
 
+@one_warning
 def raw_messages(path) -> dict[str, list[tuple[int, bytes]]]:
     """``{topic: [(log time [ns], raw CDR bytes), ...]}`` in bag order (every topic, even empty)."""
     infos: dict[str, TopicInfo] = {}
@@ -191,6 +241,7 @@ def raw_messages(path) -> dict[str, list[tuple[int, bytes]]]:
     return {topic: out.get(topic, []) for topic in infos}
 
 
+@one_warning
 def read_messages(path) -> dict[str, list]:
     """``{topic: [deserialised rosbags message, ...]}`` in bag order (every topic, even empty)."""
     infos = topic_infos(path)
@@ -201,11 +252,13 @@ def read_messages(path) -> dict[str, list]:
     return out
 
 
+@one_warning
 def topic_counts(path) -> dict[str, int]:
     """``{topic: message count}`` from the bag's storage index."""
     return {t: i.count for t, i in topic_infos(path).items()}
 
 
+@one_warning
 def bag_scenario(path):
     """The resolved :class:`~fgs_nodes.core.scenario.Scenario` of a recorded run.
 
@@ -228,6 +281,7 @@ def bag_scenario(path):
     return parse_scenario(text)
 
 
+@one_warning
 def open_bag(path) -> BagContents:
     """Read and validate a whole bag into memory.
 
@@ -244,12 +298,14 @@ def open_bag(path) -> BagContents:
     Raises
     ------
     BagError
-        Missing folder or metadata, a data file missing, truncated or corrupt,
-        fewer messages than the metadata lists, a topic recorded with two types.
+        Missing folder, a data file missing or corrupt, fewer messages than the metadata lists
+        (a truncated bag: replay plays complete data only; ``fgs repair`` first), a topic
+        recorded with two types. An MCAP recording cut short without ``metadata.yaml`` (the
+        recorder killed) is recovered, with a warning.
     """
     meta = read_metadata(path)
     infos: dict[str, TopicInfo] = {}
-    msgs = sorted(_records(meta.folder, infos=infos), key=lambda m: m[0])
+    msgs = sorted(_records(meta.folder, infos=infos, strict=True), key=lambda m: m[0])
     return BagContents(meta.folder, meta.storage, infos, msgs, dict(meta.custom))
 
 

@@ -7,7 +7,9 @@ evaluated like any recording.
 """
 from __future__ import annotations
 
+import os
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -37,20 +39,34 @@ class BagWriter:
         ``'lockstep'`` / ``'realtime'``, stored as custom metadata.
     overwrite : bool
         Replace an existing ``path`` (default: an existing path is an error).
+    flush_s : float, optional
+        [s] Crash safety (the recorder: 1 s). The pending MCAP chunk is closed, written and
+        fsynced (:meth:`flush`) as soon as one topic's unflushed messages span ``flush_s`` of
+        log time or the oldest of them was written ``flush_s`` of wall time ago (checked on
+        every write and by :meth:`flush_if_due`), so a SIGKILL loses at most about ``flush_s``
+        of each topic's messages and the rest is recoverable (:mod:`fgs_nodes.bag.recover`). None (default): rosbags' own 1 MiB
+        chunks, flushed only by :meth:`close` (the bytes of engine-written bags stay as they were).
+    fsync : bool
+        With ``flush_s``: fsync the file after each flush and on close (default True).
 
     Raises
     ------
     FileExistsError
         ``path`` exists and ``overwrite`` is False.
+    OSError
+        From :meth:`write`, :meth:`flush` or :meth:`close` when the disk is full or the folder
+        read-only: the writer is then closed (``failed`` holds the error) without writing
+        anything more, so the file holds the chunks flushed before (recoverable).
 
     Notes
     -----
     ``metadata.yaml`` is written by :meth:`close` (also on leaving a ``with`` block);
-    ``counts`` holds the messages written per topic.
+    ``counts`` holds the messages written per topic, ``flushes`` the flushes so far.
     """
 
     def __init__(self, path, topics: dict[str, str], *, scenario_yaml: str = '', seed: int | None = None,
-                 time_mode: str = '', overwrite: bool = False):
+                 time_mode: str = '', overwrite: bool = False, flush_s: float | None = None,
+                 fsync: bool = True):
         from rosbags.rosbag2 import StoragePlugin, Writer
         self.path = Path(path)
         if self.path.exists():
@@ -69,11 +85,83 @@ class BagWriter:
         self._conns = {t: self._w.add_connection(t, ty, typestore=self.typestore) for t, ty in topics.items()}
         self.counts = {t: 0 for t in topics}
         self._open = True
+        self.failed: OSError | None = None
+        self.flushes = 0
+        self._flush_s = None if flush_s is None else float(flush_s)
+        self._flush_ns = None if flush_s is None else int(float(flush_s) * 1e9)
+        self._fsync = fsync
+        self._durable = 0              # [bytes] file size after the last successful flush
+        self._pending_wall = None      # time.monotonic() of the oldest unflushed message
+        self._first: dict[str, int] = {}   # [ns] per topic, log time of its oldest unflushed message
+        if self._flush_s is not None:
+            self.flush()               # the file header is on disk from the start
 
     def write(self, topic: str, timestamp_ns: int, raw: bytes) -> None:
-        """Append raw CDR bytes to ``topic`` with log time ``timestamp_ns`` [ns]."""
-        self._w.write(self._conns[topic], int(timestamp_ns), raw)
+        """Append raw CDR bytes to ``topic`` with log time ``timestamp_ns`` [ns] (flushes when due)."""
+        t = int(timestamp_ns)
+        try:
+            self._w.write(self._conns[topic], t, raw)
+        except OSError as exc:
+            self._fail(exc)
+            raise
         self.counts[topic] += 1
+        if self._flush_ns is not None:
+            if self._pending_wall is None:
+                self._pending_wall = time.monotonic()
+            first = self._first.setdefault(topic, t)
+            if abs(t - first) >= self._flush_ns or time.monotonic() - self._pending_wall >= self._flush_s:
+                self.flush()
+
+    def flush_if_due(self) -> bool:
+        """Flush if the oldest unflushed message was written ``flush_s`` ago (for a periodic timer)."""
+        if (self._open and self._flush_s is not None and self._pending_wall is not None
+                and time.monotonic() - self._pending_wall >= self._flush_s):
+            self.flush()
+            return True
+        return False
+
+    def flush(self) -> None:
+        """Close the pending MCAP chunk (if it holds messages), write it out and fsync.
+
+        Uses rosbags' MCAP storage writer (``close_chunk`` and its file object); a chunk
+        holds the schemas and channels first, the rest only messages, each indexed in the
+        summary on :meth:`close`.
+        """
+        storage = getattr(self._w, 'storage', None)
+        if not self._open or storage is None:
+            return
+        try:
+            if storage.chunk.msgs:
+                storage.close_chunk()
+            storage.bio.flush()
+            if self._fsync:
+                os.fsync(storage.bio.fileno())
+        except OSError as exc:
+            self._fail(exc)
+            raise
+        self._durable = storage.bio.tell()
+        self._pending_wall = None
+        self._first.clear()
+        self.flushes += 1
+
+    def _fail(self, exc: OSError) -> None:
+        """Stop writing after an I/O error: close the file without the summary (no more bytes) and,
+        when flushing, cut it back to the end of the last flushed chunk (the partial record after
+        it is useless, and on a full disk this gives the space back to the run's logs)."""
+        self.failed = exc
+        self._open = False
+        storage = getattr(self._w, 'storage', None)
+        self._w.storage = None
+        if storage is not None:
+            try:
+                storage.bio.close()
+            except OSError:
+                pass
+            if self._durable:
+                try:
+                    os.truncate(storage.path, self._durable)
+                except OSError:
+                    pass
 
     def write_msg(self, topic: str, timestamp_ns: int, msg) -> None:
         """Serialise the rosbags message ``msg`` (of the topic's type) and append it."""
@@ -85,10 +173,35 @@ class BagWriter:
         return self._open
 
     def close(self) -> None:
-        """Finalise the bag (index and ``metadata.yaml``); later calls do nothing."""
+        """Finalise the bag (index and ``metadata.yaml``); later calls do nothing.
+
+        Raises
+        ------
+        OSError
+            The summary or ``metadata.yaml`` could not be written (the data chunks stay
+            recoverable).
+        """
         if self._open:
+            storage = self._w.storage
+            try:
+                self._w.close()
+            except OSError as exc:
+                self._w.storage = storage
+                self._fail(exc)
+                raise
             self._open = False
-            self._w.close()
+            if self._flush_s is not None and self._fsync:
+                for p in (storage.path, self.path / 'metadata.yaml'):
+                    try:
+                        fd = os.open(str(p), os.O_RDONLY)
+                        try:
+                            os.fsync(fd)
+                        finally:
+                            os.close(fd)
+                    except OSError:
+                        pass
+                from .files import fsync_dir
+                fsync_dir(self.path)
 
     def __enter__(self) -> BagWriter:
         return self

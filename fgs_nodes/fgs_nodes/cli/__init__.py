@@ -8,6 +8,7 @@ commands, so ``fgs --help`` is quick.
 from __future__ import annotations
 
 import argparse
+import sys
 
 from . import evaluate, replay, run, study
 
@@ -22,7 +23,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _known_errors() -> tuple[type[BaseException], ...]:
+    """Errors that are about the input or the machine, not a bug: reported in one line, exit 2."""
+    from ..bag import BagError
+    from ..core.attitude_series import AttitudeSeriesError
+    from ..core.scenario import ScenarioError
+    from ..replay.hil import HilError
+    return (ScenarioError, AttitudeSeriesError, BagError, HilError, OSError)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one ``fgs`` command; bad input or a machine problem (missing file, full disk, ...) is one
+    line on stderr naming the command, and exit code 2 — never a traceback."""
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except _known_errors() as exc:
+        print(f"fgs {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 

@@ -11,6 +11,8 @@ import json
 import sys
 from pathlib import Path
 
+from .args import nonneg_float, positive_float
+
 from ..bag import BagError
 from ..replay import ReplayError
 
@@ -24,17 +26,17 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics (default: all)')
     p.add_argument('--exclude', nargs='+', metavar='TOPIC', default=[], help='do not play these topics')
     p.add_argument('--remap', nargs='+', metavar='OLD:=NEW', default=[], help='publish topic OLD on NEW')
-    p.add_argument('--rate', type=float, default=1.0, help='playback rate factor (default 1)')
+    p.add_argument('--rate', type=positive_float, default=1.0, help='playback rate factor (default 1)')
     p.add_argument('--loop', action='store_true', help='play again from the start when done')
-    p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+    p.add_argument('--start-offset', type=nonneg_float, default=0.0, metavar='S',
                    help='start this many seconds into the bag')
     p.add_argument('--start-paused', action='store_true',
                    help='start paused (services ~/resume, ~/pause, ~/toggle_paused, ~/step, std_srvs/Trigger)')
-    p.add_argument('--clock', type=float, nargs='?', const=100.0, default=None, metavar='HZ',
+    p.add_argument('--clock', type=positive_float, nargs='?', const=100.0, default=None, metavar='HZ',
                    help='publish /clock from the bag time at HZ (default 100 Hz when given)')
     p.add_argument('--qos-mode', choices=('realtime', 'lockstep'),
                    help="QoS of FGS topics (default: the bag's recorded time mode, else realtime)")
-    p.add_argument('--wait-subscribers', type=float, default=10.0, metavar='S',
+    p.add_argument('--wait-subscribers', type=nonneg_float, default=10.0, metavar='S',
                    help='wait up to S seconds for every topic to match a subscriber before the first message '
                         '(0 = do not wait; default 10)')
     p.add_argument('--node-name', default='replay', help='node name (default replay)')
@@ -102,9 +104,9 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--estimator', choices=('single', 'multi'), help='run the live estimator in this mode '
                    '(default: the recorded scenario\'s)')
     p.add_argument('--out', type=Path, required=True, help='run folder for the new bag, logs and report')
-    p.add_argument('--tolerance-rad', type=float, default=0.0,
+    p.add_argument('--tolerance-rad', type=nonneg_float, default=0.0,
                    help='a command differs when |new - recorded| > this (default 0: exact)')
-    p.add_argument('--timeout-s', type=float, default=None, help='give up after this long')
+    p.add_argument('--timeout-s', type=positive_float, default=None, help='give up after this long')
     p.add_argument('--expect-identical', action='store_true',
                    help='exit 1 unless the new commands equal the recorded ones exactly')
     p.add_argument('--quiet', action='store_true', help='do not echo node output')

@@ -5,14 +5,27 @@ import argparse
 import sys
 from pathlib import Path
 
+from .args import domain_id, positive_float
+
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from ..graph import run_scenario
+    from ..graph import DomainBusy, check_domain, load_run_scenario, prepare_run_dir, run_scenario
     try:
-        s = run_scenario(args.scenario, out_dir=args.out, time_mode=args.time_mode, domain_id=args.domain_id,
-                         duration_s=args.duration_s, progress=not args.quiet)
+        sc = load_run_scenario(args.scenario, args.duration_s, time_mode=args.time_mode)
+        if args.domain_id is not None and not args.share_domain:
+            check_domain(args.domain_id)   # another fgs run holds it: refused before anything is made
+        prepare_run_dir(args.out, sc, allow_non_empty=args.force)   # the --out rule, before anything starts
+        s = run_scenario(sc, out_dir=args.out, domain_id=args.domain_id, progress=not args.quiet,
+                         share_domain=args.share_domain)
+    except DomainBusy as exc:
+        print(f'fgs run: {exc}', file=sys.stderr)
+        return 3
     except (FileExistsError, ValueError) as exc:
         print(f'fgs run: {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:   # a read-only --out, a full disk
+        print(f'fgs run: cannot write the run folder {args.out}: {exc.strerror or exc}'
+              + (f' ({exc.filename})' if exc.filename else ''), file=sys.stderr)
         return 2
     d = s.data
     print(f"run folder {s.run_dir}: {d['mode']}, {d['sim_s']:.2f} sim-s in {d['run_wall_s']:.2f} wall-s "
@@ -21,7 +34,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         rate = f"{v['per_wall_s']:.2f}/wall-s" if v['per_wall_s'] is not None else ''
         print(f"  {topic:<28} {v['count']:>7}  {rate}")
     if not s.ok:
-        print(f'fgs run: FAILED: {s.message}', file=sys.stderr)
+        rec_error = (d.get('recorder') or {}).get('error')
+        print(f'fgs run: FAILED: {s.message}' + (f' ({rec_error})' if rec_error else ''), file=sys.stderr)
     return s.exit_code
 
 
@@ -30,7 +44,12 @@ def add_run_parser(sub) -> None:
     p.add_argument('scenario', type=Path, help='scenario YAML')
     p.add_argument('--out', type=Path, required=True, help='run folder (bag, logs, summary.json)')
     p.add_argument('--time-mode', choices=('lockstep', 'realtime'), help="default: the scenario's time_mode")
-    p.add_argument('--duration-s', type=float, help='override the run length [s]')
-    p.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: lease a free one)')
+    p.add_argument('--duration-s', type=positive_float, help='override the run length [s]')
+    p.add_argument('--domain-id', type=domain_id, help='ROS_DOMAIN_ID (default: lease a free one)')
+    p.add_argument('--share-domain', action='store_true',
+                   help='with --domain-id: run even if another fgs run holds it (a 3 s probe still refuses a '
+                        'domain that carries FGS traffic)')
     p.add_argument('--quiet', action='store_true', help='no per-node output')
+    p.add_argument('--force', action='store_true',
+                   help='use an --out folder that exists and is not empty (an existing bag is never overwritten)')
     p.set_defaults(func=cmd_run)

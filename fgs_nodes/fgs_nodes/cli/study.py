@@ -5,6 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .args import nonneg_int, positive_float
+
 
 def _engine_metrics(scenario):
     from ..core.engine import run
@@ -58,8 +60,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 def add_study_parser(sub) -> None:
     p = sub.add_parser("study", help="run the roll-leakage study (SuperBIT and GigaBIT, single vs multi-star)")
     p.add_argument("--json", type=Path, help="also write the figures as JSON to this path")
-    p.add_argument("--duration-s", type=float, help="override the run length [s] (default: the scenarios', 300 s)")
-    p.add_argument("--seed", type=int, help="override the scenario seed")
+    p.add_argument("--duration-s", type=positive_float, help="override the run length [s] (default: the scenarios', 300 s)")
+    p.add_argument("--seed", type=nonneg_int, help="override the scenario seed")
     p.add_argument("--projection", choices=("exact", "uniform", "both"), default="both",
                    help="FSM projection model(s) to run (default: both; exact is listed first)")
     p.add_argument("--geometries", nargs="+", choices=("superbit", "gigabit"), default=["superbit", "gigabit"],

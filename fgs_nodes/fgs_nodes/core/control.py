@@ -54,17 +54,26 @@ def pi_update(params: ControllerParams, state: PiState, valid: bool, x_mm: float
     """One PI step.
 
     ``θ_k = κp,y ĉ_y + κi,y Σ_{j≤k} ĉ_y Δt`` and ``φ_k = −κp,x ĉ_x − κi,x Σ_{j≤k} ĉ_x Δt``;
-    with no valid estimate the integrators and the command hold. Commands are
-    clipped to ``±limit_rad``.
+    with no valid estimate, or a non-finite one, the integrators and the command hold.
+    Commands are clipped to ``±limit_rad``; while an axis is clipped, its integrator does
+    not accumulate error that drives it further into the limit (anti-wind-up by clamping),
+    so the loop recovers as soon as the error turns. Away from the limit the arithmetic
+    is exactly the unclamped PI's.
     """
-    if not valid:
+    if not valid or not (math.isfinite(x_mm) and math.isfinite(y_mm)):
         return state
     ix = state.integral_x_mm_s + x_mm * dt_s
     iy = state.integral_y_mm_s + y_mm * dt_s
     lim = params.limit_rad
-    tip = min(max(params.kp_y_rad_per_mm * y_mm + params.ki_y_rad_per_mm_s * iy, -lim), lim)
-    tilt = min(max(-params.kp_x_rad_per_mm * x_mm - params.ki_x_rad_per_mm_s * ix, -lim), lim)
-    return PiState(ix, iy, tip, tilt)
+    tip = params.kp_y_rad_per_mm * y_mm + params.ki_y_rad_per_mm_s * iy
+    tilt = -params.kp_x_rad_per_mm * x_mm - params.ki_x_rad_per_mm_s * ix
+    if abs(tip) > lim and (tip > 0) == (y_mm > 0) and y_mm != 0.0:  # integrating would push further out
+        iy = state.integral_y_mm_s
+        tip = params.kp_y_rad_per_mm * y_mm + params.ki_y_rad_per_mm_s * iy
+    if abs(tilt) > lim and (tilt > 0) == (x_mm < 0) and x_mm != 0.0:
+        ix = state.integral_x_mm_s
+        tilt = -params.kp_x_rad_per_mm * x_mm - params.ki_x_rad_per_mm_s * ix
+    return PiState(ix, iy, min(max(tip, -lim), lim), min(max(tilt, -lim), lim))
 
 
 def fsm_update(params: ControllerParams, state: FsmState, tip_cmd_rad: float, tilt_cmd_rad: float,

@@ -78,8 +78,9 @@ def initial_state(params: EstimatorParams) -> ZohState:
 
 def hold(params: EstimatorParams, state: ZohState, camera: str, x_mm: float, y_mm: float,
          stamp_s: float, valid: bool) -> ZohState:
-    """Zero-order hold: replace ``camera``'s held centroid (cameras not in ``inputs`` are ignored)."""
-    if camera not in params.inputs:
+    """Zero-order hold: replace ``camera``'s held centroid (cameras not in ``inputs`` are ignored, and so is a
+    centroid or stamp that is not finite: the last good one stays held and ages)."""
+    if camera not in params.inputs or not (math.isfinite(x_mm) and math.isfinite(y_mm) and math.isfinite(stamp_s)):
         return state
     i = params.inputs.index(camera)
     return state[:i] + (Held(x_mm, y_mm, stamp_s, valid),) + state[i + 1:]

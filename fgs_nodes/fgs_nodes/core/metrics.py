@@ -146,7 +146,9 @@ def compute_metrics(run: RunInfo, t_s: ArrayLike, camera_truth_mm: ArrayLike, sc
     dict
         JSON-ready: labels, ``sigma_sci_arcsec``, ``science_rms_arcsec`` (S, 2), ``fsc_rms``,
         ``rsc_rms``, ``fsm_command`` [µrad], ``rotation_centre_mm`` (2,), ``camera_rates``;
-        statistics over ``t_s >= settle_s``.
+        statistics over ``t_s >= settle_s``. Every number is finite: what is undefined (the
+        rotation centre of a field that does not rotate, frame intervals of a camera with
+        fewer than two frames) is None.
     """
     keep = np.asarray(t_s) >= run.settle_s - 1e-12
     k = plate_scale_arcsec_per_mm
@@ -164,10 +166,11 @@ def compute_metrics(run: RunInfo, t_s: ArrayLike, camera_truth_mm: ArrayLike, sc
     rates = {}
     for name, stamps in frame_stamps.items():
         iv = np.diff(stamps)
-        rates[name] = {"frames": int(len(stamps)),
-                       "mean_rate_hz": float(1.0 / iv.mean()) if len(iv) else float("nan"),
-                       "interval_mean_s": float(iv.mean()) if len(iv) else float("nan"),
-                       "interval_std_s": float(iv.std()) if len(iv) else float("nan")}
+        rates[name] = {"frames": int(len(stamps)),  # the interval statistics need two frames: None below that
+                       "mean_rate_hz": float(1.0 / iv.mean()) if len(iv) else None,
+                       "interval_mean_s": float(iv.mean()) if len(iv) else None,
+                       "interval_std_s": float(iv.std()) if len(iv) else None}
+    centre = rotation_centre_mm(science_mm, sci)
     return {
         "scenario": run.name,
         "geometry": run.geometry,
@@ -180,6 +183,6 @@ def compute_metrics(run: RunInfo, t_s: ArrayLike, camera_truth_mm: ArrayLike, sc
         "fsc_rms": fsc,
         "rsc_rms": rsc,
         "fsm_command": fsm_stats(np.asarray(command_rad)[keep]),
-        "rotation_centre_mm": rotation_centre_mm(science_mm, sci).tolist(),
+        "rotation_centre_mm": centre.tolist() if np.all(np.isfinite(centre)) else None,  # None: no rotation
         "camera_rates": rates,
     }

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,7 +13,9 @@ from .disturbance import ARCSEC_TO_RAD, AXES, AttitudeSource, AxisSpec, build_mo
 from .estimator import EstimatorParams
 from .optics import OpticsParams, OpticsPlant
 from .rng import stream
-from .scenario import Scenario
+
+if TYPE_CHECKING:  # the scenario loader checks geometry with science_layout_mm (core.checks)
+    from .scenario import Scenario
 
 
 def science_layout_mm(layout: str, extent_x_mm: float, extent_y_mm: float,

@@ -43,6 +43,7 @@ class ParamSpec:
     max: float | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = True
+    min_exclusive: bool = False  # True: the value must be > min (not >=)
 
     def check(self, value: Any) -> Any:
         """Return ``value`` coerced to this type, or raise ``ValueError`` saying what was expected.
@@ -75,8 +76,8 @@ class ParamSpec:
         for v in items:
             if not math.isfinite(v):
                 raise ValueError(f"expected a finite number, got {v!r}")
-            if self.min is not None and v < self.min:
-                raise ValueError(f"expected >= {self.min}, got {v!r}")
+            if self.min is not None and (v <= self.min if self.min_exclusive else v < self.min):
+                raise ValueError(f"expected {'>' if self.min_exclusive else '>='} {self.min}, got {v!r}")
             if self.max is not None and v > self.max:
                 raise ValueError(f"expected <= {self.max}, got {v!r}")
         if self.choices is not None and value not in self.choices:
@@ -88,10 +89,13 @@ def _p(name, type_, description, default=None, **kw) -> ParamSpec:
     return ParamSpec(name, type_, description, default, **kw)
 
 
+MAX_ANGLE_ARCSEC = 3600.0  # 1 deg: disturbances beyond it are not fine guidance's (small-angle model)
+
 # --- the scenario block (``scenario:``) -------------------------------------------------------------
 SEED = _p("seed", "int", "Scenario seed; every random stream derives from it", min=0)
 DT_S = _p("dt_s", "float", "[s] plant and control step", min=1e-5, max=1.0)
-DURATION_S = _p("duration_s", "float", "[s] run length", min=0.0)
+DURATION_S = _p("duration_s", "float", "[s] run length (at most a day: longer flights are many runs)", min=0.0,
+                min_exclusive=True, max=86400.0)
 TIME_MODE = _p("time_mode", "str", "Node-graph time mode", "lockstep", choices=TIME_MODES)
 CAMERAS = _p("cameras", "str_list", "Camera node names, each with an fsc_camera block")
 LOOP_CLOSED = _p("loop_closed", "bool", "false: FSM held at zero (open loop)", True)
@@ -120,11 +124,14 @@ FROM_SCENARIO: dict[str, tuple[ParamSpec, ...]] = {
 _AXIS = []
 for _ax in ("pitch", "cross_pitch", "roll"):
     _AXIS += [
-        _p(f"{_ax}_amplitudes_arcsec", "float_list", f"[arcsec] {_ax} mode amplitudes", [], min=0.0),
+        _p(f"{_ax}_amplitudes_arcsec", "float_list", f"[arcsec] {_ax} mode amplitudes (at most 1 deg: the "
+           "residual after coarse pointing; beyond it the small-angle FGS model does not apply)", [], min=0.0,
+           max=MAX_ANGLE_ARCSEC),
         _p(f"{_ax}_frequencies_hz", "float_list", f"[Hz] {_ax} mode frequencies", [], min=0.0),
         _p(f"{_ax}_phases_rad", "float_list", f"[rad] {_ax} mode phases (ignored with random_phases)", []),
         _p(f"{_ax}_psd_frequencies_hz", "float_list", f"[Hz] {_ax} PSD break-point frequencies", [], min=0.0),
-        _p(f"{_ax}_psd_arcsec2_per_hz", "float_list", f"[arcsec^2/Hz] {_ax} PSD values at those frequencies", [], min=0.0),
+        _p(f"{_ax}_psd_arcsec2_per_hz", "float_list", f"[arcsec^2/Hz] {_ax} PSD values at those frequencies "
+           "(at most (1 deg)^2/Hz)", [], min=0.0, max=MAX_ANGLE_ARCSEC ** 2),
     ]
 
 # Each node type's own keys (what its ``ros__parameters`` block in a scenario may set).
@@ -139,29 +146,33 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
         _p("attitude_time_offset_s", "float", "[s] run time 0 = first attitude_csv sample + this offset", 0.0),
     ),
     "optics_plant": (
-        _p("fsm_to_focal_plane_mm", "float", "[mm] FSM centre to focal plane along the chief ray (d)", min=1.0),
+        _p("fsm_to_focal_plane_mm", "float", "[mm] FSM centre to focal plane along the chief ray (d; 1 mm to 100 m)",
+           min=1.0, max=1e5),
         _p("fold_alpha_deg", "float", "[deg] FSM mounting angle alpha about body x (45 = 45 deg fold)", min=1.0, max=89.0),
         _p("mount_beta_deg", "float", "[deg] FSM mounting angle beta about body y", 0.0, min=-45.0, max=45.0),
-        _p("empirical_gain", "float", "[-] empirical FSC gain multiplying every focal-plane displacement", min=0.0),
+        _p("empirical_gain", "float", "[-] empirical FSC gain multiplying every focal-plane displacement "
+           "(the study's is 58.39; at most 1000)", min=0.0, max=1000.0),
         _p("projection", "str", "FSM projection: exact ray trace or uniform field translation", "exact", choices=PROJECTIONS),
-        _p("plate_scale_arcsec_per_um", "float", "[arcsec/um] focal-plane plate scale for arcsec figures", min=0.0),
+        _p("plate_scale_arcsec_per_um", "float", "[arcsec/um] focal-plane plate scale for arcsec figures (at most 1000)",
+           min=0.0, min_exclusive=True, max=1000.0),
         _p("science_layout", "str", "Science-star layout on the science detector", choices=("border5x5", "grid4x4", "custom")),
         _p("science_extent_x_mm", "float", "[mm] science detector extent along focal-plane x", min=0.0),
         _p("science_extent_y_mm", "float", "[mm] science detector extent along focal-plane y", min=0.0),
         _p("science_x_mm", "float_list", "[mm] custom science-star x positions", []),
         _p("science_y_mm", "float_list", "[mm] custom science-star y positions", []),
-        _p("rsc_arcsec_per_px", "float", "[arcsec/px] roll star camera scale (roll seen as translation); 0 = no RSC", 0.0, min=0.0),
+        _p("rsc_arcsec_per_px", "float", "[arcsec/px] roll star camera scale (roll seen as translation); 0 = no RSC, "
+           "else 0.01 to 1000", 0.0, min=0.0, max=1000.0),
     ),
     "fsc_camera": (
         _p("camera_id", "int", "[-] 1 = FSC1, 2 = FSC2, 3 = RSC", min=1, max=255),
         _p("role", "str", "What the camera does in the loop", choices=ROLES),
         _p("position_x_mm", "float", "[mm] camera centre on the focal plane, x (0 for the RSC)", 0.0),
         _p("position_y_mm", "float", "[mm] camera centre on the focal plane, y (0 for the RSC)", 0.0),
-        _p("pixel_um", "float", "[um] pixel pitch", min=0.01),
+        _p("pixel_um", "float", "[um] pixel pitch (0.01 to 1000)", min=0.01, max=1000.0),
         _p("rate_hz", "float", "[Hz] mean frame rate", min=0.01),
         _p("rate_sigma_hz", "float", "[Hz] frame-rate jitter (per-frame Gaussian)", min=0.0),
         _p("min_rate_hz", "float", "[Hz] rate draws below this are redrawn (guards non-positive draws)", 0.5, min=1e-3),
-        _p("noise_px", "float", "[px] centroid noise sigma per axis", min=0.0),
+        _p("noise_px", "float", "[px] centroid noise sigma per axis (at most 1000: a detector's width)", min=0.0, max=1000.0),
         _p("exposure_s", "float", "[s] exposure; 0 = instantaneous sample at readout", 0.0, min=0.0),
         _p("start_offset_s", "float", "[s] time of the first readout", 0.0, min=0.0),
         _p("dropout_probability", "float", "[-] probability that a frame loses its star (valid = false)", 0.0, min=0.0, max=1.0),
@@ -180,7 +191,8 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
         _p("ki_y_rad_per_mm_s", "float", "[rad/(mm s)] integral gain, y loop", min=0.0),
         _p("gain_scale", "float", "[-] multiplies all four gains (GigaBIT: 180/610)", 1.0, min=0.0),
         _p("tau_s", "float", "[s] FSM first-order time constant", min=1e-6),
-        _p("limit_rad", "float", "[rad] FSM angle limit (command is clipped)", 0.1, min=0.0),
+        _p("limit_rad", "float", "[rad] FSM angle limit (command is clipped; at most 0.2 rad, far beyond any FSM's "
+           "stroke, so the fold geometry holds)", 0.1, min=0.0, max=0.2),
     ),
     # infrastructure nodes: they read the resolved scenario from scenario_file
     "recorder": (

@@ -8,6 +8,7 @@ says what was expected, before anything runs.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -152,7 +153,8 @@ def _check_block(where: str, block: Any, table: dict[str, ParamSpec]) -> dict[st
     out = {}
     for key, value in block.items():
         if key not in table:
-            raise ScenarioError(f"{where}.{key}: unknown key (known: {', '.join(sorted(table))})")
+            name = key if isinstance(key, str) and key.isidentifier() else repr(key)
+            raise ScenarioError(f"{where}.{name}: unknown key (known: {', '.join(sorted(table))})")
         try:
             out[key] = table[key].check(value)
         except ValueError as exc:
@@ -249,29 +251,26 @@ def _finish(where: str, settings: dict[str, Any], blocks: dict[str, dict[str, An
                 if spec.default is None:
                     raise ScenarioError(f"{where}: {node}.ros__parameters.{key}: required key missing ({spec.description})")
                 nodes[node][key] = copy.deepcopy(spec.default)
-    _cross_check(where, settings, nodes)
+    _cross_check(where, settings, nodes, node_types)
     ordered = {n: nodes[n] for n in (*FIXED_NODES[:2], *cameras, *FIXED_NODES[2:])}
     return Scenario(settings["name"], source, settings, ordered, node_types)
 
 
-def _cross_check(where: str, settings: dict[str, Any], nodes: dict[str, dict[str, Any]]) -> None:
+def _cross_check(where: str, settings: dict[str, Any], nodes: dict[str, dict[str, Any]],
+                 node_types: dict[str, str]) -> None:
+    from .checks import node_problems
     cams = settings["cameras"]
-    est = nodes["estimator"]
-    for cam in est["inputs"]:
+    dt, steps = settings["dt_s"], n_steps(settings["duration_s"], settings["dt_s"])
+    if steps < 2:
+        raise ScenarioError(f"{where}: scenario.duration_s: {settings['duration_s']:g} s is {steps} step(s) of "
+                            f"dt_s = {dt:g} s (expected at least 2 steps)")
+    kept = steps - math.ceil(settings["settle_s"] / dt - 1e-9)
+    if kept < 2:
+        raise ScenarioError(f"{where}: scenario.settle_s: {settings['settle_s']:g} s leaves {max(kept, 0)} of the "
+                            f"{steps} steps to evaluate (expected settle_s at most duration_s - 2 dt_s)")
+    for cam in nodes["estimator"]["inputs"]:
         if cam not in cams:
             raise ScenarioError(f"{where}: estimator.ros__parameters.inputs: {cam!r} is not a camera (cameras: {cams})")
-    if est["active_camera"] not in est["inputs"]:
-        raise ScenarioError(f"{where}: estimator.ros__parameters.active_camera: expected one of inputs {est['inputs']}")
-    if len(est["weights"]) != len(est["inputs"]):
-        raise ScenarioError(f"{where}: estimator.ros__parameters.weights: expected {len(est['inputs'])} values, one per input")
-    dist = nodes["disturbance"]
-    for ax in ("pitch", "cross_pitch", "roll"):
-        n = len(dist[f"{ax}_amplitudes_arcsec"])
-        if len(dist[f"{ax}_frequencies_hz"]) != n or (not dist["random_phases"] and len(dist[f"{ax}_phases_rad"]) != n):
-            raise ScenarioError(f"{where}: disturbance.ros__parameters.{ax}_*: amplitudes, frequencies and phases "
-                                f"must have the same length ({n})")
-        if len(dist[f"{ax}_psd_frequencies_hz"]) != len(dist[f"{ax}_psd_arcsec2_per_hz"]):
-            raise ScenarioError(f"{where}: disturbance.ros__parameters.{ax}_psd_*: frequencies and values must pair up")
-    opt = nodes["optics_plant"]
-    if opt["science_layout"] == "custom" and (not opt["science_x_mm"] or len(opt["science_x_mm"]) != len(opt["science_y_mm"])):
-        raise ScenarioError(f"{where}: optics_plant.ros__parameters.science_x_mm/science_y_mm: custom layout needs equal, non-empty lists")
+    for node, node_type in node_types.items():
+        for key, message in node_problems(node_type, nodes[node], cameras={c: nodes[c] for c in cams}):
+            raise ScenarioError(f"{where}: {node}.ros__parameters.{key}: {message}")

@@ -173,6 +173,45 @@ def rsc_analysis(data: BagData, ctx: Context) -> dict | None:
     return out
 
 
+PER_STEP_SERIES = ("attitude_step", "truth_step", "estimate_step", "command_step")   # steps 0..K-1 each
+REALTIME_SPAN_TOLERANCE = 0.01   # a complete realtime run may miss this fraction of its best-effort steps
+
+
+def partial_run(data: BagData, sc: Scenario | None) -> dict | None:
+    """How much of the planned run the bag holds, when it is partial; None for a complete run.
+
+    The recorded span is the step range of the longest per-step series (attitude, truth,
+    estimate, command) times ``dt_s`` [s]; planned is ``scenario.duration_s`` [s]. The run is
+    partial when the bag was recovered after being cut short (:attr:`BagData.recovered`) or
+    the span falls short of the planned duration: by more than half a step in lockstep, by
+    more than 1 % in realtime (best-effort topics may drop a few messages).
+
+    Returns
+    -------
+    dict or None
+        ``recorded_s``, ``planned_s`` (None without a scenario), ``fraction``, ``steps_recorded``,
+        ``steps_planned`` and ``bag_recovered`` (the recovery's one-line summary, or None).
+    """
+    series = [getattr(data, k) for k in PER_STEP_SERIES if getattr(data, k).size]
+    steps = max((int(s.max()) - int(s.min()) + 1 for s in series), default=0)
+    if sc is not None:
+        dt = sc.dt_s
+    else:
+        t = data.truth_t_s if data.truth_t_s.size > 1 else data.attitude_t_s
+        dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    recorded = steps * dt
+    planned = sc.duration_s if sc is not None else None
+    short = False
+    if planned is not None:
+        tol = 0.5 * dt if sc.time_mode == "lockstep" else REALTIME_SPAN_TOLERANCE * planned
+        short = recorded < planned - tol
+    if not short and not data.recovered:
+        return None
+    return {"recorded_s": recorded, "planned_s": planned,
+            "fraction": recorded / planned if planned else None, "steps_recorded": steps,
+            "steps_planned": sc.n_steps if sc is not None else None, "bag_recovered": data.recovered}
+
+
 def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAULT_PLATE_SCALE_ARCSEC_PER_UM,
              scenario: Scenario | None = None) -> tuple[dict, Context]:
     """All metrics of a bag as a JSON-ready dict.
@@ -192,7 +231,9 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
         The table of :func:`fgs_nodes.core.metrics.compute_metrics` (when the bag has the truth
         and the commands) plus the evaluation's extras (``missing``, ``topics``, frame
         intervals, estimator weights, measured centroid rms [px], disturbance rms [arcsec],
-        ``flight_analysis`` with an RSC); and what was known of the run.
+        ``flight_analysis`` with an RSC, ``partial`` when the bag holds less than the planned
+        run, :func:`partial_run`: its metrics are over the steps recorded); and what was known
+        of the run.
     """
     ctx = context(data, default_plate_scale_arcsec_per_um=default_plate_scale_arcsec_per_um, scenario=scenario)
     sc = ctx.scenario
@@ -206,14 +247,22 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
             missing.append(f"{T.centroid_topic(n)} is absent")
     out: dict = {"bag": str(data.path), "scenario_in_bag": data.has_scenario, "missing": missing,
                  "topics": data.topics}
-    if data.truth_step.size and data.command_step.size:
-        t = _series_t(data, data.truth_step, data.truth_t_s, sc)
+    part = partial_run(data, sc)
+    if part is not None:
+        out["partial"] = part
+    rows = slice(None)
+    if part is not None and data.command_step.size:   # a cut run: only the steps with both truth and command
+        rows = np.isin(data.truth_step, data.command_step)
+    truth_step, truth_t_s = data.truth_step[rows], data.truth_t_s[rows]
+    if truth_step.size and data.command_step.size:
+        t = _series_t(data, truth_step, truth_t_s, sc)
         names = sc.cameras if sc is not None else list(data.truth_camera_names)
         duration = sc.duration_s if sc is not None else float(t[-1] - t[0] + np.median(np.diff(t)) if len(t) > 1 else 0)
         run = RunInfo.from_scenario(sc) if sc is not None else run_info_of_messages(data, duration)
         # command rows aligned to truth rows by step
-        cmd = data.command_rad[np.searchsorted(data.command_step, data.truth_step).clip(0, len(data.command_step) - 1)]
-        m = compute_metrics(run, t, _truth_in_order(data, names), data.science_truth_mm, ctx.science_mm, cmd,
+        cmd = data.command_rad[np.searchsorted(data.command_step, truth_step).clip(0, len(data.command_step) - 1)]
+        m = compute_metrics(run, t, _truth_in_order(data, names)[rows], data.science_truth_mm[rows], ctx.science_mm,
+                            cmd,
                             ctx.plate_scale_arcsec_per_mm, frame_stamps_s(data, names, sc))
         if sc is None:
             m["rotation_centre_mm"] = None

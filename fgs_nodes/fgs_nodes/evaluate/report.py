@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..bag import read_bag
+from ..bag.files import atomic_write_text
 from ..core.engine import print_progress
 from . import bagmetrics, figures
 
@@ -51,11 +52,23 @@ def load(bag: Path, *, plate_scale: float = bagmetrics.DEFAULT_PLATE_SCALE_ARCSE
 
 
 def _fmt(v, f="{:.4f}"):
-    return f.format(v) if isinstance(v, (int, float)) and v is not None else str(v)
+    """A number in format ``f``; "—" for None (undefined: e.g. intervals of a camera with one frame)."""
+    if v is None:
+        return "—"
+    return f.format(v) if isinstance(v, (int, float)) else str(v)
 
 
 def markdown_report(m: dict, figs: dict[str, Path], out: Path) -> str:
     L = [f"# Evaluation of `{m['bag']}`", ""]
+    part = m.get("partial")
+    if part:
+        planned = part.get("planned_s")
+        L += ["**Partial run:** recorded " + f"{part['recorded_s']:.2f} s"
+              + (f" of the planned {planned:g} s ({100 * part['fraction']:.1f} %)" if planned else
+                 " (planned duration unknown)")
+              + "; the metrics below are over the recorded steps only."
+              + (f" The bag was cut short and recovered: {part['bag_recovered']}." if part.get("bag_recovered") else ""),
+              ""]
     if m["missing"]:
         L += ["**Missing from the bag (not evaluated or defaulted):**", ""] + [f"- {x}" for x in m["missing"]] + [""]
     L += [f"- scenario: {m.get('scenario')} — geometry {m.get('geometry')}, estimator {m.get('estimator')}, "
@@ -81,10 +94,9 @@ def markdown_report(m: dict, figs: dict[str, Path], out: Path) -> str:
           "|---|---|---|---|---|---|---|---|---|"]
     for n, v in m["frame_intervals"].items():
         r = m.get("camera_rates", {}).get(n, {})
-        iv = [v.get(k, float("nan")) for k in ("interval_p95_s", "interval_max_s")]
-        mean = r.get("interval_mean_s", float("nan"))
-        L.append(f"| {n} | {v['role']} | {v['frames']} | {r.get('mean_rate_hz', float('nan')):.2f} | {mean:.4f} | "
-                 f"{r.get('interval_std_s', float('nan')):.4f} | {iv[0]:.4f} | {iv[1]:.4f} | {v['invalid_frames']} |")
+        cells = [_fmt(r.get("mean_rate_hz"), "{:.2f}")] + [_fmt(d.get(k)) for d, k in (
+            (r, "interval_mean_s"), (r, "interval_std_s"), (v, "interval_p95_s"), (v, "interval_max_s"))]
+        L.append(f"| {n} | {v['role']} | {v['frames']} | " + " | ".join(cells) + f" | {v['invalid_frames']} |")
     if m["estimator_weights"]:
         L += ["", f"Estimator ({m.get('estimator_mode')}) weights over time:", "",
               "| input | mean | min | max | fraction dominant | mean age [s] |", "|---|---|---|---|---|---|"]
@@ -132,8 +144,8 @@ def evaluate_bags(bags: list[Path], out: Path, *, plate_scale: float = bagmetric
         if len(bags) == 1 and data.command_t_s.size:
             figs["closed_loop"] = figures.closed_loop_pair([(Path(b).name, data, ctx)], d / "closed_loop.png")
         m["figures"] = {k: str(p) for k, p in figs.items()}
-        (d / "metrics.json").write_text(json.dumps(m, indent=2, default=_json_default) + "\n")
-        (d / "report.md").write_text(markdown_report(m, figs, d))
+        atomic_write_text(d / "metrics.json", json.dumps(m, indent=2, default=_json_default) + "\n")
+        atomic_write_text(d / "report.md", markdown_report(m, figs, d))
         results[str(b)] = m
     if len(bags) > 1:
         labels = labels or [_label(m, Path(b).name) for b, (_, m, _) in zip(bags, loaded)]
@@ -192,6 +204,6 @@ def compare_markdown(t: dict) -> str:
 def write_compare(metrics: list[dict], out: Path) -> dict:
     t = compare_table(metrics)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "compare.json").write_text(json.dumps(t, indent=2, default=_json_default) + "\n")
-    (out / "compare.md").write_text(compare_markdown(t))
+    atomic_write_text(out / "compare.json", json.dumps(t, indent=2, default=_json_default) + "\n")
+    atomic_write_text(out / "compare.md", compare_markdown(t))
     return t

@@ -5,7 +5,11 @@ under ``lib/fgs_nodes/`` with ``--ros-args -r __node:=<name> --params-file
 <run>/params/<name>.yaml``, in its own session (so a signal reaches its
 children too), stdout and stderr into ``<run>/logs/<name>.log`` and, if asked,
 echoed to stderr as ``[name] line``. Stopping is SIGINT -> SIGTERM -> SIGKILL
-with timeouts, like ROS 2 launch.
+with timeouts, like ROS 2 launch. A node never outlives its launcher: it gets
+SIGTERM when the launcher process dies, however (``PR_SET_PDEATHSIG``, set by
+the one spawner thread, :class:`_Spawner`), and it holds the launcher's domain
+claim (an inherited flock fd) until it exits, so no next run can start on the
+domain while it is still there.
 
 Used by :func:`fgs_nodes.graph.run.run_scenario` (``fgs run``),
 :func:`fgs_nodes.replay.hil.run_hil` (``fgs hil``), the ROS 2 launch file and
@@ -18,15 +22,22 @@ The rules said once:
   ``lockstep_clock``, which publishes ``/clock``): :func:`write_params`;
 * when a run is over (a node died, the clock finished, the recorder completed
   the bag, the time ran out): :func:`supervise`;
-* the ROS_DOMAIN_ID lease the launcher and the tests share: :func:`lease_domain`.
+* the ROS_DOMAIN_ID lease the launcher and the tests share: :func:`lease_domain`;
+  the claim of an id by a graph, which refuses a second one naming the first:
+  :func:`claim_domain`, :func:`check_domain`, :func:`domain_holder`;
+* a domain that already carries another graph (the coordinator's
+  ``GRAPH_CONFLICT``): :func:`await_domain_clear`, :func:`supervise`,
+  :func:`conflict_message`.
 """
 from __future__ import annotations
 
+import ctypes
 import fcntl
 import itertools
 import json
 import math
 import os
+import queue
 import signal
 import subprocess
 import sys
@@ -48,36 +59,193 @@ SIGKILL_TIMEOUT_S = 5.0
 RECORDER_GRACE_S = 30.0
 CLOCK_NODE = 'lockstep_clock'
 RECORDER_NODE = 'recorder'
+CONFLICT_EXIT = 4              # the coordinator's exit code after GRAPH_CONFLICT (another graph on the domain)
+PROBE_ENV = 'FGS_DOMAIN_PROBE_S'   # the coordinator's env: watch the domain alone this long [s], then DOMAIN_CLEAR
+SHARE_PROBE_S = 3.0            # [s] the probe of a --share-domain run: Fast DDS discovery of a busy graph took
+#                                up to 2.1 s on 2 loaded cores (time until a new participant saw every node)
 _counter = itertools.count()
 
 
 # ---------------------------------------------------------------- domain lease
 
+class DomainBusy(RuntimeError):
+    """The ROS_DOMAIN_ID is claimed by another fgs run (or its nodes are still stopping).
+
+    Attributes
+    ----------
+    domain_id : int
+    holder : dict
+        What the holder wrote into the claim file (``pid``, ``command``, ``scenario``,
+        ``run_dir``, ``started``); empty if unknown.
+    """
+
+    def __init__(self, domain_id: int, holder: dict):
+        self.domain_id, self.holder = domain_id, dict(holder or {})
+        super().__init__(f'domain {domain_id} is in use by {describe_holder(self.holder)}: choose another '
+                         f'--domain-id (or none, to lease a free one), or --share-domain to run beside it')
+
+
+def describe_holder(holder: dict) -> str:
+    """``fgs run superbit_multi (pid 123, run folder runs/x)`` from a claim file's content."""
+    if not holder:
+        return 'another fgs run (unknown)'
+    what = [f'pid {holder["pid"]}'] if 'pid' in holder else []
+    if holder.get('run_dir'):
+        what.append(f'run folder {holder["run_dir"]}')
+    if 'pid' in holder and not _pid_alive(holder['pid']):
+        what.append('its launcher has exited; its nodes are still stopping')
+    return f'{holder.get("command", "fgs run")} {holder.get("scenario", "?")} ({", ".join(what)})'
+
+
+def _pid_alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def _lock_path(domain_id: int, kind: str = '') -> str:
+    lock_dir = os.environ.get('FGS_DOMAIN_LOCK_DIR', '/tmp')
+    return os.path.join(lock_dir, f'fgs-ros-domain-{int(domain_id)}{kind}.lock')
+
+
+def _try_flock(path: str, op: int) -> Optional[int]:
+    """An fd of ``path`` locked with ``op | LOCK_NB`` (close-on-exec), or None if someone else holds it."""
+    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
+    try:
+        fcntl.flock(fd, op | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def domain_holder(domain_id: int) -> Optional[dict]:
+    """Who claims ``domain_id`` (an fgs run, an fgs hil, or the nodes of a launcher that died): the
+    content of its claim file (see :func:`claim_domain`), ``{}`` if unreadable; None if unclaimed."""
+    path = _lock_path(domain_id, '.run')
+    fd = _try_flock(path, fcntl.LOCK_SH)
+    if fd is not None:
+        os.close(fd)  # closing our own description drops only our lock
+        return None
+    try:
+        with open(path, encoding='utf-8') as f:
+            return json.loads(f.read() or '{}')
+    except (OSError, ValueError):
+        return {}
+
+
 class DomainLease:
-    """A held ROS_DOMAIN_ID (an exclusive flock on ``<lock dir>/fgs-ros-domain-<id>.lock``).
+    """A held ROS_DOMAIN_ID: the lease (an exclusive flock on ``<lock dir>/fgs-ros-domain-<id>.lock``,
+    "this id is taken", the scheme of :func:`lease_domain` and the tests) and/or the run claim (a flock
+    on ``fgs-ros-domain-<id>.run.lock``, "an FGS graph is on this id": :func:`claim_domain`).
+
+    The claim's fd is handed to every node process (:attr:`inherit_fds`, see :func:`spawn`): an
+    inherited fd shares the open file description and so the lock, which the kernel releases only
+    when the last of the launcher and its nodes has closed it, i.e. has exited. A launcher killed by
+    SIGKILL thus keeps its domain claimed until its nodes (stopped by their parent-death signal) are
+    gone. For the same reason :meth:`release` closes the claim fd and never ``LOCK_UN``s it (that would
+    drop the lock for the nodes as well).
 
     Attributes
     ----------
     domain_id : int
         The leased id, in ``DOMAIN_MIN..DOMAIN_MAX``.
+    shared : bool
+        The claim is shared (``--share-domain``: other sharing runs may claim it too).
     """
 
-    def __init__(self, domain_id: int, fd: Optional[int] = None):
-        self.domain_id, self._fd = domain_id, fd
+    def __init__(self, domain_id: int, fd: Optional[int] = None, *, run_fd: Optional[int] = None,
+                 shared: bool = False):
+        self.domain_id, self._fd, self._run_fd, self.shared = domain_id, fd, run_fd, shared
+
+    @property
+    def inherit_fds(self) -> tuple:
+        """The fds node processes keep open (the claim), ``()`` if there is no claim."""
+        return () if self._run_fd is None else (self._run_fd,)
 
     def release(self) -> None:
-        """Give the id back (idempotent)."""
+        """Give the id back (idempotent). Call it once the nodes are gone (:func:`stop`)."""
+        if self._run_fd is not None:
+            if not self.shared:
+                try:
+                    os.ftruncate(self._run_fd, 0)  # the holder's note; we hold it exclusively
+                except OSError:
+                    pass
+            os.close(self._run_fd)
+            self._run_fd = None
         if self._fd is not None:
             fcntl.flock(self._fd, fcntl.LOCK_UN)
             os.close(self._fd)
             self._fd = None
 
 
-def lease_domain() -> DomainLease:
-    """A ROS_DOMAIN_ID no other flock-honouring process (launcher or test) holds.
+def _claim_fd(domain_id: int, shared: bool, info: Optional[dict]) -> Optional[int]:
+    fd = _try_flock(_lock_path(domain_id, '.run'), fcntl.LOCK_SH if shared else fcntl.LOCK_EX)
+    if fd is not None and info is not None:
+        note = json.dumps({'pid': os.getpid(), 'domain_id': int(domain_id), 'shared': shared,
+                           'started': time.strftime('%Y-%m-%dT%H:%M:%S'), **info}).encode()
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, note, 0)
+    return fd
+
+
+def claim_domain(domain_id: int, *, info: Optional[dict] = None, shared: bool = False) -> DomainLease:
+    """Claim ``domain_id`` for a graph, without waiting (what ``fgs run --domain-id N`` does).
+
+    Parameters
+    ----------
+    domain_id : int
+    info : dict, optional
+        Keyword only: written (as JSON, with ``pid`` and ``started``) into the claim file, so that a
+        refused run can name this one, e.g. ``{'command': 'fgs run', 'scenario': ..., 'run_dir': ...}``.
+    shared : bool
+        Keyword only: a shared claim (``--share-domain``): succeeds beside other shared claims; if the
+        domain is claimed exclusively, no claim is held (``inherit_fds`` empty) and the caller relies
+        on the coordinator's traffic check alone.
+
+    Returns
+    -------
+    DomainLease
+        Holding only the claim (the caller, e.g. a test, may hold the id's lease itself).
+
+    Raises
+    ------
+    DomainBusy
+        Not shared, and another run (or the nodes of one whose launcher died) holds it.
+    """
+    for attempt in range(5):
+        fd = _claim_fd(domain_id, shared, info)
+        if fd is not None:
+            return DomainLease(int(domain_id), run_fd=fd, shared=shared)
+        if shared:
+            return DomainLease(int(domain_id), shared=True)
+        holder = domain_holder(domain_id)
+        if holder:  # an empty note: a lease_domain check of a moment, or a claim being written; retry
+            raise DomainBusy(int(domain_id), holder)
+        time.sleep(0.01)
+    raise DomainBusy(int(domain_id), domain_holder(domain_id) or {})
+
+
+def check_domain(domain_id: int) -> None:
+    """Raise :class:`DomainBusy` (naming the holder) if ``domain_id`` is claimed: the early, non-binding
+    check ``fgs run --domain-id`` makes before it creates the run folder (:func:`claim_domain` decides)."""
+    holder = domain_holder(domain_id)
+    if holder is not None:
+        raise DomainBusy(int(domain_id), holder)
+
+
+def lease_domain(*, claim: Optional[dict] = None) -> DomainLease:
+    """A ROS_DOMAIN_ID no other flock-honouring process (launcher or test) holds, and no graph claims.
 
     The lock files live in ``$FGS_DOMAIN_LOCK_DIR`` (default ``/tmp``); the
     search starts at a pid-derived offset to keep contention low.
+
+    Parameters
+    ----------
+    claim : dict, optional
+        Keyword only: also claim the id for a graph (:func:`claim_domain`, exclusive, with this note).
 
     Returns
     -------
@@ -89,18 +257,21 @@ def lease_domain() -> DomainLease:
     RuntimeError
         If every id in ``DOMAIN_MIN..DOMAIN_MAX`` is leased.
     """
-    lock_dir = os.environ.get('FGS_DOMAIN_LOCK_DIR', '/tmp')
     n = DOMAIN_MAX - DOMAIN_MIN + 1
     start = (os.getpid() * 53 + next(_counter) * 11) % n
     for k in range(n):
         did = DOMAIN_MIN + (start + k) % n
-        fd = os.open(os.path.join(lock_dir, f'fgs-ros-domain-{did}.lock'), os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
+        fd = _try_flock(_lock_path(did), fcntl.LOCK_EX)
+        if fd is None:
             continue
-        return DomainLease(did, fd)
+        if claim is not None:
+            run_fd = _claim_fd(did, False, claim)
+            if run_fd is not None:
+                return DomainLease(did, fd, run_fd=run_fd)
+        elif domain_holder(did) is None:  # the orphans of a killed run may still hold the claim
+            return DomainLease(did, fd)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
     raise RuntimeError(f'all ROS domain ids {DOMAIN_MIN}..{DOMAIN_MAX} are leased')
 
 
@@ -132,7 +303,7 @@ def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
     return env
 
 
-def prepare_run_dir(out_dir, scenario) -> Path:
+def prepare_run_dir(out_dir, scenario, *, allow_non_empty: bool = True) -> Path:
     """Create a run folder with ``params/``, ``logs/`` and the resolved ``scenario.yaml``.
 
     Parameters
@@ -141,16 +312,26 @@ def prepare_run_dir(out_dir, scenario) -> Path:
         The run folder (created with its parents).
     scenario : Scenario
         Written as ``scenario.yaml`` (``Scenario.to_yaml()``).
+    allow_non_empty : bool
+        Keyword only. False (``fgs run`` without ``--force``): an existing folder that is not
+        empty is refused. True (``--force``, and the default for library callers): it is used.
 
     Raises
     ------
     FileExistsError
-        If it already holds a ``bag/`` (a run never overwrites a recording).
+        If it already holds a ``bag/`` (a run never overwrites a recording, not even with
+        ``--force``), or it is not empty and ``allow_non_empty`` is False.
+    OSError
+        The folder cannot be created or written (read-only, full disk).
     """
     run_dir = Path(out_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
     if (run_dir / 'bag').exists():
-        raise FileExistsError(f'{run_dir / "bag"} already exists; choose a new --out folder')
+        raise FileExistsError(f'{run_dir / "bag"} already exists: a run never overwrites a recording '
+                              '(not even with --force); choose a new --out folder')
+    if not allow_non_empty and run_dir.is_dir() and any(run_dir.iterdir()):
+        raise FileExistsError(f'{run_dir} exists and is not empty; choose a new --out folder, or pass --force '
+                              '(which uses it but still never overwrites a bag)')
+    run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / 'params').mkdir(exist_ok=True)
     (run_dir / 'logs').mkdir(exist_ok=True)
     (run_dir / 'scenario.yaml').write_text(scenario.to_yaml())
@@ -280,6 +461,75 @@ def _signal_group(popen: subprocess.Popen, sig: int) -> None:
             pass
 
 
+PR_SET_PDEATHSIG = 1
+try:
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
+except (OSError, AttributeError):  # pragma: no cover - not Linux
+    _prctl = None
+
+
+def _die_with_launcher(launcher_pid: int) -> Callable[[], None]:
+    """A ``preexec_fn``: in the forked child, before exec, ask for SIGTERM when the parent dies
+    (``prctl(PR_SET_PDEATHSIG)``, kept across exec), then close the race with a launcher that died
+    between the fork and the prctl (the child was already re-parented: do not start the node)."""
+    def preexec() -> None:
+        if _prctl is not None:
+            _prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != launcher_pid:
+            os._exit(128 + int(signal.SIGTERM))
+    return preexec
+
+
+class _Spawner:
+    """The one thread that forks node processes, alive as long as the launcher process.
+
+    ``PR_SET_PDEATHSIG`` fires when the *thread* that forked the child exits, not the process: a
+    node forked from a short-lived thread (a worker of the caller's) would get SIGTERM when that
+    thread ends. So every :func:`spawn` forks from this daemon thread, which never exits before the
+    process does, whichever thread calls :func:`spawn`.
+    """
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._queue: 'queue.SimpleQueue' = queue.SimpleQueue()
+        self._thread: Optional[threading.Thread] = None
+        self._pid = None
+
+    def _loop(self) -> None:
+        while True:
+            fn, box, done = self._queue.get()
+            try:
+                box['value'] = fn()
+            except BaseException as exc:  # handed to the caller
+                box['error'] = exc
+            done.set()
+
+    def call(self, fn):
+        """Run ``fn()`` (a ``Popen``) on the spawner thread; its result, or its exception raised here."""
+        with self._lock:
+            if self._thread is None or not self._thread.is_alive() or self._pid != os.getpid():
+                self._queue = queue.SimpleQueue()
+                self._thread = threading.Thread(target=self._loop, name='fgs-spawner', daemon=True)
+                self._thread.start()
+                self._pid = os.getpid()
+            box, done = {}, threading.Event()
+            self._queue.put((fn, box, done))
+        try:
+            done.wait()
+        except BaseException:  # Ctrl-C while the fork is under way: do not lose the child
+            done.wait()
+            if 'value' in box:
+                _signal_group(box['value'], signal.SIGKILL)
+                box['value'].wait()
+            raise
+        if 'error' in box:
+            raise box['error']
+        return box['value']
+
+
+_spawner = _Spawner()
+
+
 class NodeProcess:
     """A started node process: its ``Popen`` (own session), its log, the thread pumping its output.
 
@@ -300,20 +550,27 @@ class NodeProcess:
         thread; a false return suppresses the echo of that line. Default: echo all.
     spec : NodeSpec, optional
         Keyword only: the node this process runs.
+    inherit_fds : sequence of int
+        Keyword only: fds the process keeps open (the domain claim, :attr:`DomainLease.inherit_fds`).
+
+    The process gets SIGTERM when the launcher process dies, however it dies (SIGKILL included):
+    ``PR_SET_PDEATHSIG``, set between fork and exec, from the :class:`_Spawner` thread.
     """
 
     def __init__(self, name: str, args, *, env: dict, log_path, echo: bool = False,
-                 on_line: Optional[Callable[['NodeProcess', str], bool]] = None, spec: Optional[NodeSpec] = None):
+                 on_line: Optional[Callable[['NodeProcess', str], bool]] = None, spec: Optional[NodeSpec] = None,
+                 inherit_fds=()):
         self.name = name
         self.spec = spec
         self.log_path = Path(log_path)
         self.echo = echo
         self.on_line = on_line
         self.log = open(self.log_path, 'w', encoding='utf-8')
+        argv, preexec = [str(a) for a in args], _die_with_launcher(os.getpid())
         try:
-            self.popen = subprocess.Popen([str(a) for a in args], env=env, stdin=subprocess.DEVNULL,
-                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                          start_new_session=True, bufsize=1)
+            self.popen = _spawner.call(lambda: subprocess.Popen(
+                argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                text=True, start_new_session=True, bufsize=1, pass_fds=tuple(inherit_fds), preexec_fn=preexec))
         except BaseException:
             self.log.close()
             raise
@@ -355,7 +612,7 @@ class NodeProcess:
 
 
 def spawn(spec: NodeSpec, params_file, *, env: dict, log_path, echo: bool = False,
-          on_line: Optional[Callable[[NodeProcess, str], bool]] = None) -> NodeProcess:
+          on_line: Optional[Callable[[NodeProcess, str], bool]] = None, inherit_fds=()) -> NodeProcess:
     """Start one node like ``ros2 run``: ``exe --ros-args -r __node:=<name> --params-file <file>``.
 
     Parameters
@@ -364,19 +621,21 @@ def spawn(spec: NodeSpec, params_file, *, env: dict, log_path, echo: bool = Fals
         The node (its ``exe`` is resolved with :func:`executable`).
     params_file : path
         Its ``--params-file`` (see :func:`write_params`).
-    env, log_path, echo, on_line
+    env, log_path, echo, on_line, inherit_fds
         Keyword only; see :class:`NodeProcess`.
 
     Returns
     -------
     NodeProcess
+        It gets SIGTERM if the launcher process dies (see :class:`NodeProcess`).
     """
     return NodeProcess(spec.name, node_command(spec, params_file), env=env, log_path=log_path,
-                       echo=echo, on_line=on_line, spec=spec)
+                       echo=echo, on_line=on_line, spec=spec, inherit_fds=inherit_fds)
 
 
 def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict, echo: bool = False,
-                on_line=None, started: Optional[list] = None) -> list[NodeProcess]:
+                on_line=None, started: Optional[list] = None, lease: Optional[DomainLease] = None,
+                env_for: Optional[Callable[[str], dict]] = None) -> list[NodeProcess]:
     """Write each node's params file and spawn it, in order; logs in ``<run_dir>/logs/<name>.log``.
 
     Parameters
@@ -391,6 +650,10 @@ def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict
     started : list, optional
         Keyword only: each process is appended as soon as it runs, so that the
         caller can stop the ones already started if a later one fails to start.
+    lease : DomainLease, optional
+        Keyword only: the run's domain; every node inherits its claim (see :class:`DomainLease`).
+    env_for : callable, optional
+        Keyword only: ``env_for(name)`` overrides ``env`` per node.
 
     Returns
     -------
@@ -400,8 +663,9 @@ def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict
     started = [] if started is None else started
     for spec in specs:
         pf = write_params(run_dir, spec, time_mode=time_mode)
-        started.append(spawn(spec, pf, env=env, log_path=Path(run_dir) / 'logs' / f'{spec.name}.log',
-                             echo=echo, on_line=on_line))
+        started.append(spawn(spec, pf, env=env_for(spec.name) if env_for else env,
+                             log_path=Path(run_dir) / 'logs' / f'{spec.name}.log', echo=echo, on_line=on_line,
+                             inherit_fds=lease.inherit_fds if lease is not None else ()))
     return started
 
 
@@ -454,7 +718,10 @@ class GraphEvents:
 
     Kinds (``key``: tag): ``progress``: ``PROGRESS`` (``step``, ``steps``,
     ``sim_s``, ``wall_s``), ``clock_done``: ``CLOCK_DONE``, ``recorder_done``:
-    ``RECORDER_DONE`` (``why``), ``connected``: ``GRAPH_CONNECTED`` (``wait_s``).
+    ``RECORDER_DONE`` (``why``), ``connected``: ``GRAPH_CONNECTED`` (``wait_s``),
+    ``conflict``: ``GRAPH_CONFLICT`` (the coordinator found another graph on the domain:
+    ``scenario``, ``reason``, ``nodes``, ...), ``clear``: ``DOMAIN_CLEAR`` (its probe, alone on
+    the domain, found no other FGS publisher: ``probe_s``).
 
     Parameters
     ----------
@@ -463,7 +730,7 @@ class GraphEvents:
         not echoed raw. Default: progress lines are echoed like any other.
     """
     TAGS = {'progress': 'PROGRESS ', 'clock_done': 'CLOCK_DONE ', 'recorder_done': 'RECORDER_DONE ',
-            'connected': 'GRAPH_CONNECTED '}
+            'connected': 'GRAPH_CONNECTED ', 'conflict': 'GRAPH_CONFLICT ', 'clear': 'DOMAIN_CLEAR '}
 
     def __init__(self, on_progress: Optional[Callable[[NodeProcess, dict], None]] = None):
         self._on_progress = on_progress
@@ -498,7 +765,8 @@ class Outcome:
 
     Attributes
     ----------
-    status : {"complete", "failed", "timeout"}
+    status : {"complete", "failed", "timeout", "conflict"}
+        ``conflict``: the domain already carries another graph (:func:`conflict_message`).
     failed : tuple of str
         The nodes that failed (``("timeout",)`` on a timeout), empty if complete.
     message : str
@@ -513,14 +781,62 @@ class Outcome:
         return self.status == 'complete'
 
 
+def conflict_message(domain_id, conflict: dict, holder: Optional[dict] = None) -> str:
+    """``domain 17 already carries run superbit_multi (pid 123, run folder runs/x; ...): choose another
+    --domain-id``, from the coordinator's ``GRAPH_CONFLICT`` payload and the domain's claim note."""
+    conflict, holder = dict(conflict or {}), dict(holder or {})
+    name = conflict.get('scenario') or holder.get('scenario')
+    who = ([f'pid {holder["pid"]}'] if holder.get('pid') is not None else []) + (
+        [f'run folder {holder["run_dir"]}'] if holder.get('run_dir') else [])
+    what = [', '.join(who)] if who else []
+    if conflict.get('reason'):
+        what.append(conflict['reason'])
+    detail = f' ({"; ".join(what)})' if what else ''
+    other = f'run {name}' if name else 'another FGS graph'
+    return f'domain {domain_id} already carries {other}{detail}: choose another --domain-id'
+
+
+def _clock_outcome(clock: NodeProcess, events: GraphEvents, domain_id) -> Optional[Outcome]:
+    """The outcome of a coordinator that exited non-zero (None while it runs or if it exited 0)."""
+    rc = clock.poll()
+    if rc is None or rc == 0:
+        return None
+    clock.wait_output(2.0)  # its GRAPH_CONFLICT line may still be in the pipe
+    conflict = events.get('conflict')
+    if rc == CONFLICT_EXIT or conflict is not None:
+        holder = domain_holder(domain_id) if domain_id is not None else None
+        if holder and holder.get('pid') == os.getpid():
+            holder = None  # our own claim (the other graph is not an fgs run of this machine)
+        return Outcome('conflict', (CLOCK_NODE,), conflict_message(domain_id, conflict or {}, holder))
+    return Outcome('failed', (CLOCK_NODE,), f'node lockstep_clock exited with code {rc}')
+
+
+def await_domain_clear(clock: NodeProcess, events: GraphEvents, *, timeout_s: float, domain_id=None,
+                       poll_s: float = 0.02) -> Optional[Outcome]:
+    """Wait for the coordinator's probe (started alone with ``PROBE_ENV`` set): None once it printed
+    ``DOMAIN_CLEAR``; else the :class:`Outcome` (``conflict``, ``failed`` or ``timeout``). The other
+    nodes start only after it, so they never see (nor feed) another graph's messages."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if events.get('clear') is not None:
+            return None
+        out = _clock_outcome(clock, events, domain_id)
+        if out is not None or clock.poll() is not None:
+            return out or Outcome('failed', (CLOCK_NODE,), 'node lockstep_clock exited during its domain probe')
+        if time.monotonic() > deadline:
+            return Outcome('timeout', ('timeout',), f'the domain probe did not finish within {timeout_s:.0f} s')
+        time.sleep(poll_s)
+
+
 def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, since: Optional[float] = None,
-              poll_s: float = 0.05, recorder_grace_s: float = RECORDER_GRACE_S) -> Outcome:
+              poll_s: float = 0.05, recorder_grace_s: float = RECORDER_GRACE_S, domain_id=None) -> Outcome:
     """Wait until the run is over; the caller then stops the processes (:func:`stop`).
 
     The rules: the run fails as soon as a node other than the clock and the
     recorder exits (any code), the recorder exits without having reported a
     complete bag (``RECORDER_DONE {"why": "complete"}`` and code 0), or the
-    clock exits non-zero. When the clock exits 0 the run is complete
+    clock exits non-zero (``conflict`` if it found another graph on the domain:
+    ``GRAPH_CONFLICT``, exit code ``CONFLICT_EXIT``). When the clock exits 0 the run is complete
     (realtime), or complete once the recorder has finished the bag, which it
     must within ``recorder_grace_s`` (lockstep). Otherwise it times out.
 
@@ -539,6 +855,8 @@ def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, s
     poll_s, recorder_grace_s : float
         Keyword only: poll interval [s]; how long [s] the recorder may take to
         finish the bag after the clock is done (lockstep).
+    domain_id : int, optional
+        Keyword only: the run's domain, to name the other run of a conflict (:func:`domain_holder`).
 
     Returns
     -------
@@ -552,6 +870,9 @@ def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, s
     clock_exit_t = None
     while True:
         time.sleep(poll_s)
+        out = _clock_outcome(clock, events, domain_id)
+        if out is not None and out.status == 'conflict':
+            return out
         dead = [p for p in others if p.poll() is not None]
         if dead:
             return Outcome('failed', tuple(p.name for p in dead),
@@ -560,10 +881,9 @@ def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, s
             rec.wait_output(2.0)  # its RECORDER_DONE line may still be in the pipe
             if not ((events.get('recorder_done') or {}).get('why') == 'complete' and rec.poll() == 0):
                 return Outcome('failed', (RECORDER_NODE,), f'node recorder exited unexpectedly with code {rec.poll()}')
-        rc = clock.poll()
-        if rc is not None:
-            if rc != 0:
-                return Outcome('failed', (CLOCK_NODE,), f'node lockstep_clock exited with code {rc}')
+        if out is not None:
+            return out
+        if clock.poll() is not None:
             if time_mode == 'realtime' or rec.poll() is not None:
                 return Outcome('complete')
             clock_exit_t = clock_exit_t or time.monotonic()

@@ -8,8 +8,13 @@
 (:func:`graph_nodes`), start the nodes, supervise them, stop them, summarise.
 How processes are started, supervised and stopped is :mod:`.processes`. The
 run gets its own ROS_DOMAIN_ID (flock lease, the scheme the tests use) unless
-one is given. The run folder holds ``scenario.yaml`` (resolved), ``params/``,
-``logs/``, ``bag/`` (rosbag2, MCAP) and ``summary.json``.
+one is given; either way it claims the id (:func:`~.processes.claim_domain`: a
+second run given the same id is refused at once, naming this one) until every
+node has exited, and every node dies with the launcher (parent-death signal).
+The coordinator refuses a domain that already carries another FGS graph
+(``GRAPH_CONFLICT``: the run ends with exit code 3 and no bag). The run folder
+holds ``scenario.yaml`` (resolved), ``params/``, ``logs/``, ``bag/`` (rosbag2,
+MCAP) and ``summary.json``.
 """
 from __future__ import annotations
 
@@ -22,8 +27,11 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .processes import (CLOCK_NODE, RECORDER_NODE, GraphEvents, NodeSpec, Outcome, lease_domain, prepare_run_dir,
-                        ros_env, start_nodes, stop, supervise)
+from .processes import (CLOCK_NODE, PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, NodeSpec, Outcome,
+                        await_domain_clear, claim_domain, lease_domain, prepare_run_dir, ros_env, start_nodes, stop,
+                        supervise)
+
+CONFLICT_CODE = 3  # exit code of a run refused because its domain is taken (claimed, or carrying another graph)
 
 
 @dataclass
@@ -76,15 +84,23 @@ def default_timeout_s(scenario, time_mode: str) -> float:
 
 class _Interrupts:
     """In the main thread: SIGINT/SIGTERM raise KeyboardInterrupt (an orderly shutdown, even where
-    SIGINT was inherited as ignored); :meth:`ignore` while shutting down; restored on exit."""
+    SIGINT was inherited as ignored); :meth:`ignore` while shutting down; restored on exit.
+    :attr:`signum` is the signal that interrupted (None: none, or a KeyboardInterrupt of another
+    origin, reported as Ctrl-C); :meth:`message` says which."""
 
     def __init__(self):
         self.old = {}
+        self.signum = None
+
+    def message(self) -> str:
+        return 'interrupted (SIGTERM)' if self.signum == signal.SIGTERM else 'interrupted (Ctrl-C)'
 
     @contextmanager
     def raising(self):
         if threading.current_thread() is threading.main_thread():
             def _interrupt(signum, frame):
+                if self.signum is None:
+                    self.signum = signum
                 raise KeyboardInterrupt
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self.old[sig] = signal.signal(sig, _interrupt)
@@ -107,41 +123,60 @@ def _progress_printer(sc, mode):
 
 
 def _stop_graph(procs) -> dict:
-    """Stop every node, the recorder last (it records the others' last messages and finalises the bag)."""
+    """Stop every node, the recorder last (it records the others' last messages and finalises the bag);
+    returns once each has exited and is reaped (the caller then releases the domain), or after a
+    last SIGKILL wait for one that is stuck (it keeps the domain claimed through its inherited fd)."""
     how = stop([p for p in procs if p.name != RECORDER_NODE])
     how.update(stop([p for p in procs if p.name == RECORDER_NODE]))
     for p in procs:
+        if p.poll() is None:
+            how.update(stop([p], sigint_timeout_s=0.0, sigterm_timeout_s=0.0, sigkill_timeout_s=10.0))
         p.close()
     return how
 
 
 def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message, interrupted, wall,
-               progress) -> RunSummary:
-    """Read the bag's topic counts, write ``summary.json``, print the one-line result."""
+               progress, conflict=False) -> RunSummary:
+    """Read the bag's topic counts, write ``summary.json``, print the one-line result. A run refused
+    for a domain conflict has no bag (its recorder never started, or its bag, which may hold the other
+    graph's messages, is removed)."""
+    import shutil
+
     from .. import bag as B
     exit_status = {p.name: {'returncode': p.poll(), 'stopped_by': how.get(p.name)} for p in procs}
     bag_path = run_dir / 'bag'
     counts = {}
-    try:
-        counts = B.topic_counts(bag_path)
-    except Exception as exc:  # bag unreadable: report it
-        message = (message + '; ' if message else '') + f'bag not readable: {exc}'
-        failed = failed or ['recorder']
+    if conflict:
+        if bag_path.exists():
+            shutil.rmtree(bag_path, ignore_errors=True)
+            message += '; its bag, which may hold the other graph\'s messages, was removed'
+    else:
+        try:
+            counts = B.topic_counts(bag_path)
+        except Exception as exc:  # bag unreadable: report it
+            message = (message + '; ' if message else '') + f'bag not readable: {exc}'
+            failed = failed or ['recorder']
     cd = events.get('clock_done') or {}
     run_wall = cd.get('wall_s') or wall
     sim_s = cd.get('sim_s') or (events.get('progress') or {}).get('sim_s', 0.0)
     rates = {t: {'count': n, 'per_wall_s': n / run_wall if run_wall else None,
                  'per_sim_s': n / sim_s if sim_s else None} for t, n in counts.items()}
-    code = 130 if interrupted else (1 if failed else 0)
+    code = 130 if interrupted else (CONFLICT_CODE if conflict else (1 if failed else 0))
     data = {
         'scenario': sc.name, 'seed': sc.seed, 'mode': mode, 'duration_s': sc.duration_s, 'dt_s': sc.dt_s,
         'domain_id': domain_id, 'sim_s': sim_s, 'run_wall_s': run_wall, 'total_wall_s': wall,
         'sim_s_per_wall_s': (sim_s / run_wall) if run_wall else None,
         'graph_connect_s': (events.get('connected') or {}).get('wait_s'),
         'topics': rates, 'exit_status': exit_status, 'failed_nodes': failed, 'message': message,
-        'exit_code': code, 'bag': str(bag_path), 'recorder': events.get('recorder_done'),
+        'exit_code': code, 'bag': None if conflict else str(bag_path), 'recorder': events.get('recorder_done'),
+        'conflict': events.get('conflict') if conflict else None,
     }
-    (run_dir / 'summary.json').write_text(json.dumps(data, indent=2, default=str))
+    try:   # atomic: a reader sees the whole summary or none; a full disk / read-only folder is reported
+        B.atomic_write_text(run_dir / 'summary.json', json.dumps(data, indent=2, default=str))
+    except OSError as exc:
+        code = code or 1
+        message = (message + '; ' if message else '') + f'summary.json not written: {exc.strerror or exc}'
+        data.update(exit_code=code, message=message)
     if progress:
         print(f'{sc.name} {mode}: ' + (f'FAILED: {message}' if code else
                                        f'{sim_s:.1f} sim-s in {run_wall:.1f} wall-s, bag {bag_path}'),
@@ -150,7 +185,7 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
 
 
 def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, duration_s=None,
-                 progress=True, timeout_s=None, extra_env=None) -> RunSummary:
+                 progress=True, timeout_s=None, extra_env=None, share_domain=False) -> RunSummary:
     """Run one scenario on the node graph; returns the :class:`RunSummary` (also in ``summary.json``).
 
     Parameters
@@ -161,47 +196,77 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     time_mode : {"lockstep", "realtime"}, optional
         Default: the scenario's ``time_mode``.
     domain_id : int, optional
-        ROS_DOMAIN_ID; default: a free one is leased for the run.
+        ROS_DOMAIN_ID; default: a free one is leased for the run. Either way the run claims it
+        (:func:`~.processes.claim_domain`) until its last node has exited.
     duration_s : float, optional
-        Override the scenario's run length [s].
+        Override the run length [s].
     progress : bool
         Echo node output (``[node] ...``) and progress to stderr.
     timeout_s : float, optional
         Give up (non-zero exit) after this long [s]; default :func:`default_timeout_s`.
     extra_env : dict, optional
         Added to every node's environment (:func:`fgs_nodes.graph.processes.ros_env`).
+    share_domain : bool
+        With ``domain_id``: run even if another fgs run claims the domain (a shared claim); the
+        coordinator is then started alone first and watches the domain for ``SHARE_PROBE_S``
+        (``$FGS_DOMAIN_PROBE_S``) before the other nodes start, and refuses if it carries FGS traffic.
 
     Returns
     -------
     RunSummary
         ``exit_code`` 0 (complete), 1 (a node failed, the run timed out or
-        the bag is unreadable) or 130 (interrupted: Ctrl-C or SIGTERM).
+        the bag is unreadable), 3 (the domain carries another FGS graph: refused, no bag) or 130
+        (interrupted: Ctrl-C or SIGTERM, told apart in the message).
+
+    Raises
+    ------
+    DomainBusy
+        ``domain_id`` is claimed by another fgs run (or the nodes of one whose launcher died), and
+        not ``share_domain``: nothing is started and the run folder is not created.
     """
     sc = load_run_scenario(scenario_or_path, duration_s, time_mode=time_mode)
     mode = sc.time_mode
-    run_dir = prepare_run_dir(out_dir, sc)
+    note = {'command': 'fgs run', 'scenario': sc.name, 'run_dir': str(Path(out_dir))}
+    if domain_id is None:
+        lease = lease_domain(claim=note)
+        share_domain = False
+    else:
+        lease = claim_domain(int(domain_id), info=note, shared=share_domain)
+    domain_id = lease.domain_id
+    try:
+        run_dir = prepare_run_dir(out_dir, sc)
+    except BaseException:
+        lease.release()
+        raise
     specs = graph_nodes(sc, run_dir)
-    lease = lease_domain() if domain_id is None else None
-    domain_id = lease.domain_id if lease is not None else domain_id
     events = GraphEvents(on_progress=_progress_printer(sc, mode) if progress else None)
     procs, how, outcome, interrupted = [], {}, Outcome('complete'), False
+    interrupts = _Interrupts()
+    env = ros_env(domain_id, extra=extra_env)
+    probe_s = float(env.pop(PROBE_ENV, SHARE_PROBE_S))  # only the coordinator of a shared run probes
+    start = dict(run_dir=run_dir, time_mode=mode, echo=progress, on_line=events.on_line, started=procs, lease=lease)
     t0 = time.monotonic()
     try:
-        with _Interrupts().raising() as interrupts:
+        with interrupts.raising():
             try:
-                start_nodes(specs, run_dir, time_mode=mode, env=ros_env(domain_id, extra=extra_env),
-                            echo=progress, on_line=events.on_line, started=procs)
-                outcome = supervise(procs, events, time_mode=mode, since=t0,
-                                    timeout_s=default_timeout_s(sc, mode) if timeout_s is None else timeout_s)
+                if share_domain:  # the coordinator alone first: its probe must not share the domain with our nodes
+                    clock = [s for s in specs if s.name == CLOCK_NODE]
+                    specs = [s for s in specs if s.name != CLOCK_NODE]
+                    start_nodes(clock, env={**env, PROBE_ENV: str(probe_s)}, **start)
+                    outcome = await_domain_clear(procs[0], events, timeout_s=60.0 + probe_s,
+                                                 domain_id=domain_id) or outcome
+                if outcome.ok:
+                    start_nodes(specs, env=env, **start)
+                    outcome = supervise(procs, events, time_mode=mode, since=t0, domain_id=domain_id,
+                                        timeout_s=default_timeout_s(sc, mode) if timeout_s is None else timeout_s)
             except KeyboardInterrupt:
                 interrupted = True
             finally:
                 interrupts.ignore()
                 how = _stop_graph(procs)
     finally:
-        if lease is not None:
-            lease.release()
-    message = 'interrupted (Ctrl-C)' if interrupted else outcome.message
+        lease.release()  # after _stop_graph: every node has exited (a stuck one keeps the claim itself)
+    message = interrupts.message() if interrupted else outcome.message
     failed = [] if interrupted else list(outcome.failed)
     return _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message, interrupted,
-                      time.monotonic() - t0, progress)
+                      time.monotonic() - t0, progress, conflict=not interrupted and outcome.status == 'conflict')

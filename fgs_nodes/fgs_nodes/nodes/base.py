@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import math
+import signal
+import threading
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -10,6 +12,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from ..core.checks import node_problems
 from ..core.params import SCHEMA, ParamSpec
 from ..core.timebase import stamp_from_s
 
@@ -66,6 +69,7 @@ class FgsNode(Node):
         self._specs: dict[str, ParamSpec] = {}
         self.add_on_set_parameters_callback(self._on_set)
         self.p = self.declare_specs(SCHEMA[self.node_type])
+        self.check_problems(node_problems(self.node_type, self.p))
         self.time_mode = self.p.get('time_mode', 'lockstep')
         self.lockstep = self.time_mode == 'lockstep'
 
@@ -96,6 +100,11 @@ class FgsNode(Node):
             except ValueError as exc:
                 self._fail(f'parameter {name!r}: {exc}')
         return out
+
+    def check_problems(self, problems) -> None:
+        """Stop the node on the first ``(parameter, message)`` of ``core.checks.node_problems``."""
+        for key, message in problems:
+            self._fail(f'parameter {key!r}: {message}')
 
     def load_run_scenario(self):
         """The run's resolved scenario from the ``scenario_file`` parameter (infrastructure nodes);
@@ -151,10 +160,11 @@ def spin_node(node: Node, *, until=None) -> None:
 
     Loops ``spin_once`` with a timeout: the EventsExecutor runs no callbacks from a
     timeout-less ``spin_once`` (which is what ``rclpy.spin`` calls), and the timeout
-    lets shutdown be seen. A SIGINT that lands inside a callback shuts the context
-    down first (rclpy's handler) and may then surface from ``spin_once`` as any
-    exception (the EventsExecutor's pybind layer turns it into a ``RuntimeError``):
-    once the context is shut down, that is the shutdown, not a fault.
+    lets shutdown be seen. A SIGINT/SIGTERM that lands inside a callback may
+    surface from ``spin_once`` as any exception (the EventsExecutor's pybind layer
+    turns the KeyboardInterrupt into a ``RuntimeError``), before or after rclpy's
+    handler has shut the context down: once a signal arrived (:func:`spin_main`'s
+    handler) or the context is down, that is the shutdown, not a fault.
     """
     ex = make_executor()
     ex.add_node(node)
@@ -165,15 +175,37 @@ def spin_node(node: Node, *, until=None) -> None:
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
             except Exception:
-                if node.context.ok():
+                if node.context.ok() and not _SIGNALLED.is_set():
                     raise
                 return
     finally:
         ex.remove_node(node)
 
 
+_SIGNALLED = threading.Event()  # set by the node's own SIGINT/SIGTERM handler (rclpy's handler chains to it)
+
+
+def _on_signal(signum, frame):
+    _SIGNALLED.set()
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt  # Python's own SIGINT behaviour; SIGTERM: rclpy shuts the context down
+
+
+def watch_signals() -> None:
+    """Install the handler that marks a signal for :func:`spin_node` (before ``rclpy.init``, which chains to it)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
+
+
+def ignore_signals() -> None:
+    """While finalising (closing a bag): no further signal may interrupt it."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
 def spin_main(node_cls, args=None) -> None:
     """The jazzy-style main: init, construct, spin until Ctrl-C / shutdown, clean up."""
+    watch_signals()
     rclpy.init(args=args)
     node = None
     try:

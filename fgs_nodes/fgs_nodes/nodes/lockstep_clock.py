@@ -1,5 +1,14 @@
 """lockstep_clock: the run's coordinator (publishes /clock and /fgs/scenario).
 
+0. Refuses a domain that already carries another FGS graph: started alone with
+   ``$FGS_DOMAIN_PROBE_S`` set (``fgs run --share-domain``), it watches the
+   domain that long for any FGS publisher but its own, then prints
+   ``DOMAIN_CLEAR`` (the launcher starts the other nodes after it); and while it
+   waits for the graph (1.), more publishers on a topic than one run has (two
+   /clock, two /fgs/scenario, ...) mean another graph. Either way it reads the
+   other run's /fgs/scenario (transient local) for its name, prints
+   ``GRAPH_CONFLICT {json}`` and exits with ``CONFLICT_EXIT`` (4), having
+   published nothing.
 1. Waits until the graph is connected: every FGS topic has its publishers and
    subscribers (counted in the ROS graph, and matched to this node's own
    endpoints) — time does not start before.
@@ -16,9 +25,12 @@ Prints ``PROGRESS``/``CLOCK_DONE`` lines (JSON) for the launcher.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
+
+import yaml
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -31,9 +43,14 @@ from fgs_msgs.msg import FsmState, StepAck
 
 from .. import qos as Q
 from .. import topics as T
-from .base import FgsNode, spin_node, to_time
+from .base import FgsNode, spin_node, to_time, watch_signals
 
 REALTIME_START_DELAY_S = 0.5
+CONFLICT_EXIT = 4            # = graph.processes.CONFLICT_EXIT
+PROBE_ENV = 'FGS_DOMAIN_PROBE_S'
+NAME_WAIT_S = 10.0           # [s] how long a conflict waits for the other run's /fgs/scenario (to name it):
+#                              discovery of a busy graph took up to 2.1 s on 2 cores, longer under a full test run;
+#                              only a refused run waits
 
 
 def expected_endpoints(cameras, inputs) -> dict[str, tuple[int, int]]:
@@ -72,9 +89,67 @@ class LockstepClock(FgsNode):
         self.done = Future()
         self.t_create = time.monotonic()
         self.next_report = 0.1
+        self.probe_until = self.t_create + float(os.environ.get(PROBE_ENV) or 0.0)
+        self.probing = self.probe_until > self.t_create
+        self.conflict = None
         self.wait_timer = self.create_timer(0.05, self.check_graph)
 
+    # ------------------------------------------------------------ another graph on the domain?
+
+    def foreign_publishers(self) -> list[str]:
+        """FGS topics with publishers that are not this run's: while probing alone, any but our own
+        /clock and /fgs/scenario; later, more than one run has (``expected_endpoints``)."""
+        out = []
+        for topic, (npub, _) in self.expected.items():
+            own = 1 if topic in (T.CLOCK, T.SCENARIO) else 0
+            n = self.count_publishers(topic)
+            if n > (own if self.probing else npub):
+                out.append(topic)
+        return sorted(out, key=lambda t: (t not in (T.CLOCK, T.SCENARIO), t))
+
+    def start_conflict(self, foreign: list[str]) -> None:
+        """Another graph: stop waiting for ours, read its /fgs/scenario (transient local), then report."""
+        self.wait_timer.cancel()
+        mine = {self.get_name()}
+        nodes = sorted({n for n, _ in self.get_node_names_and_namespaces()} - (mine if self.probing else set()))
+        more = f' (+{len(foreign) - 2} more topics)' if len(foreign) > 2 else ''
+        self.conflict = {'reason': 'other publishers on ' + ', '.join(foreign[:2]) + more, 'nodes': nodes,
+                         'phase': 'probe' if self.probing else 'connect', 'scenario': None,
+                         'wait_s': time.monotonic() - self.t_create}
+        self.other_scenario = self.create_subscription(String, T.SCENARIO, self.on_other_scenario, Q.config_qos())
+        self.conflict_t = time.monotonic()
+        self.conflict_timer = self.create_timer(0.05, self.report_conflict)
+
+    def on_other_scenario(self, msg: String) -> None:
+        """Only the other graph's: ours is published after the graph connected, never with a conflict."""
+        try:
+            sc = (yaml.safe_load(msg.data) or {}).get('scenario') or {}
+        except yaml.YAMLError:
+            sc = {}
+        self.conflict.update(scenario=sc.get('name') or '?', seed=sc.get('seed'), time_mode=sc.get('time_mode'))
+        self.report_conflict()
+
+    def report_conflict(self) -> None:
+        if self.done.done() or (self.conflict['scenario'] is None and time.monotonic() - self.conflict_t < NAME_WAIT_S):
+            return
+        self.conflict_timer.cancel()
+        print('GRAPH_CONFLICT ' + json.dumps(self.conflict), flush=True)
+        self.get_logger().error(f"domain already carries another FGS graph (run {self.conflict['scenario']}, "
+                                f"{self.conflict['reason']}): refusing to start")
+        self.done.set_result(CONFLICT_EXIT)
+
+    # ------------------------------------------------------------ the run
+
     def check_graph(self) -> None:
+        foreign = self.foreign_publishers()
+        if foreign:
+            self.start_conflict(foreign)
+            return
+        if self.probing:
+            if time.monotonic() < self.probe_until:
+                return
+            self.probing = False
+            print('DOMAIN_CLEAR ' + json.dumps({'probe_s': time.monotonic() - self.t_create}), flush=True)
         missing = []
         for topic, (npub, nsub) in self.expected.items():
             p, s = self.count_publishers(topic), self.count_subscribers(topic)
@@ -170,6 +245,7 @@ class LockstepClock(FgsNode):
 
 
 def main(args=None):
+    watch_signals()
     rclpy.init(args=args)
     node = LockstepClock()
     rc = 1

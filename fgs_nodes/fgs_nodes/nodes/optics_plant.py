@@ -18,6 +18,7 @@ from fgs_msgs.msg import Attitude, FsmState, PlantTruth
 from .. import qos as Q
 from .. import topics as T
 from ..core.camera import CameraParams
+from ..core.checks import node_problems
 from ..core.model import plant_model
 from ..core.params import OWN
 from .base import FgsNode, spin_main
@@ -32,9 +33,10 @@ class OpticsPlant(FgsNode):
     def __init__(self):
         super().__init__('optics_plant')
         self.names = list(self.p['cameras'])
+        blocks = {n: self.declare_specs(OWN['fsc_camera'], prefix=f'{CAMERA_PREFIX}{n}.') for n in self.names}
+        self.check_problems(node_problems('optics_plant', self.p, cameras=blocks))
         try:
-            self.cams = [CameraParams.from_params(n, self.declare_specs(OWN['fsc_camera'], prefix=f'{CAMERA_PREFIX}{n}.'))
-                         for n in self.names]
+            self.cams = [CameraParams.from_params(n, blocks[n]) for n in self.names]
             self.model = plant_model(self.p, self.cams)
         except ValueError as exc:
             self._fail(str(exc))

@@ -11,6 +11,14 @@ lockstep: once every message of the run is in (K per-step messages per topic,
 the /clock ticks (topics.clock_ticks), C acks per step, and as many centroids per camera as its
 last ack announced) it closes the bag and exits 0. On Ctrl-C / SIGTERM it
 closes the bag with what it has (metadata.yaml written).
+
+Crash safety (issue 10): the writer closes, writes and fsyncs its MCAP chunk as
+soon as the pending messages span FLUSH_S of log time or the oldest is FLUSH_S
+old on the wall clock (checked on each message and by a steady-clock timer, in
+both time modes), so a SIGKILL loses at most about FLUSH_S of messages and the
+rest is recovered by every reader (``fgs repair`` rewrites the index). A write
+error (full disk, read-only folder) stops the recording: the bag keeps what was
+flushed, ``RECORDER_DONE {"why": "write_error", "error": ...}`` says why, exit 1.
 """
 from __future__ import annotations
 
@@ -20,6 +28,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
@@ -30,9 +39,11 @@ from .. import bag as B
 from .. import qos as Q
 from .. import topics as T
 from ..msgtypes import message_class
-from .base import FgsNode, spin_node, to_time
+from .base import FgsNode, ignore_signals, spin_node, to_time, watch_signals
 
 PER_STEP = (T.ATTITUDE, T.PLANT_TRUTH, T.ESTIMATE, T.FSM_COMMAND, T.FSM_STATE)
+FLUSH_S = 1.0          # [s] at most this much log time / wall time of messages is unflushed
+FLUSH_CHECK_S = 0.25   # [s] steady-clock timer period checking the wall-time bound
 
 
 class Recorder(FgsNode):
@@ -47,7 +58,9 @@ class Recorder(FgsNode):
         seed = sc.seed
         text = Path(self.p['scenario_file']).read_text()
         self.topics = T.all_topics(self.cameras)
-        self.writer = B.BagWriter(self.bag_path, self.topics, scenario_yaml=text, seed=seed, time_mode=self.time_mode)
+        self.writer = B.BagWriter(self.bag_path, self.topics, scenario_yaml=text, seed=seed, time_mode=self.time_mode,
+                                  flush_s=FLUSH_S)
+        self.error = None
         self.last_frames = {}
         self.last_clock_ns = -1
         self.acked = 0
@@ -56,7 +69,25 @@ class Recorder(FgsNode):
         self.subs = [self.create_subscription(message_class(ty), topic, self._cb(topic),
                                               Q.qos_for(topic, self.time_mode), raw=True)
                      for topic, ty in self.topics.items()]
-        self.get_logger().info(f'recording {len(self.topics)} topics to {self.bag_path}')
+        self.flush_timer = self.create_timer(FLUSH_CHECK_S, self._flush_tick,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f'recording {len(self.topics)} topics to {self.bag_path} '
+                               f'(flushed every {FLUSH_S:g} s)')
+
+    def _flush_tick(self) -> None:
+        try:
+            self.writer.flush_if_due()
+        except OSError as exc:
+            self._write_failed(exc)
+
+    def _write_failed(self, exc: OSError) -> None:
+        """The bag cannot be written (full disk, read-only): stop recording, say so, end the node."""
+        if self.error is None:
+            n = sum(self.writer.counts.values())
+            self.error = (f'cannot write the bag {self.bag_path}: {exc.strerror or exc}; recording stopped after '
+                          f'{n} messages, those flushed before are recoverable (fgs repair)')
+            self.get_logger().error(self.error)
+        self.finish('write_error')
 
     def _cb(self, topic: str):
         is_ack = topic == T.LOCKSTEP_ACK
@@ -78,7 +109,11 @@ class Recorder(FgsNode):
                     return  # a repeated tick (coordinator heartbeat): record each tick once
                 self.last_clock_ns = stamp
             ts = (0 if no_header else B.stamp_ns(raw)) if self.lockstep else time.time_ns()
-            self.writer.write(topic, ts, raw)
+            try:
+                self.writer.write(topic, ts, raw)
+            except OSError as exc:
+                self._write_failed(exc)
+                return
             if topic in PER_STEP or is_ack or self.acked == self.K:
                 self._progress()
         return cb
@@ -106,25 +141,42 @@ class Recorder(FgsNode):
         return all(c[T.centroid_topic(n)] >= self.last_frames[n] for n in self.cameras)
 
     def finish(self, why: str) -> None:
+        report = self.writer.is_open or (why == 'write_error' and not self.done.done())
         if self.writer.is_open:
-            self.writer.close()
-            print('RECORDER_DONE ' + json.dumps({'why': why, 'counts': self.writer.counts}), flush=True)
+            try:
+                self.writer.close()
+            except OSError as exc:
+                self.error = self.error or f'cannot finish the bag {self.bag_path}: {exc.strerror or exc}'
+                self.get_logger().error(self.error)
+                why = 'write_error'
+        if report:
+            done = {'why': why, 'counts': self.writer.counts, 'flushes': self.writer.flushes}
+            if self.error:
+                done['error'] = self.error
+            print('RECORDER_DONE ' + json.dumps(done), flush=True)
         if not self.done.done():
             self.done.set_result(why)
 
 
 def main(args=None):
+    watch_signals()
     rclpy.init(args=args)
-    node = Recorder()
+    try:
+        node = Recorder()
+    except (OSError, FileExistsError) as exc:
+        print(f'recorder: cannot create the bag: {exc}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 1
     try:
         spin_node(node, until=node.done)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        ignore_signals()  # a second Ctrl-C must not tear the bag being finalised
         node.finish('interrupted')
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if node.error else 0
 
 
 if __name__ == '__main__':

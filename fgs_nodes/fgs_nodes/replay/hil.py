@@ -306,10 +306,12 @@ def run_hil(bag_path, *, replace, estimator=None, out_dir, tolerance_rad=0.0, ti
         out = L.prepare_run_dir(out_dir, sc)
     except FileExistsError as exc:
         raise ReplayError(str(exc)) from None
-    lease = None
-    if domain_id is None:
-        lease = L.lease_domain()
-        domain_id = lease.domain_id
+    note = {'command': 'fgs hil', 'scenario': sc.name, 'run_dir': str(out)}
+    try:  # claimed until every unit has exited; the units die with this process (graph.processes.spawn)
+        lease = L.lease_domain(claim=note) if domain_id is None else L.claim_domain(domain_id, info=note)
+    except L.DomainBusy as exc:
+        raise HilError(str(exc)) from None
+    domain_id = lease.domain_id
     if timeout_s is None:
         timeout_s = 120.0 + 2.0 * p['K'] * sc.dt_s
     procs = []
@@ -318,7 +320,7 @@ def run_hil(bag_path, *, replace, estimator=None, out_dir, tolerance_rad=0.0, ti
     error = None
     try:
         L.start_nodes([L.NodeSpec(u, u, sc.ros_parameters(u)) for u in UNITS], out,
-                      time_mode='lockstep', env=L.ros_env(domain_id), echo=progress, started=procs)
+                      time_mode='lockstep', env=L.ros_env(domain_id), echo=progress, started=procs, lease=lease)
         driver = _Driver(p, domain_id, out / 'bag')
         if progress:
             print(f'fgs hil: {p["bag"].path} -> {out}: {p["K"]} steps, replacing {",".join(p["replace"])}, '
@@ -332,15 +334,15 @@ def run_hil(bag_path, *, replace, estimator=None, out_dir, tolerance_rad=0.0, ti
             pr.close()
         if driver is not None:
             driver.close()
-        if lease is not None:
-            lease.release()
+        lease.release()
     new = np.array([driver.cmd[k] for k in range(_steps_of(driver.cmd))], float).reshape(-1, 2) if driver else np.zeros((0, 2))
     comparison = compare(p['recorded_cmd'], new, sc.dt_s, tolerance_rad)
     report = {'ok': error is None and comparison['steps_new'] >= p['K'], 'error': error,
               'recorded_bag': str(p['bag'].path), 'new_bag': str(out / 'bag'), 'replaced': p['replace'],
               'estimator': sc.nodes['estimator']['mode'], 'steps': p['K'], 'domain_id': domain_id,
               **info, 'comparison': comparison}
-    (out / 'report.json').write_text(json.dumps(report, indent=2))
+    from ..bag.files import atomic_write_text
+    atomic_write_text(out / 'report.json', json.dumps(report, indent=2))
     if error is not None:
         raise HilError(error)
     return report

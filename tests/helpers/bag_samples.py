@@ -66,3 +66,17 @@ def plain_bag(path, messages, *, storage: str = 'mcap', typestore=None) -> Path:
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
             w.write(conns[topic], t, ts.serialize_cdr(msg, msgtype))
     return Path(path)
+
+
+def cut_bag(src, dst, fraction, *, metadata):
+    """A copy of bag folder ``src`` at ``dst`` with its .mcap cut to ``fraction`` of its bytes (and, unless
+    ``metadata``, without metadata.yaml): what a killed recorder or a full disk leaves."""
+    import shutil
+    from pathlib import Path
+    shutil.copytree(src, dst)
+    f = next(Path(dst).glob('*.mcap'))
+    data = f.read_bytes()
+    f.write_bytes(data[:int(len(data) * fraction)])
+    if not metadata:
+        (Path(dst) / 'metadata.yaml').unlink()
+    return Path(dst)

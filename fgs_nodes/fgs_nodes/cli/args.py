@@ -1,0 +1,64 @@
+"""Argument types of the ``fgs`` command line, defined once: every number is checked before anything starts.
+
+Each is an ``argparse`` ``type=``: a bad value (``nan``, ``inf``, out of range, not a number) ends the
+command at once with ``error: argument --x: ...`` and exit 2, naming the option and what was expected.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def _number(text: str, cast, what: str):
+    try:
+        v = cast(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if isinstance(v, float) and not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
+def finite_float(text: str) -> float:
+    """Any finite number."""
+    return _number(text, float, "a number")
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (durations, rates, scales, timeouts)."""
+    v = _number(text, float, "a number")
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    """A finite number >= 0 (offsets, tolerances, amplitudes)."""
+    v = _number(text, float, "a number")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return v
+
+
+def nonneg_int(text: str) -> int:
+    """An integer >= 0 (seeds)."""
+    v = _number(text, int, "an integer")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """An integer > 0 (counts)."""
+    v = _number(text, int, "an integer")
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected an integer > 0, got {text!r}")
+    return v
+
+
+def domain_id(text: str) -> int:
+    """A ROS_DOMAIN_ID, 0..232 (the range DDS port arithmetic allows)."""
+    v = _number(text, int, "an integer")
+    if not 0 <= v <= 232:
+        raise argparse.ArgumentTypeError(f"expected a ROS domain id in 0..232, got {text!r}")
+    return v

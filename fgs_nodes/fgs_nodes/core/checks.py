@@ -1,0 +1,125 @@
+"""Rules across the parameters of one node, defined once (the schema checks each value alone).
+
+:func:`node_problems` is applied by the scenario loader to every node block and
+by every node to its own ROS parameters, so a scenario file, ``fgs run``,
+``ros2 launch`` and a node started by hand refuse the same things:
+
+* a camera faster than the loop (``rate_hz`` above ``1/dt_s``), or whose rate
+  draws can never pass ``min_rate_hz``;
+* an estimator whose ``weights`` do not pair with ``inputs``, sum to zero
+  (the loop would never close) or whose ``active_camera`` is not an input;
+* disturbance mode and PSD lists that do not pair up;
+* a roll-sensor camera without ``rsc_arcsec_per_px``;
+* a focal-plane point (camera centre or science star) at or beyond ``d``
+  (``fsm_to_focal_plane_mm``) from the boresight: a field angle of 45 degrees
+  or more at the fold mirror, which no ray through the FSM reaches; grid
+  layouts with a zero extent; a custom layout with unequal lists.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+from .disturbance import AXES
+from .model import science_layout_mm
+
+Problem = tuple[str, str]  # (parameter name, what is wrong)
+
+
+def _camera(p: Mapping) -> list[Problem]:
+    out = []
+    loop_hz = 1.0 / p["dt_s"]
+    if p["rate_hz"] > loop_hz * (1 + 1e-12):
+        out.append(("rate_hz", f"{p['rate_hz']:g} Hz is above the loop rate 1/dt_s = {loop_hz:g} Hz "
+                               "(a camera reads out at most once per step)"))
+    if p["rate_hz"] < p["min_rate_hz"]:
+        out.append(("min_rate_hz", f"{p['min_rate_hz']:g} Hz is above the mean rate rate_hz = {p['rate_hz']:g} Hz "
+                                   "(rate draws below min_rate_hz are redrawn)"))
+    return out
+
+
+def _estimator(p: Mapping) -> list[Problem]:
+    out = []
+    inputs, weights = list(p["inputs"]), list(p["weights"])
+    if not inputs or len(set(inputs)) != len(inputs):
+        out.append(("inputs", f"expected a non-empty list of distinct cameras, got {inputs}"))
+    if len(weights) != len(inputs):
+        out.append(("weights", f"expected {len(inputs)} values, one per input"))
+    elif not sum(weights) > 0:
+        out.append(("weights", f"expected a positive sum, got {weights} (no input would ever count)"))
+    if p["active_camera"] not in inputs:
+        out.append(("active_camera", f"expected one of inputs {inputs}, got {p['active_camera']!r}"))
+    return out
+
+
+def _disturbance(p: Mapping) -> list[Problem]:
+    out = []
+    for ax in AXES:
+        n = len(p[f"{ax}_amplitudes_arcsec"])
+        if len(p[f"{ax}_frequencies_hz"]) != n or (not p["random_phases"] and len(p[f"{ax}_phases_rad"]) != n):
+            out.append((f"{ax}_*", f"amplitudes, frequencies and phases must have the same length ({n})"))
+        if len(p[f"{ax}_psd_frequencies_hz"]) != len(p[f"{ax}_psd_arcsec2_per_hz"]):
+            out.append((f"{ax}_psd_*", "frequencies and values must pair up"))
+    return out
+
+
+def _optics(p: Mapping, cameras: Mapping[str, Mapping] | None) -> list[Problem]:
+    out = []
+    d = p["fsm_to_focal_plane_mm"]
+    layout = p["science_layout"]
+    if layout == "custom":
+        if not p["science_x_mm"] or len(p["science_x_mm"]) != len(p["science_y_mm"]):
+            return [("science_x_mm/science_y_mm", "custom layout needs equal, non-empty lists")]
+    else:
+        for key in ("science_extent_x_mm", "science_extent_y_mm"):
+            if not p[key] > 0:
+                out.append((key, f"expected > 0 for the {layout} layout, got {p[key]!r}"))
+        if out:
+            return out
+    sci = science_layout_mm(layout, p["science_extent_x_mm"], p["science_extent_y_mm"], p["science_x_mm"],
+                            p["science_y_mm"])
+    r = max(math.hypot(x, y) for x, y in sci)
+    if r >= d:
+        out.append(("science_x_mm" if layout == "custom" else "science_extent_x_mm",
+                    f"a science star lies {r:g} mm from the boresight, at or beyond fsm_to_focal_plane_mm = {d:g} mm "
+                    "(field angle >= 45 deg at the fold mirror): not on this focal plane"))
+    for name, c in (cameras or {}).items():
+        if c.get("role") == "roll_sensor":
+            if not p["rsc_arcsec_per_px"] >= 0.01:
+                out.append(("rsc_arcsec_per_px", f"expected 0.01 to 1000: camera {name} is a roll_sensor (it sees "
+                                                 f"roll through this scale), got {p['rsc_arcsec_per_px']!r}"))
+            continue  # the RSC is not on the science focal plane
+        rc = math.hypot(c["position_x_mm"], c["position_y_mm"])
+        if rc >= d:
+            out.append((f"{name}.position_*_mm", f"camera centre {rc:g} mm from the boresight, at or beyond "
+                                                 f"fsm_to_focal_plane_mm = {d:g} mm (field angle >= 45 deg at the "
+                                                 "fold mirror): not on this focal plane"))
+    return out
+
+
+def node_problems(node_type: str, p: Mapping, *, cameras: Mapping[str, Mapping] | None = None) -> list[Problem]:
+    """What is wrong across the parameters ``p`` of a ``node_type`` node (each value already checked).
+
+    Parameters
+    ----------
+    node_type : str
+        A key of ``params.SCHEMA``.
+    p : mapping
+        The node's parameters (with the scenario settings it receives, e.g. ``dt_s``).
+    cameras : mapping, optional
+        ``optics_plant`` only: ``{name: camera block}`` of every camera, for their positions.
+
+    Returns
+    -------
+    list of (str, str)
+        ``(parameter, message)`` pairs; empty when the node's parameters are consistent.
+    """
+    if node_type == "fsc_camera":
+        return _camera(p)
+    if node_type == "estimator":
+        return _estimator(p)
+    if node_type == "disturbance":
+        return _disturbance(p)
+    if node_type == "optics_plant":
+        return _optics(p, cameras)
+    return []
