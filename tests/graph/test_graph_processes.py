@@ -109,6 +109,20 @@ def test_write_params_refuses_unknown_time_mode(tmp_path):
 
 # ---------------------------------------------------------------- spawn, stop
 
+def test_a_log_that_cannot_be_written_does_not_block_the_node(tmp_path, started, capsys):
+    """Disk full under the run folder: the log (here /dev/full, every write ENOSPC) is dropped with one line,
+    and the node's output is still drained, so a node printing more than a pipe holds (64 KiB) still ends."""
+    seen = []
+    spec = NodeSpec('chatty', str(_script(tmp_path, 'chatty', 'seq 1 40000; echo PROGRESS {}; exit 0')), {'x': 1.0})
+    pf = write_params(tmp_path, spec, time_mode='lockstep')
+    p = spawn(spec, pf, env=ros_env(0), log_path='/dev/full', on_line=lambda proc, line: seen.append(line) or True)
+    started.append(p)
+    wait_for(lambda: p.poll() is not None, 20, 'the node to end (it blocks if its output is not drained)')
+    p.close()
+    assert p.poll() == 0 and len(seen) == 40001 and seen[-1] == 'PROGRESS {}'
+    assert capsys.readouterr().err.count('[chatty] log /dev/full not written further: [Errno 28]') == 1
+
+
 def test_spawn_runs_ros2_run_style_with_merged_log_and_echo(tmp_path, started, capsys):
     started += _start(tmp_path, {'talker': 'echo "$@"; echo quiet line; echo to-stderr >&2; exit 4'}, echo=True)
     p = started[0]

@@ -578,10 +578,19 @@ class NodeProcess:
         self.thread.start()
 
     def _pump(self) -> None:
+        """Drain the node's output to its log (and the status-line handler) until it exits. A log that can
+        no longer be written (disk full, read-only) is reported once and dropped; the draining goes on,
+        or the node would block on a full pipe."""
+        log_ok = True
         for line in self.popen.stdout:
             line = line.rstrip('\n')
-            self.log.write(line + '\n')
-            self.log.flush()
+            if log_ok:
+                try:
+                    self.log.write(line + '\n')
+                    self.log.flush()
+                except OSError as exc:
+                    log_ok = False
+                    print(f'[{self.name}] log {self.log.name} not written further: {exc}', file=sys.stderr, flush=True)
             show = self.on_line(self, line) if self.on_line is not None else True
             if show and self.echo:
                 print(f'[{self.name}] {line}', file=sys.stderr, flush=True)
@@ -608,7 +617,10 @@ class NodeProcess:
         self.wait_output(2.0)
         if self.popen.stdout and not self.thread.is_alive():
             self.popen.stdout.close()
-        self.log.close()
+        try:
+            self.log.close()
+        except OSError:  # the last flush of a log on a full disk: already reported by the pump
+            pass
 
 
 def spawn(spec: NodeSpec, params_file, *, env: dict, log_path, echo: bool = False,
