@@ -9,14 +9,11 @@ from .args import domain_id, positive_float
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from ..graph import DomainBusy, check_domain, load_run_scenario, prepare_run_dir, run_scenario
-    try:
-        sc = load_run_scenario(args.scenario, args.duration_s, time_mode=args.time_mode)
-        if args.domain_id is not None and not args.share_domain:
-            check_domain(args.domain_id)   # another fgs run holds it: refused before anything is made
-        prepare_run_dir(args.out, sc, allow_non_empty=args.force)   # the --out rule, before anything starts
-        s = run_scenario(sc, out_dir=args.out, domain_id=args.domain_id, progress=not args.quiet,
-                         share_domain=args.share_domain)
+    from ..graph import DomainBusy, run_scenario
+    try:   # the domain is claimed, then the --out rule applied, before anything starts
+        s = run_scenario(args.scenario, out_dir=args.out, time_mode=args.time_mode, duration_s=args.duration_s,
+                         domain_id=args.domain_id, progress=not args.quiet, share_domain=args.share_domain,
+                         allow_non_empty=args.force)
     except DomainBusy as exc:
         print(f'fgs run: {exc}', file=sys.stderr)
         return 3

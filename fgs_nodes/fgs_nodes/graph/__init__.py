@@ -9,13 +9,13 @@
   :func:`graph_nodes`, the node specs of a scenario's run.
 """
 from .processes import (DomainBusy, DomainLease, GraphEvents, NodeProcess, NodeSpec, Outcome, await_domain_clear,
-                        check_domain, claim_domain, conflict_message, domain_holder, executable, lease_domain,
+                        claim_domain, conflict_message, domain_holder, executable, lease_domain,
                         node_command, prepare_run_dir, ros_env, spawn, start_nodes, stop, supervise, uses_sim_time,
                         write_params)
 from .run import RunSummary, default_timeout_s, graph_nodes, load_run_scenario, run_scenario
 
 __all__ = ['DomainBusy', 'DomainLease', 'GraphEvents', 'NodeProcess', 'NodeSpec', 'Outcome', 'RunSummary',
-           'await_domain_clear', 'check_domain', 'claim_domain', 'conflict_message', 'default_timeout_s',
+           'await_domain_clear', 'claim_domain', 'conflict_message', 'default_timeout_s',
            'domain_holder', 'executable', 'graph_nodes', 'lease_domain', 'load_run_scenario', 'node_command',
            'prepare_run_dir', 'ros_env', 'run_scenario', 'spawn', 'start_nodes', 'stop', 'supervise',
            'uses_sim_time', 'write_params']

@@ -24,7 +24,7 @@ The rules said once:
   the bag, the time ran out): :func:`supervise`;
 * the ROS_DOMAIN_ID lease the launcher and the tests share: :func:`lease_domain`;
   the claim of an id by a graph, which refuses a second one naming the first:
-  :func:`claim_domain`, :func:`check_domain`, :func:`domain_holder`;
+  :func:`claim_domain`, :func:`domain_holder`;
 * a domain that already carries another graph (the coordinator's
   ``GRAPH_CONFLICT``): :func:`await_domain_clear`, :func:`supervise`,
   :func:`conflict_message`.
@@ -226,14 +226,6 @@ def claim_domain(domain_id: int, *, info: Optional[dict] = None, shared: bool = 
             raise DomainBusy(int(domain_id), holder)
         time.sleep(0.01)
     raise DomainBusy(int(domain_id), domain_holder(domain_id) or {})
-
-
-def check_domain(domain_id: int) -> None:
-    """Raise :class:`DomainBusy` (naming the holder) if ``domain_id`` is claimed: the early, non-binding
-    check ``fgs run --domain-id`` makes before it creates the run folder (:func:`claim_domain` decides)."""
-    holder = domain_holder(domain_id)
-    if holder is not None:
-        raise DomainBusy(int(domain_id), holder)
 
 
 def lease_domain(*, claim: Optional[dict] = None) -> DomainLease:

@@ -185,7 +185,8 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
 
 
 def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, duration_s=None,
-                 progress=True, timeout_s=None, extra_env=None, share_domain=False) -> RunSummary:
+                 progress=True, timeout_s=None, extra_env=None, share_domain=False,
+                 allow_non_empty=True) -> RunSummary:
     """Run one scenario on the node graph; returns the :class:`RunSummary` (also in ``summary.json``).
 
     Parameters
@@ -211,6 +212,10 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
         coordinator is then started alone first and watches the domain for ``SHARE_PROBE_S``
         (``$FGS_DOMAIN_PROBE_S``) before the other nodes start, and refuses if it carries FGS traffic.
 
+    allow_non_empty : bool
+        False (``fgs run`` without ``--force``): an ``out_dir`` that exists and is not empty is refused
+        (``FileExistsError``), after the domain is claimed and before anything is written.
+
     Returns
     -------
     RunSummary
@@ -234,7 +239,7 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
         lease = claim_domain(int(domain_id), info=note, shared=share_domain)
     domain_id = lease.domain_id
     try:
-        run_dir = prepare_run_dir(out_dir, sc)
+        run_dir = prepare_run_dir(out_dir, sc, allow_non_empty=allow_non_empty)
     except BaseException:
         lease.release()
         raise
