@@ -116,9 +116,11 @@ class FgsNode(Node):
         from ..core.scenario import ScenarioError, from_document
         path = Path(self.p['scenario_file'])
         try:
-            sc = from_document(yaml.safe_load(path.read_text()), source=path)
+            text = path.read_text()
+            sc = from_document(yaml.safe_load(text), source=path)
         except (OSError, yaml.YAMLError, ScenarioError, AttributeError) as exc:
             self._fail(f'scenario_file {str(path)!r}: {exc}')
+        self.scenario_text = text  # as read: the recorder stores it, the coordinator publishes it
         self.time_mode = sc.time_mode
         self.lockstep = self.time_mode == 'lockstep'
         return sc

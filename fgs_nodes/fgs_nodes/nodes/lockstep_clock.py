@@ -28,7 +28,6 @@ import json
 import os
 import sys
 import time
-from pathlib import Path
 
 import yaml
 
@@ -76,7 +75,6 @@ class LockstepClock(FgsNode):
         self.connect_timeout = self.p['connect_timeout_s']
         self.K = sc.n_steps
         self.expected = expected_endpoints(sc.cameras, sc.nodes['estimator']['inputs'])
-        self.scenario_text = Path(self.p['scenario_file']).read_text()
         q = self.time_mode
         self.clock_pub = self.create_publisher(Clock, T.CLOCK, Q.qos_for(T.CLOCK, q))
         self.scenario_pub = self.create_publisher(String, T.SCENARIO, Q.qos_for(T.SCENARIO, q))

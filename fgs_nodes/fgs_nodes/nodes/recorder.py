@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-from pathlib import Path
 
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -56,9 +55,9 @@ class Recorder(FgsNode):
         self.cameras = sc.cameras
         self.K = sc.n_steps
         seed = sc.seed
-        text = Path(self.p['scenario_file']).read_text()
         self.topics = T.all_topics(self.cameras)
-        self.writer = B.BagWriter(self.bag_path, self.topics, scenario_yaml=text, seed=seed, time_mode=self.time_mode,
+        self.writer = B.BagWriter(self.bag_path, self.topics, scenario_yaml=self.scenario_text, seed=seed,
+                                  time_mode=self.time_mode,
                                   flush_s=FLUSH_S)
         self.error = None
         self.last_frames = {}
