@@ -13,12 +13,12 @@ from typing import Callable, Iterable
 import numpy as np
 import yaml
 
+from .core.params import PROJECTIONS
 from .core.scenario import Scenario, load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "scenarios"
 GEOMETRIES = ("superbit", "gigabit")
-PROJECTIONS = ("exact", "uniform")
 
 Runner = Callable[[Scenario], dict]
 """Runs a scenario and returns its metrics dict (``core.engine.compute_metrics`` layout)."""

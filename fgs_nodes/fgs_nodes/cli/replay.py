@@ -11,6 +11,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..core.params import ESTIMATOR_MODES, TIME_MODES
 from .args import nonneg_float, positive_float
 
 from ..bag import BagError
@@ -34,7 +35,7 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
                    help='start paused (services ~/resume, ~/pause, ~/toggle_paused, ~/step, std_srvs/Trigger)')
     p.add_argument('--clock', type=positive_float, nargs='?', const=100.0, default=None, metavar='HZ',
                    help='publish /clock from the bag time at HZ (default 100 Hz when given)')
-    p.add_argument('--qos-mode', choices=('realtime', 'lockstep'),
+    p.add_argument('--qos-mode', choices=TIME_MODES,
                    help="QoS of FGS topics (default: the bag's recorded time mode, else realtime)")
     p.add_argument('--wait-subscribers', type=nonneg_float, default=10.0, metavar='S',
                    help='wait up to S seconds for every topic to match a subscriber before the first message '
@@ -101,7 +102,7 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('bag', type=Path, help='a recorded run (rosbag2 bag folder with the scenario in its metadata)')
     p.add_argument('--replace', type=_csv_list, required=True, metavar='CAM[,CAM]',
                    help='camera nodes whose recorded centroids stand in for them (e.g. fsc1,fsc2)')
-    p.add_argument('--estimator', choices=('single', 'multi'), help='run the live estimator in this mode '
+    p.add_argument('--estimator', choices=ESTIMATOR_MODES, help='run the live estimator in this mode '
                    '(default: the recorded scenario\'s)')
     p.add_argument('--out', type=Path, required=True, help='run folder for the new bag, logs and report')
     p.add_argument('--tolerance-rad', type=nonneg_float, default=0.0,

@@ -5,6 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..core.params import TIME_MODES
 from .args import domain_id, positive_float
 
 
@@ -40,7 +41,7 @@ def add_run_parser(sub) -> None:
     p = sub.add_parser('run', help='run a scenario on the ROS 2 node graph, recorded to an MCAP bag')
     p.add_argument('scenario', type=Path, help='scenario YAML')
     p.add_argument('--out', type=Path, required=True, help='run folder (bag, logs, summary.json)')
-    p.add_argument('--time-mode', choices=('lockstep', 'realtime'), help="default: the scenario's time_mode")
+    p.add_argument('--time-mode', choices=TIME_MODES, help="default: the scenario's time_mode")
     p.add_argument('--duration-s', type=positive_float, help='override the run length [s]')
     p.add_argument('--domain-id', type=domain_id, help='ROS_DOMAIN_ID (default: lease a free one)')
     p.add_argument('--share-domain', action='store_true',

@@ -5,6 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..core.params import PROJECTIONS
 from .args import nonneg_int, positive_float
 
 
@@ -15,7 +16,7 @@ def _engine_metrics(scenario):
 
 def cmd_study(args: argparse.Namespace) -> int:
     from .. import study
-    projections = study.PROJECTIONS if args.projection == "both" else (args.projection,)
+    projections = PROJECTIONS if args.projection == "both" else (args.projection,)
     geometries = tuple(args.geometries)
     over = {k: v for k, v in (("duration_s", args.duration_s), ("seed", args.seed)) if v is not None}
     open_loop = study.load_scenario(study.SCENARIOS / "open_loop_roll.yaml", **over)
@@ -62,7 +63,7 @@ def add_study_parser(sub) -> None:
     p.add_argument("--json", type=Path, help="also write the figures as JSON to this path")
     p.add_argument("--duration-s", type=positive_float, help="override the run length [s] (default: the scenarios', 300 s)")
     p.add_argument("--seed", type=nonneg_int, help="override the scenario seed")
-    p.add_argument("--projection", choices=("exact", "uniform", "both"), default="both",
+    p.add_argument("--projection", choices=PROJECTIONS + ("both",), default="both",
                    help="FSM projection model(s) to run (default: both; exact is listed first)")
     p.add_argument("--geometries", nargs="+", choices=("superbit", "gigabit"), default=["superbit", "gigabit"],
                    help="geometries to run (default: both)")
