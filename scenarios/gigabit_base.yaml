@@ -17,10 +17,14 @@ fsc1:
   ros__parameters:
     position_y_mm: 75.0           # [mm] +l/2, l = 150 mm (spec §2)
     pixel_um: 2.74                # [um] spec §2, IMX540
+    detector_width_px: 5328       # [px] Sony IMX540 (24.5 MP, 5328 x 4608); the study gives no format
+    detector_height_px: 4608      # [px]
 fsc2:
   ros__parameters:
     position_y_mm: -75.0          # [mm] -l/2
     pixel_um: 2.74                # [um] spec §2, IMX540
+    detector_width_px: 5328       # [px] Sony IMX540 (24.5 MP, 5328 x 4608); the study gives no format
+    detector_height_px: 4608      # [px]
 
 fsm_controller:
   ros__parameters:

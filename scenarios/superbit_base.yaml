@@ -46,6 +46,8 @@ fsc1:
     position_x_mm: 0.0            # [mm] FSCs lie on the focal-plane y axis (spec §2)
     position_y_mm: 20.3           # [mm] +l/2, l = 40.6 mm (spec §2); our choice of side, see README
     pixel_um: 3.45                # [um] spec §2, IMX392
+    detector_width_px: 1920       # [px] spec §2, IMX392 1920 x 1200 (orientation on the focal plane: our choice)
+    detector_height_px: 1200      # [px]
     rate_hz: 8.0                  # [Hz] spec §7, f1
     rate_sigma_hz: 2.0            # [Hz] spec §7, sigma_f1
     noise_px: 0.04                # [px] spec §7, sigma_v1
@@ -57,6 +59,8 @@ fsc2:
     position_x_mm: 0.0            # [mm]
     position_y_mm: -20.3          # [mm] -l/2 (spec §2)
     pixel_um: 4.54                # [um] spec §2, ICX674
+    detector_width_px: 1940       # [px] spec §2, ICX674 1940 x 1460 (orientation: our choice)
+    detector_height_px: 1460      # [px]
     rate_hz: 20.0                 # [Hz] spec §7, f2
     rate_sigma_hz: 5.0            # [Hz] spec §7, sigma_f2
     noise_px: 0.07                # [px] spec §7, sigma_v2

@@ -18,6 +18,8 @@ rsc:
     position_x_mm: 0.0            # [mm] not on the science focal plane (unused for the RSC)
     position_y_mm: 0.0
     pixel_um: 3.45                # [um] spec §2, IMX264
+    detector_width_px: 2448       # [px] spec §2, IMX264 2448 x 2048
+    detector_height_px: 2048      # [px]
     rate_hz: 10.0                 # [Hz] our choice (the study gives no RSC rate)
     rate_sigma_hz: 1.0            # [Hz] our choice
     noise_px: 0.05                # [px] our choice (the study gives no RSC centroid noise)

@@ -1,7 +1,7 @@
 # Attitude disturbance that reaches the FGS after the coarse stage, as the
 # rotation vector dtheta of the exponential map C_d = exp([dtheta]x).
 #
-# header.stamp    time t_k = step * dt_s
+# header.stamp    time t_k = step * dt_s (lockstep); realtime: the wall clock t0 + k dt_s
 # header.frame_id "gondola": body frame, z along the incoming boresight
 std_msgs/Header header
 uint64 step                     # [-] plant step index k

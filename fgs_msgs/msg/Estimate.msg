@@ -1,7 +1,7 @@
 # Output of the fine-guidance estimator at one control step: the centroid error
 # the controller drives to zero.
 #
-# header.stamp    time t_k = step * dt_s
+# header.stamp    time t_k = step * dt_s (lockstep); realtime: the wall clock t0 + k dt_s
 # header.frame_id "focal_plane"
 std_msgs/Header header
 uint64 step                     # [-] control step index k
@@ -14,5 +14,6 @@ bool valid                      # false: no usable input yet (the controller hol
 float64 x_mm                    # [mm] estimated centroid error, focal-plane +x
 float64 y_mm                    # [mm] estimated centroid error, focal-plane +y
 string[] camera_names           # [-] inputs, order of weights and ages_s
-float64[] weights               # [-] normalised weight of each input, w_i / sum(w)
+float64[] weights               # [-] normalised weight of each input, w_i / sum(w); 0: not used (no valid
+                                #     frame, or its latest is older than max_age_s: star lost)
 float64[] ages_s                # [s] age of each input's latest centroid at header.stamp

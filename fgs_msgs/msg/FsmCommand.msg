@@ -1,6 +1,6 @@
 # Fast steering mirror command from the PI controller at one control step.
 #
-# header.stamp    time t_k = step * dt_s
+# header.stamp    time t_k = step * dt_s (lockstep); realtime: the wall clock t0 + k dt_s
 # header.frame_id "fsm": tip about the in-plane axis, tilt about the out-of-plane axis
 std_msgs/Header header
 uint64 step                     # [-] control step index k

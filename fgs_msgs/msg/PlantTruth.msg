@@ -2,7 +2,7 @@
 # science star actually is on the focal plane, relative to its nominal
 # (undisturbed, FSM at zero) position. Includes the empirical FSC gain.
 #
-# header.stamp    time t_k = step * dt_s
+# header.stamp    time t_k = step * dt_s (lockstep); realtime: the wall clock t0 + k dt_s
 # header.frame_id "focal_plane": origin at the boresight, +y along the FSC
 #                 baseline (FSC1 at +y), +x completing the right-handed frame
 #                 looking from the FSM towards the detectors

@@ -16,16 +16,32 @@ FSM_STATE = '/fgs/fsm/state'
 LOCKSTEP_ACK = '/fgs/lockstep/ack'
 CLOCK = '/clock'
 SCENARIO = '/fgs/scenario'
+DIAGNOSTICS = '/diagnostics'  # the ROS convention's topic: what each node received and rejected
 
 RUN_AHEAD_STEPS = 100      # (> CLOCK_EVERY_STEPS) disturbance / cameras may work this far ahead of /clock
 RECORDER_LAG_STEPS = 300  # /clock waits when the recorder is this far behind
 RECORDER_ACK_EVERY = 10    # recorder reports its progress every N steps
 CLOCK_EVERY_STEPS = 50     # lockstep /clock ticks at every 50th completed step (and at the end)
+MAX_STEP_GAP = 100         # realtime: a per-step message whose step jumps further ahead is rejected
+DIAGNOSTICS_EVERY_STEPS = 100  # each checking node publishes its counts every 100th step (and at the last)
+DIAGNOSTIC_NODES = ('optics_plant', 'estimator', 'fsm_controller')  # + every camera
 
 
 def clock_ticks(n_steps: int) -> list[int]:
     """Steps at which the lockstep coordinator publishes /clock: 0, 50, 100, ... (< K) and K."""
     return list(range(0, n_steps, CLOCK_EVERY_STEPS)) + [n_steps]
+
+
+def diagnostics_steps(n_steps: int) -> list[int]:
+    """Steps after which each node of :func:`diagnostic_nodes` publishes /diagnostics: 99, 199, ... and K-1."""
+    every = DIAGNOSTICS_EVERY_STEPS
+    out = list(range(every - 1, n_steps, every))
+    return out + ([n_steps - 1] if n_steps and (not out or out[-1] != n_steps - 1) else [])
+
+
+def diagnostic_nodes(cameras) -> list[str]:
+    """The nodes that check what they receive and publish their counts on /diagnostics."""
+    return [*DIAGNOSTIC_NODES, *cameras]
 
 
 def centroid_topic(camera: str) -> str:
@@ -43,11 +59,12 @@ MSG_TYPES = {
     LOCKSTEP_ACK: 'fgs_msgs/msg/StepAck',
     CLOCK: 'rosgraph_msgs/msg/Clock',
     SCENARIO: 'std_msgs/msg/String',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 CENTROID_TYPE = 'fgs_msgs/msg/Centroid'
 
 SENSOR_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE)  # + centroid topics
-COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK)
+COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS)
 
 
 def all_topics(cameras) -> dict[str, str]:

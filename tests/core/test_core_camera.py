@@ -22,7 +22,8 @@ def frames(p, duration_s=200.0, dt=0.01, truth=(0.01, -0.02), seed=3):
         s = cam.integrate(p, s, t, *truth)
         if cam.readout_due(s, t):
             c, s = cam.read_out(p, s, t, rng)
-            out.append(c)
+            if c is not None:
+                out.append(c)
     return out
 
 
@@ -91,3 +92,35 @@ def test_same_seed_same_frames_other_seed_other_frames():
     a, b, c = frames(params(), 20.0, seed=5), frames(params(), 20.0, seed=5), frames(params(), 20.0, seed=6)
     assert a == b
     assert a != c
+
+
+@pytest.mark.parametrize("t,lost", [(0.99, False), (1.0, True), (2.999, True), (3.0, False), (4.5, True),
+                                    (5.0, False)])
+def test_star_lost_intervals_are_half_open(t, lost):
+    assert cam.star_lost(params(star_lost_intervals_s=[1.0, 3.0, 4.5, 5.0]), t) is lost
+
+
+@pytest.mark.parametrize("mode", ["invalid", "no_frames"])
+def test_a_lost_star_gives_invalid_or_no_frames_and_the_schedule_goes_on(mode):
+    """While lost: invalid frames (measured values kept, valid false) or none (frame_seq does not
+    advance); either way the draws go on, so every frame after the loss is the lossless camera's."""
+    base = frames(params(), duration_s=20.0)
+    lost = frames(params(star_lost_intervals_s=[5.0, 8.0], star_lost_mode=mode), duration_s=20.0)
+    inside = [c for c in base if 5.0 <= c.stamp_s < 8.0]
+    assert len(inside) > 30
+    if mode == "invalid":
+        assert [(c.stamp_s, c.x_px, c.y_px) for c in lost] == [(c.stamp_s, c.x_px, c.y_px) for c in base]
+        assert [c.valid for c in lost] == [not 5.0 <= c.stamp_s < 8.0 for c in base]
+    else:
+        assert [c.stamp_s for c in lost] == [c.stamp_s for c in base if not 5.0 <= c.stamp_s < 8.0]
+        assert [c.frame_seq for c in lost] == list(range(len(lost)))
+        after = [c for c in base if c.stamp_s >= 8.0]
+        assert [(c.x_px, c.y_px) for c in lost[-len(after):]] == [(c.x_px, c.y_px) for c in after]
+
+
+def test_a_star_off_the_detector_gives_invalid_frames():
+    p = params(detector_width_px=100, detector_height_px=80, noise_px=0.0)
+    on = frames(p, duration_s=1.0, truth=(49 * 0.00454, 39 * 0.00454))
+    off_x = frames(p, duration_s=1.0, truth=(51 * 0.00454, 0.0))
+    off_y = frames(p, duration_s=1.0, truth=(0.0, -41 * 0.00454))
+    assert all(c.valid for c in on) and not any(c.valid for c in off_x + off_y)

@@ -104,3 +104,46 @@ def test_roll_star_camera_reports_roll_not_focal_plane_motion():
     roll_rms_arcsec = np.std(r.attitude_rad[:, 2]) * 180 / np.pi * 3600
     # the truth channel is roll itself, seen as translation at rsc_arcsec_per_px
     assert m["rsc_rms"][name]["roll_arcsec"] == pytest.approx(roll_rms_arcsec, rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def star_loss():
+    """The shipped star-loss scenarios, 16 s: FSC1 lost 4-7 s (no frames), FSC2 lost 10-12 s (invalid)."""
+    return {m: run(load_scenario(SCEN / f"superbit_{m}_star_loss.yaml", duration_s=16.0)) for m in ("multi", "single")}
+
+
+def _span(r, a, b):
+    return (r.t_s >= a) & (r.t_s < b)
+
+
+def test_multi_star_falls_back_to_the_camera_that_still_has_its_star(star_loss):
+    r = star_loss["multi"]
+    w1, w2 = r.weights[:, 0], r.weights[:, 1]
+    assert r.estimate_valid.all(), "multi-star always had a camera"
+    # FSC1 without frames: its weight decays with age, and it is dropped max_age_s (2.5 s) after its last frame
+    last1 = r.cameras["fsc1"].stamp_s[r.cameras["fsc1"].stamp_s < 4.0].max()
+    assert (w1[_span(r, last1 + 2.5 + 0.011, 7.0)] == 0).all() and (w1[_span(r, 3.0, 4.0)] > 0.2).all()
+    assert not ((r.cameras["fsc1"].stamp_s >= 4.0) & (r.cameras["fsc1"].stamp_s < 7.0)).any()
+    # FSC2's invalid frames: dropped at its first invalid frame, FSC1 carries the estimate alone
+    first_bad = r.cameras["fsc2"].stamp_s[~r.cameras["fsc2"].valid].min()
+    assert 10.0 <= first_bad < 10.2
+    assert (w2[_span(r, first_bad + 0.011, 12.0)] == 0).all() and (w1[_span(r, first_bad + 0.011, 12.0)] == 1).all()
+    # both back: fused again
+    for a, b in ((8.0, 9.5), (13.0, 16.0)):
+        assert (w1[_span(r, a, b)] > 0.05).all() and (w2[_span(r, a, b)] > 0.05).all()
+
+
+def test_single_star_holds_its_command_while_its_camera_has_no_star_and_recovers(star_loss):
+    r = star_loss["single"]
+    fr = r.cameras["fsc2"]
+    first_bad, last_bad = fr.stamp_s[~fr.valid].min(), fr.stamp_s[~fr.valid].max()
+    held = _span(r, first_bad, last_bad + 0.001)
+    assert not r.estimate_valid[held].any()
+    assert (r.command_rad[held] == r.command_rad[held][0]).all(), "the command must hold, not integrate stale error"
+    assert (r.integral_mm_s[held] == r.integral_mm_s[held][0]).all()
+    assert r.estimate_valid[_span(r, 12.2, 16.0)].all()
+    assert r.command_rad[_span(r, 12.2, 16.0)].std(axis=0).max() > 0, "the loop runs again"
+    # FSC1 is passive in single-star: its loss changes nothing before FSC2's
+    plain = run(load_scenario(SCEN / "superbit_single.yaml", duration_s=16.0))
+    before = _span(r, 0.0, first_bad)
+    assert_allclose(r.command_rad[before], plain.command_rad[before], rtol=0, atol=0)

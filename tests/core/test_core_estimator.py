@@ -5,8 +5,8 @@ import pytest
 
 from fgs_nodes.core import estimator as est
 
-MULTI = est.EstimatorParams("multi", ("fsc1", "fsc2"), "fsc2", (1.0, 2.0), decay_s=0.5)
-SINGLE = est.EstimatorParams("single", ("fsc1", "fsc2"), "fsc2", (1.0, 1.0), decay_s=1.0)
+MULTI = est.EstimatorParams("multi", ("fsc1", "fsc2"), "fsc2", (1.0, 2.0), decay_s=0.5, max_age_s=2.5)
+SINGLE = est.EstimatorParams("single", ("fsc1", "fsc2"), "fsc2", (1.0, 1.0), decay_s=1.0, max_age_s=2.5)
 
 
 def _state(p, t1, t2, v1=True, v2=True):
@@ -52,3 +52,30 @@ def test_a_non_finite_centroid_is_not_held(bad):
     assert est.hold(MULTI, s, "fsc1", **{**good, **bad}) == s
     e = est.estimate(MULTI, s, 1.1)
     assert e.valid and (e.x_mm, e.y_mm) == (0.01, -0.02)
+
+
+@pytest.mark.parametrize("p", [MULTI, SINGLE], ids=["multi", "single"])
+def test_an_input_older_than_max_age_is_not_used(p):
+    """A camera that lost its star (no frames): at max_age_s its input drops out. Multi-star carries on
+    with the other; single-star (its active camera) gives no estimate, so the controller holds."""
+    s = _state(p, 0.0, 10.0) if p is MULTI else _state(p, 10.0, 0.0)
+    just = est.estimate(p, s, 2.5)          # fsc1 (multi) / fsc2 (single) exactly max_age_s old: still used
+    late = est.estimate(p, s, 2.5 + 1e-9)
+    if p is MULTI:
+        assert just.weights[0] > 0 and late.weights == (0.0, 1.0) and (late.x_mm, late.y_mm) == (3.0, 5.0)
+        assert late.valid
+    else:
+        assert just.valid and not late.valid
+
+
+def test_multi_star_with_every_input_stale_or_invalid_gives_no_estimate():
+    s = _state(MULTI, 0.0, 0.0, v2=False)
+    e = est.estimate(MULTI, s, 3.0)
+    assert not e.valid and e.weights == (0.0, 0.0)
+
+
+def test_a_frame_stamped_after_the_estimate_time_counts_as_age_zero():
+    """Realtime: a centroid read out just after t_k but delivered before Estimate(k) never weighs more than
+    its base weight (and a far-future stamp, which the gate rejects, could not overflow exp)."""
+    e = est.estimate(MULTI, _state(MULTI, 10.0, 10.0 + 1e6), 10.0)
+    assert e.weights == pytest.approx((1 / 3, 2 / 3), rel=1e-12)

@@ -75,8 +75,8 @@ def test_ros_parameters_are_exactly_the_schema(path):
         p = sc.ros_parameters(node)
         nested = p.pop("camera", None)
         assert set(p) == set(params.spec_table(node_type)), node
-        if node_type == "optics_plant":
-            assert list(nested) == sc.cameras
+        if node_type in ("optics_plant", "estimator"):  # the plant: every camera; the estimator: its inputs
+            assert list(nested) == (sc.cameras if node_type == "optics_plant" else sc.nodes[node]["inputs"])
             for cam, block in nested.items():
                 assert set(block) == set(params.own_table("fsc_camera")), cam
                 assert camera.CameraParams.from_params(cam, block) == camera.CameraParams.from_params(cam, sc.nodes[cam])

@@ -27,7 +27,8 @@ def test_overrides_change_only_what_they_say():
     diff = {(n, k) for n in base.nodes for k in base.nodes[n] if base.nodes[n][k] != sb.nodes[n][k]}
     assert diff == {("optics_plant", "fsm_to_focal_plane_mm"), ("optics_plant", "science_extent_x_mm"),
                     ("optics_plant", "science_extent_y_mm"), ("fsc1", "position_y_mm"), ("fsc2", "position_y_mm"),
-                    ("fsc1", "pixel_um"), ("fsc2", "pixel_um"), ("fsm_controller", "gain_scale")}
+                    ("fsc1", "pixel_um"), ("fsc2", "pixel_um"), ("fsm_controller", "gain_scale")} | {
+                    (c, f"detector_{k}_px") for c in ("fsc1", "fsc2") for k in ("width", "height")}
     assert base.nodes["fsm_controller"]["gain_scale"] == pytest.approx(180 / 610)
 
 
@@ -48,6 +49,13 @@ BAD = [
     ("disturbance", "random_phases", "yes", "expected true or false"),
     ("estimator", "weights", [1.0], "expected 2 values"),
     ("fsm_controller", "tau_s", 0.0, "expected >= 1e-06"),
+    ("fsc1", "star_lost_intervals_s", [3.0, 1.0], "expected ordered start/end pairs"),
+    ("fsc1", "star_lost_intervals_s", [1.0, 2.0, 5.0], "expected ordered start/end pairs"),
+    ("fsc1", "star_lost_intervals_s", [4.0, 5.0, 1.0, 2.0], "expected ordered start/end pairs"),
+    ("fsc1", "star_lost_mode", "sometimes", "expected one of"),
+    ("fsc1", "detector_width_px", 0, "expected >= 1"),
+    ("estimator", "max_age_s", 1.5, "not above fsc1's longest frame interval 1/min_rate_hz = 2 s"),
+    ("estimator", "max_frame_gap", 0, "expected >= 1"),
 ]
 
 

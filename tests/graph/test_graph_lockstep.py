@@ -31,10 +31,10 @@ def _run(name, out_dir, duration_s=DURATION_S):
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp('graph')
-    return {n: _run(n, base / n) for n in ('superbit_single', 'superbit_multi')}
+    return {n: _run(n, base / n) for n in ('superbit_single', 'superbit_multi', 'superbit_multi_star_loss')}
 
 
-@pytest.mark.parametrize('name', ['superbit_single', 'superbit_multi'])
+@pytest.mark.parametrize('name', ['superbit_single', 'superbit_multi', 'superbit_multi_star_loss'])
 def test_lockstep_equals_reference_engine(runs, name):
     s = runs[name]
     sc = B.bag_scenario(s.bag_path)
@@ -68,7 +68,7 @@ def test_lockstep_equals_reference_engine(runs, name):
     assert gm['sigma_sci_arcsec'] == pytest.approx(em['sigma_sci_arcsec'], rel=1e-9)
 
 
-@pytest.mark.parametrize('name', ['superbit_single', 'superbit_multi'])
+@pytest.mark.parametrize('name', ['superbit_single', 'superbit_multi', 'superbit_multi_star_loss'])
 def test_no_message_lost(runs, name):
     s = runs[name]
     sc = B.bag_scenario(s.bag_path)
@@ -104,6 +104,6 @@ def test_same_seed_identical_bag(runs, tmp_path):
     assert set(a) == set(b)
     for topic in a:
         ra, rb = a[topic], b[topic]
-        if topic == T.LOCKSTEP_ACK:  # two cameras share the topic; their interleaving is delivery order
+        if topic in (T.LOCKSTEP_ACK, T.DIAGNOSTICS):  # several publishers: their interleaving is delivery order
             ra, rb = sorted(ra), sorted(rb)
         assert ra == rb, topic

@@ -49,31 +49,37 @@ def test_nodes_start_ros2_run_style_and_talk(tmp_path, procs, ros_env):
         assert p.popen.wait(timeout=15) == 0, f'{name}\n' + p.describe()
 
 
-@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
-def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, capsys):
-    """(SIGKILL of the recorder itself: tests/graph/test_graph_crash.py.)"""
+@pytest.mark.parametrize('mode,node', [('lockstep', n) for n in ('disturbance', 'optics_plant', 'fsc1', 'estimator',
+                                                                 'fsm_controller', 'lockstep_clock')]
+                         + [('realtime', 'fsc1'), ('realtime', 'estimator')])
+def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, node, capsys):
+    """SIGKILL of any node but the recorder: the run ends non-zero naming it, no orphan is left, and the
+    bag is finalised with everything recorded up to the kill. (SIGKILL of the recorder itself:
+    tests/graph/test_graph_crash.py; of the launcher: tests/graph/test_graph_orphans.py.)"""
     run_dir = tmp_path / 'run'
     p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', f'{REPO_ROOT}/scenarios/superbit_single.yaml',
                      '--out', run_dir, '--duration-s', '120', '--time-mode', mode,
                      '--domain-id', ros_env['ROS_DOMAIN_ID']], env=ros_env, name='fgs_run')
     log = run_dir / 'logs' / 'lockstep_clock.log'
     wait_for(lambda: log.is_file() and 'PROGRESS' in log.read_text(), 60, 'the run to make progress\n' + procs.describe())
-    target = str(run_dir / 'params' / 'fsc1.yaml')
-    pids = wait_for(lambda: pids_with(target), 10, 'the fsc1 process')
+    target = str(run_dir / 'params' / f'{node}.yaml')
+    pids = wait_for(lambda: pids_with(target), 10, f'the {node} process')
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
     wait_for(lambda: p.popen.poll() is not None, 60, 'fgs run to end\n' + procs.describe())
     assert p.popen.returncode != 0
-    assert 'fsc1' in p.stderr(), p.describe()
+    assert node in p.stderr(), p.describe()
     summary = json.loads((run_dir / 'summary.json').read_text())
-    assert summary['failed_nodes'] == ['fsc1'] and summary['exit_code'] != 0
-    assert summary['exit_status']['fsc1']['returncode'] == -signal.SIGKILL
+    assert summary['failed_nodes'] == [node] and summary['exit_code'] != 0
+    assert summary['exit_status'][node]['returncode'] == -signal.SIGKILL
     # the bag is finalised and readable up to the kill (no recovery needed), and evaluates as partial
     assert (run_dir / 'bag' / 'metadata.yaml').is_file()
     capsys.readouterr()
     d = read_bag(run_dir / 'bag')
     assert 'fgs: warning' not in capsys.readouterr().err
     assert 0 < len(d.truth_step) < 12000
+    print(f'SIGKILL of {node} ({mode}): {sum(summary["topics"][t]["count"] for t in summary["topics"])} messages '
+          f'recorded, {len(d.truth_step)} steps', file=sys.__stderr__)
     if mode == 'lockstep':
         assert (d.truth_step == range(len(d.truth_step))).all()
         assert (d.command_step[:len(d.truth_step) - 1] == range(len(d.truth_step) - 1)).all()
@@ -81,7 +87,7 @@ def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, capsys):
     part = bagmetrics.evaluate(d)[0]['partial']
     assert part['planned_s'] == 120.0 and 0 < part['recorded_s'] < 120.0 and part['bag_recovered'] is None
     # no orphan node processes of this run
-    wait_for(lambda: not pids_with(str(run_dir / 'params' / 'estimator.yaml')), 10, 'nodes to be stopped')
+    wait_for(lambda: not pids_with(str(run_dir / 'params')), 10, 'nodes to be stopped')
 
 
 def _set(params, path, value):

@@ -23,7 +23,9 @@ def _scalar(name: str, k: int):
         return k % 2 == 0
     if name == 'string':
         return f'fgs_{k}_\u00b5rad'
-    if name.startswith('uint') or name in ('byte', 'char'):
+    if name == 'byte':  # rosbags packs a byte as a signed char (DiagnosticStatus.level)
+        return (7 * k + 2) % 128
+    if name.startswith('uint') or name == 'char':
         return (7 * k + 2) % 200
     if name.startswith('int'):
         return -(k % 100) - 1

@@ -9,7 +9,7 @@ Below evaluation, replay and the nodes; imports nothing from ``rclpy``,
 * :mod:`.read` — the one storage reader (and the seam for recovering truncated MCAP,
   issue 10): raw and deserialised messages, counts, the recorded scenario, the
   validated whole bag for replay with ``select`` / ``parse_remaps``, ``decoder``.
-* :mod:`.arrays` — :func:`read_bag`: the FGS topics as numpy arrays (``BagData``).
+* :mod:`.arrays` — :func:`read_bag`: the FGS topics as numpy arrays (``BagData``); :func:`read_rejections`.
 * :mod:`.write` — :class:`BagWriter`, the one writer (recorder, HIL driver; ``flush_s`` bounds what
   a crash loses), and :func:`write_result` / :func:`record` for reference-engine runs.
 * :mod:`.recover` — a cut-short MCAP read sequentially (every complete message), the warning,
@@ -18,7 +18,7 @@ Below evaluation, replay and the nodes; imports nothing from ``rclpy``,
 """
 from __future__ import annotations
 
-from .arrays import BagData, read_bag
+from .arrays import BagData, read_bag, read_rejections
 from .files import atomic_write_text
 from .metadata import (SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, BagMetadata, bag_folder, custom_data,
                        parse_scenario, read_metadata)
@@ -32,6 +32,6 @@ __all__ = [
     'BagContents', 'BagData', 'BagError', 'BagMetadata', 'BagWriter', 'MSG_NAMES', 'Recovery', 'SCENARIO_KEY',
     'SEED_KEY', 'TIME_MODE_KEY', 'TopicInfo', 'atomic_write_text', 'bag_folder', 'bag_scenario', 'custom_data',
     'decoder', 'messages', 'msg_dir', 'open_bag', 'parse_remaps', 'parse_scenario', 'raw_messages', 'read_bag',
-    'read_messages', 'read_metadata', 'record', 'repair', 'select', 'stamp_ns', 'topic_counts',
+    'read_messages', 'read_metadata', 'read_rejections', 'record', 'repair', 'select', 'stamp_ns', 'topic_counts',
     'topic_infos', 'typestore', 'with_definitions', 'write_result',
 ]

@@ -8,6 +8,7 @@ engine's :class:`~fgs_nodes.core.engine.CameraRecord`.
 from __future__ import annotations
 
 import os
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,12 +19,14 @@ from .. import topics as T
 from ..core.camera import ROLES
 from ..core.engine import CameraRecord
 from ..core.estimator import MODES
+from ..core.gate import GateState, check_sequence, parse_counts
 from ..core.timebase import stamp_s
 from .metadata import read_metadata
 from .read import decoder, messages, topic_infos
 from .recover import needs_recovery, one_warning, recover
 
 CENTROID_SUFFIX = '/centroid'
+DIAGNOSTICS_PREFIX = 'fgs/'  # our DiagnosticStatus names: fgs/<node> (nodes.inputs)
 PER_STEP = (T.ATTITUDE, T.PLANT_TRUTH, T.ESTIMATE, T.FSM_COMMAND, T.FSM_STATE, T.SCENARIO)
 
 
@@ -69,6 +72,13 @@ class BagData:
     recovered : str or None
         The bag was cut short and read by recovery (:mod:`fgs_nodes.bag.recover`): what was
         recovered, in one line; None for a complete bag.
+    rejections : dict or None
+        ``{node: {topic: {reason: n}}}``: what each checking node rejected of what it received
+        (its last ``/diagnostics`` status, :mod:`fgs_nodes.core.gate`); None when the bag has no
+        ``/diagnostics`` (an engine run: nothing is received).
+    skipped : dict
+        ``{topic: {reason: n}}``: recorded per-step messages left out of the arrays (a stray
+        publisher's: malformed, non-finite, a repeated or far-jumping step; see ``_screen``).
     """
 
     path: Path
@@ -101,6 +111,8 @@ class BagData:
     fsm_rad: NDArray[np.float64]                # (K, 2) [rad]
     cameras: dict[str, CameraRecord] = field(default_factory=dict)
     recovered: str | None = None
+    rejections: dict[str, dict[str, dict[str, int]]] | None = None
+    skipped: dict[str, dict[str, int]] = field(default_factory=dict)
 
     @property
     def has_scenario(self) -> bool:
@@ -138,12 +150,16 @@ def _stacked(rows, shapes):
     return _sorted([r[0] for r in rows], [r[1] for r in rows], *items)
 
 
-def _camera(name, cid, role, rows) -> CameraRecord:
+def _camera(name, role, rows) -> CameraRecord:
     rows.sort(key=lambda r: (r[0], r[1]))
-    r = _cols(rows, 8)
+    r = _cols(rows, 9)
+    ids = r[8].astype(np.int64)
+    values, n = np.unique(ids, return_counts=True)
+    cid = int(values[np.argmax(n)]) if len(ids) else 0  # the camera's own id: its frames' most common one
     return CameraRecord(name, cid, role, stamp_s=r[0].astype(float), frame_seq=r[1].astype(np.int64),
                         valid=r[2].astype(bool), x_px=r[3].astype(float), y_px=r[4].astype(float),
-                        x_mm=r[5].astype(float), y_mm=r[6].astype(float), exposure_s=r[7].astype(float))
+                        x_mm=r[5].astype(float), y_mm=r[6].astype(float), exposure_s=r[7].astype(float),
+                        camera_ids=ids)
 
 
 @one_warning
@@ -175,12 +191,11 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     ts = decoder(infos)
     att, tru, est, cmd, st = [], [], [], [], []
     cams: dict[str, list] = {}
-    cam_meta: dict[str, tuple[int, str]] = {}
-    truth_names: list[str] = []
-    est_inputs: list[str] = []
-    est_mode = None
+    cam_meta: dict[str, str] = {}  # camera -> role
     scenario_yaml = None
-    wanted = [t for t in infos if t.startswith(T.NS + '/') and (t in PER_STEP or t.endswith(CENTROID_SUFFIX))]
+    diag: dict[str, tuple[float, dict]] = {}
+    wanted = [t for t in infos if (t.startswith(T.NS + '/') and (t in PER_STEP or t.endswith(CENTROID_SUFFIX)))
+              or t == T.DIAGNOSTICS]
     total = max(1, sum(infos[t].count for t in wanted))
     done, next_report = 0, 0.1
     for _t, topic, raw in messages(meta.folder, topics=wanted):
@@ -188,17 +203,13 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         if topic == T.ATTITUDE:
             att.append((m.step, stamp_s(m.header.stamp), m.pitch_rad, m.cross_pitch_rad, m.roll_rad))
         elif topic == T.PLANT_TRUTH:
-            if not truth_names:
-                truth_names = list(m.camera_names)
             tru.append((m.step, stamp_s(m.header.stamp), m.fsm_tip_rad, m.fsm_tilt_rad, m.roll_sensor_x_px,
-                        np.column_stack([m.camera_x_mm, m.camera_y_mm]),
-                        np.column_stack([m.science_x_mm, m.science_y_mm])))
+                        _xy(m.camera_x_mm, m.camera_y_mm), _xy(m.science_x_mm, m.science_y_mm),
+                        tuple(m.camera_names)))
         elif topic == T.ESTIMATE:
-            if not est_inputs:
-                est_inputs = list(m.camera_names)
-            est_mode = MODES[int(m.mode)] if int(m.mode) < len(MODES) else str(m.mode)
             est.append((m.step, stamp_s(m.header.stamp), m.x_mm, m.y_mm, m.valid,
-                        np.asarray(m.weights, float), np.asarray(m.ages_s, float)))
+                        np.asarray(m.weights, float), np.asarray(m.ages_s, float), tuple(m.camera_names),
+                        int(m.mode)))
         elif topic == T.FSM_COMMAND:
             cmd.append((m.step, stamp_s(m.header.stamp), m.tip_rad, m.tilt_rad, m.integral_x_mm_s,
                         m.integral_y_mm_s))
@@ -206,17 +217,28 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
             st.append((m.step, stamp_s(m.header.stamp), m.tip_rad, m.tilt_rad))
         elif topic == T.SCENARIO:
             scenario_yaml = m.data
+        elif topic == T.DIAGNOSTICS:
+            _take_diagnostics(diag, m)
         else:
             name = topic[len(T.NS) + 1:-len(CENTROID_SUFFIX)]
             role = ROLES[int(m.role)] if int(m.role) < len(ROLES) else str(m.role)
-            cam_meta.setdefault(name, (int(m.camera_id), role))
+            cam_meta.setdefault(name, role)
             cams.setdefault(name, []).append((stamp_s(m.header.stamp), m.frame_seq, m.valid, m.x_px, m.y_px,
-                                              m.x_mm, m.y_mm, m.exposure_s))
+                                              m.x_mm, m.y_mm, m.exposure_s, int(m.camera_id)))
         done += 1
         if progress is not None and done / total >= next_report:
             progress(done / total)
             next_report += 0.1
 
+    skipped: dict[str, dict[str, int]] = {}
+    att = _screen(T.ATTITUDE, att, skipped, finite=(2, 3, 4))
+    tru = _screen(T.PLANT_TRUTH, tru, skipped, key=lambda r: (r[5].shape, r[6].shape, r[7]), finite=(2, 3, 5, 6))
+    est = _screen(T.ESTIMATE, est, skipped, key=lambda r: (r[5].shape, r[6].shape, r[7], r[8]), finite=(2, 3, 5))
+    cmd = _screen(T.FSM_COMMAND, cmd, skipped, finite=(2, 3, 4, 5))
+    st = _screen(T.FSM_STATE, st, skipped, finite=(2, 3))
+    truth_names = list(tru[0][7]) if tru else []
+    est_inputs = list(est[0][7]) if est else []
+    est_mode = (MODES[est[-1][8]] if est[-1][8] < len(MODES) else str(est[-1][8])) if est else None
     a_step, a_t, a_rad = _by_step(att, (3,))
     t_step, t_t, t_fsm, t_rsc, t_cam, t_sci = _stacked(
         [(r[0], r[1], (r[2], r[3]), r[4], r[5], r[6]) for r in tru], ((0, 2), (0,), (0, 0, 2), (0, 0, 2)))
@@ -234,4 +256,77 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         estimate_mode=est_mode, estimate_inputs=est_inputs, weights=e_w, ages_s=e_age,
         command_step=c_step, command_t_s=c_t, command_rad=c_ang, integral_mm_s=c_int,
         state_step=s_step, state_t_s=s_t, fsm_rad=s_ang,
-        cameras={n: _camera(n, *cam_meta[n], rows) for n, rows in cams.items()}, recovered=recovered)
+        cameras={n: _camera(n, cam_meta[n], rows) for n, rows in cams.items()}, recovered=recovered,
+        rejections=_rejections(diag) if T.DIAGNOSTICS in infos else None, skipped=skipped)
+
+
+def _xy(x, y) -> np.ndarray:
+    """``(N, 2)`` from two lists; lists of unequal length give an ``(N, 0)``-shaped misfit (malformed)."""
+    return np.column_stack([x, y]) if len(x) == len(y) else np.zeros((max(len(x), len(y)), 0))
+
+
+def _screen(topic: str, rows: list, skipped: dict, *, key=None, finite=()) -> list:
+    """The rows ``(step, t, *fields)`` of a per-step topic that a reader can trust, sorted by step.
+
+    A bag holds what was on the wire, a stray publisher's messages too. Dropped, and counted in
+    ``skipped[topic][reason]`` (:data:`fgs_nodes.core.gate.REASONS`): ``malformed`` (array lengths or
+    camera names, ``key``, other than most of the topic's messages), ``non_finite`` (a field at an
+    index in ``finite``), and by :func:`~fgs_nodes.core.gate.check_sequence` in step order from the
+    first step its successor follows: ``seq_repeat`` (a step recorded twice: the first is kept) and
+    ``seq_jump`` (beyond ``topics.MAX_STEP_GAP`` past the last kept step).
+    """
+    bad: dict[str, int] = {}
+    if key is not None and rows:
+        keys = [key(r) for r in rows]
+        common = Counter(keys).most_common(1)[0][0]
+        bad["malformed"] = sum(k != common for k in keys)
+        rows = [r for r, k in zip(rows, keys) if k == common]
+    if finite:
+        n = len(rows)
+        rows = [r for r in rows if all(np.isfinite(r[i]).all() for i in finite)]
+        bad["non_finite"] = n - len(rows)
+    rows.sort(key=lambda r: r[0])
+    steps = {r[0] for r in rows}
+    follow = [k for k in steps if k + 1 in steps]
+    state = GateState(last_seq=(min(follow) if follow else min(steps, default=0)) - 1)
+    kept = []
+    for r in rows:
+        reason, new = check_sequence(state, r[0], T.MAX_STEP_GAP)
+        if reason is None:
+            state = new
+            kept.append(r)
+        else:
+            bad[reason] = bad.get(reason, 0) + 1
+    bad = {r: n for r, n in sorted(bad.items()) if n}
+    if bad:
+        skipped[topic] = bad
+    return kept
+
+
+def _take_diagnostics(diag: dict, m) -> None:
+    """Keep the latest (by stamp) of each of our ``DiagnosticStatus`` in ``diag``: name -> (t, counts)."""
+    t = stamp_s(m.header.stamp)
+    for status in m.status:
+        if status.name.startswith(DIAGNOSTICS_PREFIX) and t >= diag.get(status.name, (-np.inf,))[0]:
+            diag[status.name] = (t, parse_counts((v.key, v.value) for v in status.values))
+
+
+def _rejections(diag: dict) -> dict:
+    return {name[len(DIAGNOSTICS_PREFIX):]: counts for name, (_t, counts) in sorted(diag.items())}
+
+
+@one_warning
+def read_rejections(path: str | os.PathLike) -> dict[str, dict[str, dict[str, int]]] | None:
+    """Only :attr:`BagData.rejections` of the bag at ``path`` (reads /diagnostics alone: cheap on a long run)."""
+    meta = read_metadata(path)
+    reason = needs_recovery(meta.folder)
+    if reason:
+        recover(meta.folder, reason=reason)
+    infos = topic_infos(meta.folder)
+    if T.DIAGNOSTICS not in infos:
+        return None
+    ts = decoder(infos)
+    diag: dict = {}
+    for _t, _topic, raw in messages(meta.folder, topics=[T.DIAGNOSTICS]):
+        _take_diagnostics(diag, ts.deserialize_cdr(raw, infos[T.DIAGNOSTICS].msgtype))
+    return _rejections(diag)

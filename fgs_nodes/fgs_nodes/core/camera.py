@@ -36,8 +36,13 @@ class CameraParams:
     exposure_s: float
     start_offset_s: float
     dropout_probability: float
+    detector_width_px: int
+    detector_height_px: int
+    star_lost_intervals_s: tuple[float, ...]
+    star_lost_mode: str
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "star_lost_intervals_s", tuple(self.star_lost_intervals_s))
         check_fields(self, "fsc_camera")
 
     @property
@@ -115,6 +120,17 @@ def integrate(params: CameraParams, state: CameraState, t_s: float, x_mm: float,
                        state.n_samples + 1, start)
 
 
+def star_lost(params: CameraParams, t_s: float) -> bool:
+    """True when ``t_s`` [s] lies in one of the camera's ``star_lost_intervals_s`` (``[start, end)``)."""
+    iv = params.star_lost_intervals_s
+    return any(iv[i] - TIME_EPS_S <= t_s < iv[i + 1] - TIME_EPS_S for i in range(0, len(iv) - 1, 2))
+
+
+def on_detector(params: CameraParams, x_px: float, y_px: float) -> bool:
+    """True when a centroid at ``(x_px, y_px)`` [px] from the camera centre lies on the detector."""
+    return abs(x_px) <= 0.5 * params.detector_width_px and abs(y_px) <= 0.5 * params.detector_height_px
+
+
 def draw_interval_s(params: CameraParams, rng: np.random.Generator) -> float:
     """Time to the next frame, ``1/f`` with ``f ~ N(rate_hz, rate_sigma_hz²)`` redrawn below ``min_rate_hz``."""
     while True:
@@ -124,11 +140,16 @@ def draw_interval_s(params: CameraParams, rng: np.random.Generator) -> float:
 
 
 def read_out(params: CameraParams, state: CameraState, t_s: float,
-             rng: np.random.Generator) -> tuple[Centroid, CameraState]:
+             rng: np.random.Generator) -> tuple[Centroid | None, CameraState]:
     """Read the exposure out as a centroid and schedule the next frame.
 
     Draw order from ``rng`` (fixed, so every process reproduces it): x noise,
     y noise, the dropout draw when ``dropout_probability > 0``, the next interval.
+    The frame has no star (``valid`` false) after a dropout draw, inside a
+    ``star_lost_intervals_s`` interval, or when the measured centroid is off the
+    detector; inside an interval with ``star_lost_mode: no_frames`` there is no
+    frame at all (``None``; ``frame_seq`` does not advance), the draws are made
+    all the same, so the noise after the star returns is the run's without loss.
 
     Parameters
     ----------
@@ -147,9 +168,13 @@ def read_out(params: CameraParams, state: CameraState, t_s: float,
     x_px = state.sum_x_mm / state.n_samples / pix + nx
     y_px = state.sum_y_mm / state.n_samples / pix + ny
     valid = not (params.dropout_probability > 0.0 and rng.random() < params.dropout_probability)
+    interval_s = draw_interval_s(params, rng)
+    lost = bool(params.star_lost_intervals_s) and star_lost(params, t_s)
+    if lost and params.star_lost_mode == "no_frames":
+        return None, CameraState(next_readout_s=state.next_readout_s + interval_s, frame_seq=state.frame_seq)
+    valid = valid and not lost and on_detector(params, x_px, y_px)
     exposure_s = max(t_s - state.exposure_start_s, 0.0)
     c = Centroid(params.camera_id, params.role, state.frame_seq, valid, x_px, y_px, x_px * pix, y_px * pix,
                  t_s, state.exposure_start_s, exposure_s)
-    nxt = CameraState(next_readout_s=state.next_readout_s + draw_interval_s(params, rng),
-                      frame_seq=state.frame_seq + 1)
+    nxt = CameraState(next_readout_s=state.next_readout_s + interval_s, frame_seq=state.frame_seq + 1)
     return c, nxt

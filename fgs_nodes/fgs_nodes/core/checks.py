@@ -5,9 +5,12 @@ by every node to its own ROS parameters, so a scenario file, ``fgs run``,
 ``ros2 launch`` and a node started by hand refuse the same things:
 
 * a camera faster than the loop (``rate_hz`` above ``1/dt_s``), or whose rate
-  draws can never pass ``min_rate_hz``;
+  draws can never pass ``min_rate_hz``; star-loss intervals that are not
+  ordered start/end pairs;
 * an estimator whose ``weights`` do not pair with ``inputs``, sum to zero
   (the loop would never close) or whose ``active_camera`` is not an input;
+  a ``max_age_s`` that a normal frame interval of an input (up to
+  ``1/min_rate_hz``) could exceed (the input would drop out while its star is there);
 * disturbance mode and PSD lists that do not pair up;
 * a roll-sensor camera without ``rsc_arcsec_per_px``;
 * a focal-plane point (camera centre or science star) at or beyond ``d``
@@ -35,10 +38,14 @@ def _camera(p: Mapping) -> list[Problem]:
     if p["rate_hz"] < p["min_rate_hz"]:
         out.append(("min_rate_hz", f"{p['min_rate_hz']:g} Hz is above the mean rate rate_hz = {p['rate_hz']:g} Hz "
                                    "(rate draws below min_rate_hz are redrawn)"))
+    lost = list(p["star_lost_intervals_s"])
+    if len(lost) % 2 or any(not a < b for a, b in zip(lost[0::2], lost[1::2])) or lost != sorted(lost):
+        out.append(("star_lost_intervals_s", f"expected ordered start/end pairs [t0, t1, t2, t3, ...] with each "
+                                             f"start < end, got {lost}"))
     return out
 
 
-def _estimator(p: Mapping) -> list[Problem]:
+def _estimator(p: Mapping, cameras: Mapping[str, Mapping] | None) -> list[Problem]:
     out = []
     inputs, weights = list(p["inputs"]), list(p["weights"])
     if not inputs or len(set(inputs)) != len(inputs):
@@ -49,6 +56,12 @@ def _estimator(p: Mapping) -> list[Problem]:
         out.append(("weights", f"expected a positive sum, got {weights} (no input would ever count)"))
     if p["active_camera"] not in inputs:
         out.append(("active_camera", f"expected one of inputs {inputs}, got {p['active_camera']!r}"))
+    for name in inputs:
+        c = (cameras or {}).get(name)
+        if c is not None and p["max_age_s"] <= 1.0 / c["min_rate_hz"]:
+            out.append(("max_age_s", f"{p['max_age_s']:g} s is not above {name}'s longest frame interval "
+                                     f"1/min_rate_hz = {1.0 / c['min_rate_hz']:g} s (the input would drop out "
+                                     "while its star is there)"))
     return out
 
 
@@ -107,7 +120,7 @@ def node_problems(node_type: str, p: Mapping, *, cameras: Mapping[str, Mapping] 
     p : mapping
         The node's parameters (with the scenario settings it receives, e.g. ``dt_s``).
     cameras : mapping, optional
-        ``optics_plant`` only: ``{name: camera block}`` of every camera, for their positions.
+        ``optics_plant`` and ``estimator``: ``{name: camera block}`` of the cameras (positions, frame rates).
 
     Returns
     -------
@@ -117,7 +130,7 @@ def node_problems(node_type: str, p: Mapping, *, cameras: Mapping[str, Mapping] 
     if node_type == "fsc_camera":
         return _camera(p)
     if node_type == "estimator":
-        return _estimator(p)
+        return _estimator(p, cameras)
     if node_type == "disturbance":
         return _disturbance(p)
     if node_type == "optics_plant":

@@ -51,6 +51,9 @@ class CameraRecord:
         [s] exposure length of each frame.
     step : ndarray of int64, shape (F,), or None
         Plant step of each readout (engine runs; None when read from a bag).
+    camera_ids : ndarray of int64, shape (F,), or None
+        ``camera_id`` of each frame as recorded (read from a bag, where a stray publisher may
+        have sent another id; None for engine runs: every frame is ``camera_id``).
     """
 
     name: str
@@ -65,6 +68,7 @@ class CameraRecord:
     y_mm: NDArray[np.float64]                   # (F,) [mm]
     exposure_s: NDArray[np.float64]             # (F,) [s]
     step: NDArray[np.int64] | None = None       # (F,) [-], engine runs only
+    camera_ids: NDArray[np.int64] | None = None  # (F,) [-], bags only
 
 
 @dataclass
@@ -155,6 +159,8 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
                 cstate[i] = cam.integrate(c, cstate[i], t, truth[i][0], truth[i][1])
                 if cam.readout_due(cstate[i], t):
                     m, cstate[i] = cam.read_out(c, cstate[i], t, rngs[i])
+                    if m is None:  # star lost, no frame
+                        continue
                     frames[i].append((t, k, m.frame_seq, m.valid, m.x_px, m.y_px, m.x_mm, m.y_mm))
                     zoh = est.hold(ep, zoh, c.name, m.x_mm, m.y_mm, m.stamp_s, m.valid)
             next_event = min(s.next_readout_s - c.exposure_s for s, c in zip(cstate, cams))

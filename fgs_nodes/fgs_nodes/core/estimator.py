@@ -32,6 +32,8 @@ class EstimatorParams:
         Multi-star base weights ``w~_i`` [-].
     decay_s : float
         Multi-star age decay constant ``tau_d`` [s].
+    max_age_s : float
+        An input whose latest frame is older than this [s] is not used (its star is taken as lost).
     """
 
     mode: str
@@ -39,6 +41,7 @@ class EstimatorParams:
     active_camera: str
     weights: tuple[float, ...]
     decay_s: float
+    max_age_s: float
 
     def __post_init__(self) -> None:
         check_fields(self, "estimator")
@@ -47,7 +50,8 @@ class EstimatorParams:
     def from_params(cls, p: dict) -> "EstimatorParams":
         """From an ``estimator`` block (missing keys take the schema's defaults)."""
         v = resolve("estimator", p, keys=schema_fields(cls, "estimator"))
-        return cls(v["mode"], tuple(v["inputs"]), v["active_camera"], tuple(v["weights"]), v["decay_s"])
+        return cls(v["mode"], tuple(v["inputs"]), v["active_camera"], tuple(v["weights"]), v["decay_s"],
+                   v["max_age_s"])
 
 
 class Held(NamedTuple):
@@ -91,17 +95,19 @@ def _ages(state: ZohState, t_s: float) -> tuple[float, ...]:
 
 
 def estimate_single(params: EstimatorParams, state: ZohState, t_s: float) -> EstimateOut:
-    """``ĉ_k = c~_active,k``: the active camera's last valid centroid."""
+    """``ĉ_k = c~_active,k``: the active camera's last centroid, if valid and at most ``max_age_s`` old;
+    otherwise no estimate (``valid`` false: the controller holds its command)."""
     i = params.inputs.index(params.active_camera)
     h = state[i]
     w = tuple(1.0 if j == i else 0.0 for j in range(len(state)))
-    if h is None or not h.valid:
+    if h is None or not h.valid or t_s - h.stamp_s > params.max_age_s:
         return EstimateOut(False, 0.0, 0.0, w, _ages(state, t_s))
     return EstimateOut(True, h.x_mm, h.y_mm, w, _ages(state, t_s))
 
 
 def estimate_multi(params: EstimatorParams, state: ZohState, t_s: float) -> EstimateOut:
-    """``ĉ = Σ w_i c~_i / Σ w_i`` with ``w_i = w~_i exp(−τ_i/τ_d)`` over valid inputs."""
+    """``ĉ = Σ w_i c~_i / Σ w_i`` with ``w_i = w~_i exp(−τ_i/τ_d)`` over valid inputs at most ``max_age_s``
+    old (a lost star's input gets weight 0: the others carry the estimate; none left: no estimate)."""
     ages, raw = [], []
     total = x = y = 0.0
     for h, wt in zip(state, params.weights):
@@ -111,7 +117,8 @@ def estimate_multi(params: EstimatorParams, state: ZohState, t_s: float) -> Esti
             continue
         age = t_s - h.stamp_s
         ages.append(age)
-        w = wt * math.exp(-age / params.decay_s) if h.valid else 0.0
+        # a frame stamped after t_s (realtime delivery) counts as age 0, never more than its base weight
+        w = wt * math.exp(-max(age, 0.0) / params.decay_s) if h.valid and age <= params.max_age_s else 0.0
         raw.append(w)
         if w > 0.0:
             total += w

@@ -176,6 +176,16 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
         _p("exposure_s", "float", "[s] exposure; 0 = instantaneous sample at readout", 0.0, min=0.0),
         _p("start_offset_s", "float", "[s] time of the first readout", 0.0, min=0.0),
         _p("dropout_probability", "float", "[-] probability that a frame loses its star (valid = false)", 0.0, min=0.0, max=1.0),
+        _p("detector_width_px", "int", "[px] detector width along focal-plane x: a star farther than half of it from "
+           "the camera centre is off the detector (the frame is flagged invalid; a received centroid beyond it is "
+           "rejected)", 2048, min=1, max=100000),
+        _p("detector_height_px", "int", "[px] detector height along focal-plane y (as detector_width_px)", 2048,
+           min=1, max=100000),
+        _p("star_lost_intervals_s", "float_list", "[s] run-time intervals in which the camera has no guide star, as "
+           "start/end pairs [t0, t1, t2, t3, ...] (clouds, a bright transient, a star that drifts out)", [], min=0.0),
+        _p("star_lost_mode", "str", "What the camera does while its star is lost: invalid = frames go on, flagged "
+           "valid = false; no_frames = no frames at all (noise draws continue, so the rest of the run is unchanged)",
+           "invalid", choices=("invalid", "no_frames")),
     ),
     "estimator": (
         _p("mode", "str", "single: active camera only; multi: age-weighted mean", choices=ESTIMATOR_MODES),
@@ -183,6 +193,14 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
         _p("active_camera", "str", "Single-star: the camera that drives the loop"),
         _p("weights", "float_list", "[-] multi-star base weights w~_i, one per input", min=0.0),
         _p("decay_s", "float", "[s] multi-star age decay constant tau_d", min=1e-6),
+        _p("max_age_s", "float", "[s] an input whose latest frame is older is not used (its star is taken as lost): "
+           "multi-star drops it, single-star holds; must exceed every input's longest frame interval "
+           "1/min_rate_hz", 2.5, min=0.0, min_exclusive=True, max=3600.0),
+        _p("future_tolerance_s", "float", "[s] a received centroid stamped more than this ahead of the estimator's "
+           "clock is rejected (clock skew between hosts belongs here)", 0.5, min=0.0, max=3600.0),
+        _p("max_frame_gap", "int", "[-] a received centroid whose frame_seq jumps more than this past the camera's "
+           "last accepted frame is rejected (three consecutive frames of a new sequence re-synchronise: a "
+           "restarted camera)", 100, min=1, max=2 ** 31),
     ),
     "fsm_controller": (
         _p("kp_x_rad_per_mm", "float", "[rad/mm] proportional gain, x loop (tilt)", min=0.0),

@@ -102,13 +102,14 @@ class Scenario:
         Its block with the scenario settings it receives (seed, dt_s, duration_s,
         time_mode, ...); the ``optics_plant`` also gets every camera's own block
         as the nested parameters ``camera.<name>.<key>``, from which it builds
-        the same plant model as the engine.
+        the same plant model as the engine, and the ``estimator`` those of its
+        inputs (ids, detector sizes and frame rates its input checks use).
         """
         p = copy.deepcopy(self.nodes[node])
-        if node == "optics_plant":
+        if node in ("optics_plant", "estimator"):
             own = own_table("fsc_camera")
-            p["camera"] = {c: {k: copy.deepcopy(v) for k, v in self.nodes[c].items() if k in own}
-                           for c in self.cameras}
+            names = self.cameras if node == "optics_plant" else p["inputs"]
+            p["camera"] = {c: {k: copy.deepcopy(v) for k, v in self.nodes[c].items() if k in own} for c in names}
         return p
 
 

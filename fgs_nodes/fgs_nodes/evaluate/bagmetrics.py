@@ -12,6 +12,7 @@ the plate scale from ``default_plate_scale_arcsec_per_um`` (CLI
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,8 @@ import numpy as np
 from .. import topics as T
 from ..bag import BagData, parse_scenario
 from ..core import flight_analysis as fa
+from ..core import gate
+from ..core.camera import CameraParams
 from ..core.metrics import RunInfo, compute_metrics
 from ..core.model import scenario_plant_model
 from ..core.scenario import Scenario
@@ -127,17 +130,78 @@ def frame_stamps_s(data: BagData, names, sc: Scenario | None) -> dict:
 
 
 def weights_summary(data: BagData) -> dict:
-    """Estimator weights over time: per input mean, min, max, fraction of steps it dominates (> 0.5)."""
+    """Estimator weights over time: per input mean, min, max, fraction of steps it dominates (> 0.5),
+    fraction of steps it was used (a valid estimate with a weight > 0), and the age of its latest
+    frame (mean, max over the steps it had one; None if it never had one)."""
     out = {}
     if data.weights.size == 0:
         return out
+    valid = data.estimate_valid
     for i, n in enumerate(data.estimate_inputs):
         w = data.weights[:, i]
         a = data.ages_s[:, i]
+        a = a[np.isfinite(a)]  # NaN before an input's first frame
         out[n] = {"mean": float(w.mean()), "min": float(w.min()), "max": float(w.max()),
                   "std": float(w.std()), "fraction_dominant": float(np.mean(w > 0.5)),
-                  "age_mean_s": float(a.mean()), "age_max_s": float(a.max())}
+                  "fraction_used": float(np.mean(valid & (w > 0))),
+                  "age_mean_s": float(a.mean()) if a.size else None, "age_max_s": float(a.max()) if a.size else None}
     return out
+
+
+def screen_centroids(data: BagData, sc: Scenario | None) -> tuple[BagData, dict[str, dict[str, int]]]:
+    """The bag's centroids that pass the estimator's checks (:func:`fgs_nodes.core.gate.check_centroid`),
+    and what the others failed: ``{camera: {reason: n}}``.
+
+    A bag holds what was on the wire, including what a node rejected (a stray publisher, a broken
+    bench camera); the metrics are computed on the frames that pass. Frames are checked in stamp
+    order, against the camera's id and detector from the scenario (without one: finite values and the
+    camera's most common id), with "now" the last per-step stamp of the bag (a frame stamped beyond
+    the run is in the future) and the first one, less the tolerance, the earliest.
+    """
+    stamps = [a for a in (data.truth_t_s, data.estimate_t_s, data.attitude_t_s) if a.size]
+    tol, gap = ((sc.nodes["estimator"]["future_tolerance_s"], sc.nodes["estimator"]["max_frame_gap"])
+                if sc is not None else (0.5, 2 ** 31))
+    now = max(float(a.max()) for a in stamps) if stamps else np.inf
+    earliest = min(float(a.min()) for a in stamps) - tol if stamps else -np.inf
+    kept, counts = {}, {}
+    for name, c in data.cameras.items():
+        if sc is not None and name in sc.nodes:
+            p = gate.GateParams.for_camera(CameraParams.from_params(name, sc.nodes[name]), future_tolerance_s=tol,
+                                           max_frame_gap=gap)
+        else:
+            p = gate.GateParams(c.camera_id, np.inf, np.inf, 1.0, tol, gap)
+        state, ok, why = gate.GateState(), np.zeros(len(c.stamp_s), bool), {}
+        for i in range(len(c.stamp_s)):
+            reason, new = gate.check_centroid(p, state, camera_id=c.camera_id if c.camera_ids is None else
+                                              int(c.camera_ids[i]), frame_seq=int(c.frame_seq[i]),
+                                              valid=bool(c.valid[i]), x_px=c.x_px[i], y_px=c.y_px[i],
+                                              x_mm=c.x_mm[i], y_mm=c.y_mm[i], stamp_s=c.stamp_s[i], now_s=now,
+                                              earliest_s=earliest)
+            if reason is None:
+                state, ok[i] = new, True
+            else:
+                why[reason] = why.get(reason, 0) + 1
+        if why:
+            counts[name] = dict(sorted(why.items()))
+            fields = {f.name: (v[ok] if isinstance(v := getattr(c, f.name), np.ndarray) else v)
+                      for f in dataclasses.fields(c)}
+            c = type(c)(**fields)
+        kept[name] = c
+    return (dataclasses.replace(data, cameras=kept) if counts else data), counts
+
+
+def rejections_summary(data: BagData) -> dict | None:
+    """What the graph's nodes rejected of what they received (``/diagnostics``): ``{"total": n,
+    "by_node": {node: {topic: {reason: n}}}, "by_reason": {reason: n}}``; None when the bag has no
+    ``/diagnostics`` (an engine run, or a bag recorded without them)."""
+    if data.rejections is None:
+        return None
+    by_reason: dict[str, int] = {}
+    for topics in data.rejections.values():
+        for reasons in topics.values():
+            for r, n in reasons.items():
+                by_reason[r] = by_reason.get(r, 0) + n
+    return {"total": sum(by_reason.values()), "by_node": data.rejections, "by_reason": dict(sorted(by_reason.items()))}
 
 
 def frame_interval_stats(data: BagData) -> dict:
@@ -230,13 +294,15 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
     (dict, Context)
         The table of :func:`fgs_nodes.core.metrics.compute_metrics` (when the bag has the truth
         and the commands) plus the evaluation's extras (``missing``, ``topics``, frame
-        intervals, estimator weights, measured centroid rms [px], disturbance rms [arcsec],
+        intervals, estimator weights and use, received messages the nodes rejected
+        (``input_rejections``), measured centroid rms [px], disturbance rms [arcsec],
         ``flight_analysis`` with an RSC, ``partial`` when the bag holds less than the planned
         run, :func:`partial_run`: its metrics are over the steps recorded); and what was known
         of the run.
     """
     ctx = context(data, default_plate_scale_arcsec_per_um=default_plate_scale_arcsec_per_um, scenario=scenario)
     sc = ctx.scenario
+    data, screened = screen_centroids(data, sc)
     missing = list(ctx.missing)
     if data.truth_step.size == 0:
         missing.append("/fgs/plant/truth is absent: no science or FSC residual metrics (σ̄_sci needs the truth)")
@@ -270,6 +336,9 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
     out["plate_scale_arcsec_per_mm"] = ctx.plate_scale_arcsec_per_mm
     out["estimator_mode"] = data.estimate_mode
     out["estimator_weights"] = weights_summary(data)
+    out["input_rejections"] = rejections_summary(data)
+    # {topic: {reason: n}}: recorded messages the evaluation left out (failed the checks; a stray publisher's)
+    out["recorded_messages_excluded"] = {**data.skipped, **{T.centroid_topic(c): v for c, v in screened.items()}}
     out["frame_intervals"] = frame_interval_stats(data)
     out["measured_centroid_rms_px"] = {n: {"x": float(np.std(c.x_px[c.valid])), "y": float(np.std(c.y_px[c.valid]))}
                                        for n, c in data.cameras.items() if c.valid.any()}

@@ -99,9 +99,21 @@ def markdown_report(m: dict, figs: dict[str, Path], out: Path) -> str:
         L.append(f"| {n} | {v['role']} | {v['frames']} | " + " | ".join(cells) + f" | {v['invalid_frames']} |")
     if m["estimator_weights"]:
         L += ["", f"Estimator ({m.get('estimator_mode')}) weights over time:", "",
-              "| input | mean | min | max | fraction dominant | mean age [s] |", "|---|---|---|---|---|---|"]
+              "| input | mean | min | max | fraction dominant | fraction used | mean age [s] | max age [s] |",
+              "|---|---|---|---|---|---|---|---|"]
         L += [f"| {n} | {v['mean']:.3f} | {v['min']:.3f} | {v['max']:.3f} | {v['fraction_dominant']:.3f} | "
-              f"{v['age_mean_s']:.4f} |" for n, v in m["estimator_weights"].items()]
+              f"{v['fraction_used']:.3f} | {_fmt(v['age_mean_s'])} | {_fmt(v['age_max_s'])} |"
+              for n, v in m["estimator_weights"].items()]
+    rej = m.get("input_rejections")
+    if rej is None:
+        L += ["", "Input checks: no `/diagnostics` in the bag (an engine run: nothing was received)."]
+    elif not rej["total"]:
+        L += ["", "Input checks: every message the nodes received passed their checks (0 rejected)."]
+    else:
+        L += ["", f"**Input checks: {rej['total']} received messages rejected** (dropped, or replaced by the last "
+              "good value):", "", "| node | topic | reason | messages |", "|---|---|---|---|"]
+        L += [f"| {node} | {topic} | {reason} | {n} |" for node, topics in rej["by_node"].items()
+              for topic, reasons in topics.items() for reason, n in reasons.items()]
     fl = m.get("flight_analysis")
     if fl:
         L += ["", f"## Flight-data analysis (spec §9), RSC `{fl['rsc']}` rms {fl['rsc_rms_px']:.3f} px", "",

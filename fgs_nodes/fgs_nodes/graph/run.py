@@ -145,7 +145,7 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
     from .. import bag as B
     exit_status = {p.name: {'returncode': p.poll(), 'stopped_by': how.get(p.name)} for p in procs}
     bag_path = run_dir / 'bag'
-    counts = {}
+    counts, rejections = {}, None
     if conflict:
         if bag_path.exists():
             shutil.rmtree(bag_path, ignore_errors=True)
@@ -153,6 +153,7 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
     else:
         try:
             counts = B.topic_counts(bag_path)
+            rejections = B.read_rejections(bag_path)
         except Exception as exc:  # bag unreadable: report it
             message = (message + '; ' if message else '') + f'bag not readable: {exc}'
             failed = failed or ['recorder']
@@ -170,6 +171,10 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
         'topics': rates, 'exit_status': exit_status, 'failed_nodes': failed, 'message': message,
         'exit_code': code, 'bag': None if conflict else str(bag_path), 'recorder': events.get('recorder_done'),
         'conflict': events.get('conflict') if conflict else None,
+        # {node: {topic: {reason: n}}}: received messages each node rejected (its last /diagnostics)
+        'input_rejections': rejections,
+        'rejected_messages': (sum(n for t in rejections.values() for r in t.values() for n in r.values())
+                              if rejections is not None else None),
     }
     try:   # atomic: a reader sees the whole summary or none; a full disk / read-only folder is reported
         B.atomic_write_text(run_dir / 'summary.json', json.dumps(data, indent=2, default=str))
@@ -178,8 +183,11 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
         message = (message + '; ' if message else '') + f'summary.json not written: {exc.strerror or exc}'
         data.update(exit_code=code, message=message)
     if progress:
+        rejected = data['rejected_messages']
         print(f'{sc.name} {mode}: ' + (f'FAILED: {message}' if code else
-                                       f'{sim_s:.1f} sim-s in {run_wall:.1f} wall-s, bag {bag_path}'),
+                                       f'{sim_s:.1f} sim-s in {run_wall:.1f} wall-s, bag {bag_path}'
+                                       + (f'; {rejected} received messages rejected (summary.json: '
+                                          'input_rejections)' if rejected else '')),
               file=sys.stderr, flush=True)
     return RunSummary(run_dir, bag_path, code, failed, message, data)
 

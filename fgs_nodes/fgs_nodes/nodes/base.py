@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 import signal
-import threading
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -184,19 +183,37 @@ def spin_node(node: Node, *, until=None) -> None:
         ex.remove_node(node)
 
 
-_SIGNALLED = threading.Event()  # set by the node's own SIGINT/SIGTERM handler (rclpy's handler chains to it)
+class _Signalled:
+    """Set by the node's own SIGINT/SIGTERM handler (rclpy's handler chains to it). A plain attribute,
+    not a ``threading.Event``: ``Event.set`` takes a lock, and a second signal arriving inside it (the
+    parent-death SIGTERM right after another) would deadlock the handler on that lock; the node then
+    never exits (seen once in ~15 SIGKILLs of the launcher)."""
+
+    flag = False
+
+    @classmethod
+    def is_set(cls) -> bool:
+        return cls.flag
+
+
+_SIGNALLED = _Signalled
 
 
 def _on_signal(signum, frame):
-    _SIGNALLED.set()
+    _Signalled.flag = True
     if signum == signal.SIGINT:
         raise KeyboardInterrupt  # Python's own SIGINT behaviour; SIGTERM: rclpy shuts the context down
 
 
 def watch_signals() -> None:
-    """Install the handler that marks a signal for :func:`spin_node` (before ``rclpy.init``, which chains to it)."""
+    """Install the handler that marks a signal for :func:`spin_node` (before ``rclpy.init``, which chains to it),
+    and SIGUSR1 to print every thread's Python stack to stderr (the node's log): ``kill -USR1 PID`` on a
+    node that hangs."""
+    import faulthandler
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _on_signal)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
 
 
 def ignore_signals() -> None:

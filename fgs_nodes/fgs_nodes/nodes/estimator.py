@@ -7,6 +7,13 @@ engine's order, whatever order the topics deliver in.
 realtime: a step is estimated when every input camera acked it (or some camera
 is already RT_SKIP_STEPS ahead, so a lost ack cannot stall the loop), holding
 whatever centroids have arrived.
+
+Every received centroid passes ``core.gate.check_centroid`` first (camera id,
+finite, on the detector, not stamped in the future, frame_seq and stamp in
+order); one that fails is dropped, counted and reported (``InputChecks``): its
+camera's held centroid ages, and after ``max_age_s`` the input is not used.
+Parameters: the ``estimator`` block and each input camera's block as
+``camera.<name>.<key>`` (ids, detectors, rates).
 """
 from __future__ import annotations
 
@@ -14,14 +21,24 @@ from rosgraph_msgs.msg import Clock
 
 from fgs_msgs.msg import Centroid, Estimate, StepAck
 
+import math
+import time
+
 from .. import qos as Q
 from .. import topics as T
 from ..core import estimator as est
-from ..core.timebase import stamp_s
+from ..core import gate
+from ..core.camera import CameraParams
+from ..core.checks import node_problems
+from ..core.params import OWN
+from ..core.timebase import n_steps, stamp_s
 from .base import FgsNode, spin_main, to_time
+from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
 RT_SKIP_STEPS = 5
+CAMERA_PREFIX = 'camera.'  # each input camera's block: parameters camera.<name>.<key>
+REJECTED = object()        # lockstep: a frame that failed a value check still fills its frame_seq slot
 
 
 class Estimator(FgsNode):
@@ -38,6 +55,16 @@ class Estimator(FgsNode):
         self.acks = StepBuffer(len(self.inputs))  # step -> (frames_published, stamp) per input; .next: next step
         self.last_ack = {c: -1 for c in self.inputs}
         self.centroids = {c: StepBuffer() for c in self.inputs}  # by frame_seq; .next: frames held so far
+        blocks = {c: self.declare_specs(OWN['fsc_camera'], prefix=f'{CAMERA_PREFIX}{c}.') for c in self.inputs}
+        self.check_problems(node_problems('estimator', self.p, cameras=blocks))
+        try:
+            cams = {c: CameraParams.from_params(c, blocks[c]) for c in self.inputs}
+        except ValueError as exc:
+            self._fail(str(exc))
+        self.gates = {c: gate.GateParams.for_camera(cams[c], future_tolerance_s=self.p['future_tolerance_s'],
+                                                    max_frame_gap=self.p['max_frame_gap']) for c in self.inputs}
+        self.gate_state = {c: gate.GateState() for c in self.inputs}
+        self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
         q = self.time_mode
         self.pub = self.create_publisher(Estimate, T.ESTIMATE, Q.qos_for(T.ESTIMATE, q))
         self.subs = [self.create_subscription(Centroid, T.centroid_topic(c), self._centroid_cb(c),
@@ -47,7 +74,32 @@ class Estimator(FgsNode):
         self.ack_sub = self.create_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, Q.qos_for(T.LOCKSTEP_ACK, q))
 
     def _centroid_cb(self, camera: str):
+        topic = T.centroid_topic(camera)
+
         def cb(msg: Centroid) -> None:
+            if self.lockstep:  # sim time: /clock is at most one tick past the next step to estimate, and the
+                # cameras run at most RUN_AHEAD_STEPS past /clock: no genuine frame is stamped later
+                now = (self.acks.next + T.CLOCK_EVERY_STEPS + T.RUN_AHEAD_STEPS) * self.dt
+                earliest = -self.p['future_tolerance_s']
+            else:
+                now = time.time()
+                earliest = self.epoch - self.p['future_tolerance_s'] if self.epoch else -math.inf
+            st = self.gate_state[camera]
+            reason, new = gate.check_centroid(
+                self.gates[camera], st, camera_id=msg.camera_id, frame_seq=msg.frame_seq, valid=bool(msg.valid),
+                x_px=msg.x_px, y_px=msg.y_px, x_mm=msg.x_mm, y_mm=msg.y_mm, stamp_s=stamp_s(msg.header.stamp),
+                now_s=now, earliest_s=earliest)
+            if reason is not None:
+                self.checks.reject(topic, reason, f'frame_seq {msg.frame_seq}, camera_id {msg.camera_id}, '
+                                                  f'x {msg.x_mm!r} mm, y {msg.y_mm!r} mm, stamp '
+                                                  f'{stamp_s(msg.header.stamp):.3f} s')
+                if self.lockstep and reason in ('non_finite', 'off_detector') and msg.frame_seq == st.last_seq + 1:
+                    # the camera's own next frame is bad: its slot is filled, so the step can complete
+                    self.gate_state[camera] = st._replace(last_seq=msg.frame_seq)
+                    self.centroids[camera].put(msg.frame_seq, REJECTED)
+                    self._advance()
+                return
+            self.gate_state[camera] = new
             self.centroids[camera].put(msg.frame_seq, msg)
             self._advance()
         return cb
@@ -86,6 +138,8 @@ class Estimator(FgsNode):
                     if upto is not None and seq >= upto:
                         break
                     m = buf.take(seq)
+                    if m is REJECTED:
+                        continue
                     # lockstep: a centroid read out in step k is stamped t_k exactly
                     t_c = t if self.lockstep else stamp_s(m.header.stamp) - self.epoch
                     self.zoh = est.hold(self.ep, self.zoh, c, m.x_mm, m.y_mm, t_c, bool(m.valid))
@@ -102,6 +156,7 @@ class Estimator(FgsNode):
             out.weights = [float(w) for w in e.weights]
             out.ages_s = [float(a) for a in e.ages_s]
             self.pub.publish(out)
+            self.checks.step_done(k, out.header.stamp)
 
     def on_clock(self, msg: Clock) -> None:
         if not self.lockstep:

@@ -9,8 +9,14 @@ lockstep: a step whose time is outside the exposure needs no truth, so it is
 acked as soon as /clock allows (up to RUN_AHEAD_STEPS ahead); a step inside
 the exposure waits for PlantTruth(k).
 realtime: every PlantTruth(k) that arrives is processed as step k.
+
+A truth that is not finite at this camera is replaced by the last good one and
+counted; realtime: a PlantTruth whose step repeats or jumps more than
+topics.MAX_STEP_GAP ahead is dropped (``InputChecks``).
 """
 from __future__ import annotations
+
+import math
 
 from rosgraph_msgs.msg import Clock
 
@@ -22,6 +28,7 @@ from ..core import camera as cam
 from ..core.rng import stream
 from ..core.timebase import n_steps, stamp_s, step_of_stamp
 from .base import FgsNode, spin_main, to_time
+from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
 
@@ -42,6 +49,8 @@ class FscCamera(FgsNode):
         self.truth = StepBuffer()  # PlantTruth by step; .next is the next step to process
         self.frames = 0
         self.epoch = 0.0
+        self.last_truth = (0.0, 0.0)
+        self.checks = InputChecks(self, n_steps=self.K)
         q = self.time_mode
         self.pub = self.create_publisher(Centroid, T.centroid_topic(self.name), Q.qos_for(T.centroid_topic(self.name), q))
         self.ack_pub = self.create_publisher(StepAck, T.LOCKSTEP_ACK, Q.qos_for(T.LOCKSTEP_ACK, q))
@@ -57,11 +66,17 @@ class FscCamera(FgsNode):
 
     def on_truth(self, msg: PlantTruth) -> None:
         if self.index is None:
-            self.index = list(msg.camera_names).index(self.name)
-        if self.lockstep:
+            names = list(msg.camera_names)
+            if self.name not in names:
+                self.checks.reject(T.PLANT_TRUTH, 'wrong_camera', f'step {msg.step}: no {self.name} in {names}')
+                return
+            self.index = names.index(self.name)
+        if self.lockstep:  # a truth for a step already acked outside the exposure was not needed: put ignores it
             self.truth.put(msg.step, msg)
             self._advance()
-        elif msg.step >= self.truth.next:  # realtime: every truth that arrives is processed as its step
+        else:  # realtime: every truth that arrives is processed as its step
+            if not self.checks.in_sequence(T.PLANT_TRUTH, msg.step):
+                return
             self.truth.take(msg.step)
             self.step(msg.step, msg)
 
@@ -79,17 +94,26 @@ class FscCamera(FgsNode):
     def step(self, k: int, truth) -> None:
         t = k * self.dt
         if truth is not None:
-            self.state = cam.integrate(self.cp, self.state, t, truth.camera_x_mm[self.index],
-                                       truth.camera_y_mm[self.index])
+            try:
+                xy = (truth.camera_x_mm[self.index], truth.camera_y_mm[self.index])
+            except IndexError:  # a truth without this camera's entry
+                xy = (math.nan, math.nan)
+            if not all(map(math.isfinite, xy)):
+                self.checks.reject(T.PLANT_TRUTH, 'non_finite', f'step {k}: {xy} mm at {self.name}', held=True)
+                xy = self.last_truth
+            self.last_truth = xy
+            self.state = cam.integrate(self.cp, self.state, t, *xy)
             if cam.readout_due(self.state, t):
                 c, self.state = cam.read_out(self.cp, self.state, t, self.rng)
-                self.publish_centroid(c, truth.header.stamp)
+                if c is not None:  # None: star lost, no frame
+                    self.publish_centroid(c, truth.header.stamp)
         a = StepAck()
         a.header.stamp = truth.header.stamp if truth is not None else to_time(self.epoch + t)
         a.node_name = self.name
         a.step = k
         a.frames_published = self.frames
         self.ack_pub.publish(a)
+        self.checks.step_done(k, a.header.stamp)
 
     def publish_centroid(self, c, stamp) -> None:
         m = Centroid()

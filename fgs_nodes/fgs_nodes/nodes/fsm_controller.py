@@ -3,8 +3,15 @@
 On Estimate(k) (in step order in lockstep): pi_update + fsm_update, publishes
 FsmCommand(k) and the applied FsmState(step=k+1), which the plant uses for
 step k+1 (and the lockstep coordinator takes as "step k complete").
+
+A valid estimate that is not finite holds the command (``core.control``) and
+is counted; realtime: an estimate whose step repeats or jumps more than
+MAX_STEP_GAP ahead is dropped (a stray publisher cannot make the loop skip
+every later estimate).
 """
 from __future__ import annotations
+
+import math
 
 
 from fgs_msgs.msg import Estimate, FsmCommand
@@ -13,8 +20,9 @@ from fgs_msgs.msg import FsmState as FsmStateMsg
 from .. import qos as Q
 from .. import topics as T
 from ..core.control import ControllerParams, FsmState, PiState, fsm_update, pi_update
-from ..core.timebase import stamp_s
+from ..core.timebase import n_steps, stamp_s
 from .base import FgsNode, spin_main, to_time
+from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
 
@@ -32,20 +40,27 @@ class FsmController(FgsNode):
         q = self.time_mode
         self.cmd_pub = self.create_publisher(FsmCommand, T.FSM_COMMAND, Q.qos_for(T.FSM_COMMAND, q))
         self.state_pub = self.create_publisher(FsmStateMsg, T.FSM_STATE, Q.qos_for(T.FSM_STATE, q))
+        self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
         self.sub = self.create_subscription(Estimate, T.ESTIMATE, self.on_estimate, Q.qos_for(T.ESTIMATE, q))
 
     def on_estimate(self, msg: Estimate) -> None:
         if not self.lockstep:  # realtime: the newest estimate, skipping any that arrive late
-            if msg.step >= self.estimates.next:
-                self.estimates.take(msg.step)
-                self.control(msg)
+            if not self.checks.in_sequence(T.ESTIMATE, msg.step):
+                return
+            self.estimates.take(msg.step)
+            self.control(msg)
             return
-        self.estimates.put(msg.step, msg)
+        if not self.estimates.put(msg.step, msg):
+            self.checks.reject(T.ESTIMATE, 'seq_repeat', f'step {msg.step} already controlled')
+            return
         for _k, (e,) in self.estimates.pop_ready():
             self.control(e)
 
     def control(self, e: Estimate) -> None:
         k = e.step
+        if e.valid and not (math.isfinite(e.x_mm) and math.isfinite(e.y_mm)):
+            self.checks.reject(T.ESTIMATE, 'non_finite', f'step {k}: x {e.x_mm!r} mm, y {e.y_mm!r} mm; command held',
+                               held=True)
         if self.closed:
             self.pi = pi_update(self.cp, self.pi, bool(e.valid), e.x_mm, e.y_mm, self.dt)
             self.fsm = fsm_update(self.cp, self.fsm, self.pi.tip_rad, self.pi.tilt_rad, self.dt)
@@ -65,6 +80,7 @@ class FsmController(FgsNode):
         s.tip_rad = float(self.fsm.tip_rad)
         s.tilt_rad = float(self.fsm.tilt_rad)
         self.state_pub.publish(s)
+        self.checks.step_done(k, c.header.stamp)
 
 
 def main(args=None):

@@ -58,6 +58,7 @@ def expected_endpoints(cameras, inputs) -> dict[str, tuple[int, int]]:
     e = {
         T.ATTITUDE: (1, 2), T.PLANT_TRUTH: (1, 1 + C), T.ESTIMATE: (1, 2), T.FSM_COMMAND: (1, 1),
         T.FSM_STATE: (1, 3), T.LOCKSTEP_ACK: (C + 1, 3), T.CLOCK: (1, C + 3), T.SCENARIO: (1, 1),
+        T.DIAGNOSTICS: (len(T.diagnostic_nodes(cameras)), 1),
     }
     for c in cameras:
         e[T.centroid_topic(c)] = (1, 1 + (1 if c in inputs else 0))
@@ -174,6 +175,7 @@ class LockstepClock(FgsNode):
             self.heartbeat = self.create_timer(0.5, self._heartbeat)
         else:
             self.epoch = time.time() + REALTIME_START_DELAY_S
+            self.started += REALTIME_START_DELAY_S  # wall time counts from t0, as the run's steps do
             self.clock_pub.publish(Clock(clock=to_time(self.epoch)))
             self.end_timer = self.create_timer(0.1, self._rt_check)
 

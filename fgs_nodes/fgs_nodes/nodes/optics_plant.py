@@ -8,6 +8,10 @@ Subscribes Attitude(k) and FsmState(step=k) (u_0 = 0), publishes PlantTruth(k).
 lockstep: step k is traced only when both Attitude(k) and FsmState(k) are in
 (buffered by step, so cross-topic delivery order does not matter).
 realtime: each Attitude(k) is traced with the latest applied FSM state.
+
+A non-finite attitude or FSM state is replaced by the last good one and
+counted; realtime: an Attitude whose step repeats or jumps more than
+MAX_STEP_GAP ahead is dropped (``InputChecks``).
 """
 from __future__ import annotations
 
@@ -21,7 +25,9 @@ from ..core.camera import CameraParams
 from ..core.checks import node_problems
 from ..core.model import plant_model
 from ..core.params import OWN
+from ..core.timebase import n_steps
 from .base import FgsNode, spin_main
+from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
 CAMERA_PREFIX = 'camera.'  # the plant's copy of each camera block: parameters camera.<name>.<key>
@@ -44,6 +50,8 @@ class OpticsPlant(FgsNode):
         self.steps = StepBuffer(2)  # lockstep: step k waits for Attitude(k) (slot 0) and FsmState(k) (slot 1)
         self.steps.put(0, (0.0, 0.0), slot=1)  # u_0 = 0
         self.latest_fsm = (0.0, 0.0)
+        self.last_att = (0.0, 0.0, 0.0)
+        self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.p['dt_s']))
         self.pub = self.create_publisher(PlantTruth, T.PLANT_TRUTH, Q.qos_for(T.PLANT_TRUTH, self.time_mode))
         self.sub_att = self.create_subscription(Attitude, T.ATTITUDE, self.on_attitude,
                                                 Q.qos_for(T.ATTITUDE, self.time_mode))
@@ -52,15 +60,26 @@ class OpticsPlant(FgsNode):
 
     def on_attitude(self, msg: Attitude) -> None:
         if self.lockstep:
-            self.steps.put(msg.step, msg, slot=0)
+            if not self.steps.put(msg.step, msg, slot=0):
+                self.checks.reject(T.ATTITUDE, 'seq_repeat', f'step {msg.step} already traced')
+                return
             self._advance()
         else:
+            if not self.checks.in_sequence(T.ATTITUDE, msg.step):
+                return
             self.trace(msg, *self.latest_fsm)
 
     def on_fsm(self, msg: FsmState) -> None:
-        self.latest_fsm = (msg.tip_rad, msg.tilt_rad)
+        fsm = (msg.tip_rad, msg.tilt_rad)
+        if not all(map(math.isfinite, fsm)):
+            self.checks.reject(T.FSM_STATE, 'non_finite', f'step {msg.step}: tip {msg.tip_rad!r} rad, tilt '
+                                                         f'{msg.tilt_rad!r} rad', held=True)
+            fsm = self.latest_fsm
+        self.latest_fsm = fsm
         if self.lockstep:
-            self.steps.put(msg.step, self.latest_fsm, slot=1)
+            if not self.steps.put(msg.step, fsm, slot=1):
+                self.checks.reject(T.FSM_STATE, 'seq_repeat', f'step {msg.step} already traced')
+                return
             self._advance()
 
     def _advance(self) -> None:
@@ -69,6 +88,10 @@ class OpticsPlant(FgsNode):
 
     def trace(self, a: Attitude, tip: float, tilt: float) -> None:
         att = [a.pitch_rad, a.cross_pitch_rad, a.roll_rad]
+        if not all(map(math.isfinite, att)):
+            self.checks.reject(T.ATTITUDE, 'non_finite', f'step {a.step}: {att} rad', held=True)
+            att = list(self.last_att)
+        self.last_att = tuple(att)
         cam = self.model.camera_truth_fast_mm(att, tip, tilt)
         sci = self.model.science_truth_mm(att, tip, tilt)
         m = PlantTruth()
@@ -88,6 +111,7 @@ class OpticsPlant(FgsNode):
         else:
             m.roll_sensor_x_px = math.nan
         self.pub.publish(m)
+        self.checks.step_done(a.step, a.header.stamp)
 
 
 def main(args=None):

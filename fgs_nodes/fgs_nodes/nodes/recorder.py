@@ -8,8 +8,9 @@ in realtime. The resolved scenario and seed go into the bag's custom metadata
 coordinator never lets it fall further behind than the QoS depth covers.
 
 lockstep: once every message of the run is in (K per-step messages per topic,
-the /clock ticks (topics.clock_ticks), C acks per step, and as many centroids per camera as its
-last ack announced) it closes the bag and exits 0. On Ctrl-C / SIGTERM it
+the /clock ticks (topics.clock_ticks), C acks per step, as many centroids per camera as its
+last ack announced, and the /diagnostics of every checking node at each of
+topics.diagnostics_steps) it closes the bag and exits 0. On Ctrl-C / SIGTERM it
 closes the bag with what it has (metadata.yaml written).
 
 Crash safety (issue 10): the writer closes, writes and fsyncs its MCAP chunk as
@@ -54,6 +55,7 @@ class Recorder(FgsNode):
         self.bag_path = self.p['bag_path']
         self.cameras = sc.cameras
         self.K = sc.n_steps
+        self.n_diagnostics = len(T.diagnostic_nodes(self.cameras)) * len(T.diagnostics_steps(self.K))
         seed = sc.seed
         self.topics = T.all_topics(self.cameras)
         self.writer = B.BagWriter(self.bag_path, self.topics, scenario_yaml=self.scenario_text, seed=seed,
@@ -135,7 +137,7 @@ class Recorder(FgsNode):
         c = self.writer.counts
         if c[T.CLOCK] < len(T.clock_ticks(self.K)) or c[T.LOCKSTEP_ACK] < self.K * len(self.cameras):
             return False
-        if len(self.last_frames) < len(self.cameras):
+        if len(self.last_frames) < len(self.cameras) or c[T.DIAGNOSTICS] < self.n_diagnostics:
             return False
         return all(c[T.centroid_topic(n)] >= self.last_frames[n] for n in self.cameras)
 
