@@ -1,5 +1,6 @@
-# GigaBIT: SuperBIT's model with only geometry, detectors and the gain scaling
-# changed (spec §2, §8 scenario 3). Same disturbance realisation and estimators.
+# GigaBIT: SuperBIT's model with only geometry (l, d), detectors and the gain
+# scaling changed (spec §2, §8 scenario 3). Same disturbance realisation,
+# estimators and science-star positions.
 scenario:
   extends: superbit_base.yaml
   name: gigabit_base
@@ -10,8 +11,13 @@ optics_plant:
   ros__parameters:
     fsm_to_focal_plane_mm: 610.0      # [mm] spec §2, GigaBIT d
     plate_scale_arcsec_per_um: 0.0376 # [arcsec/um] spec §2: no GigaBIT plate scale given; SuperBIT's kept
-    science_extent_x_mm: 53.4         # [mm] IMX811 (spec §2), medium format of its predecessor IMX411: 53.4 x 40.0 mm
-    science_extent_y_mm: 40.0         # [mm] same layout reading and orientation as SuperBIT
+    # Science stars at SuperBIT's focal-plane positions in mm (spec §2, the study reading): the study puts
+    # them "in the same relative positions as with the SuperBIT design" without an extent, and its GigaBIT
+    # multi-star sigma_sci is within 2 % of its SuperBIT one; with multi-star FSM commands near zero,
+    # sigma_sci then depends only on where the stars are and on the roll, so they sat where SuperBIT's
+    # did. The IMX811's full field is the second reading: gigabit_imx811_field_{single,multi}.yaml.
+    science_extent_x_mm: 36.0         # [mm] SuperBIT's 36 x 24 mm (same layout reading and orientation)
+    science_extent_y_mm: 24.0         # [mm]
 
 fsc1:
   ros__parameters:

@@ -4,8 +4,10 @@
 # both back, it fuses both again. Intervals are our choice, not the study's.
 # What it shows: FSC2 alone carries the loop through FSC1's loss, but FSC1 alone at
 # its 8 +- 2 Hz does not close the loop with the spec §7 gains (see
-# superbit_single_fsc1_rsc.yaml): during FSC2's loss the science error grows
-# (about 9 arcsec at 11.5 s in the reference engine) and decays once FSC2 is back.
+# superbit_single_fsc1_rsc.yaml): during FSC2's loss the science error grows (the
+# mean science-star displacement peaks at about 22 arcsec at 12.05 s in the
+# reference engine; sigma_sci over 20 s is 2.0 arcsec against 0.155 without the
+# losses) and decays once FSC2 is back.
 scenario:
   extends: superbit_multi.yaml
   name: superbit_multi_star_loss

@@ -18,7 +18,9 @@ from .core.scenario import Scenario, load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "scenarios"
-GEOMETRIES = ("superbit", "gigabit")
+GEOMETRIES = ("superbit", "gigabit", "gigabit_imx811_field")
+"""Study geometries, each a ``<geometry>_{single,multi}.yaml`` pair: SuperBIT; GigaBIT with the science
+stars at SuperBIT's positions in mm (the study's reading); GigaBIT with them over the IMX811's field."""
 
 Runner = Callable[[Scenario], dict]
 """Runs a scenario and returns its metrics dict (``core.engine.compute_metrics`` layout)."""

@@ -17,6 +17,7 @@ LOCKSTEP_ACK = '/fgs/lockstep/ack'
 CLOCK = '/clock'
 SCENARIO = '/fgs/scenario'
 DIAGNOSTICS = '/diagnostics'  # the ROS convention's topic: what each node received and rejected
+APPLIED_PARAMETERS = '/fgs/parameters/applied'  # run-time parameter changes, stamped with the step they apply from
 
 RUN_AHEAD_STEPS = 100      # (> CLOCK_EVERY_STEPS) disturbance / cameras may work this far ahead of /clock
 RECORDER_LAG_STEPS = 300  # /clock waits when the recorder is this far behind
@@ -60,11 +61,12 @@ MSG_TYPES = {
     CLOCK: 'rosgraph_msgs/msg/Clock',
     SCENARIO: 'std_msgs/msg/String',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    APPLIED_PARAMETERS: 'rcl_interfaces/msg/ParameterEvent',
 }
 CENTROID_TYPE = 'fgs_msgs/msg/Centroid'
 
 SENSOR_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE)  # + centroid topics
-COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS)
+COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS, APPLIED_PARAMETERS)
 
 
 def all_topics(cameras) -> dict[str, str]:

@@ -2,11 +2,13 @@
 nodes and parameters as ``fgs run``.
 
     ros2 launch fgs_nodes fgs_graph.launch.py scenario:=/path/to/superbit_multi.yaml \
-        out:=/tmp/run time_mode:=lockstep [duration_s:=30]
+        out:=/tmp/run time_mode:=lockstep [duration_s:=30] [force:=true]
 
 Parameters are generated from the scenario exactly as the project's launcher
 does: ``fgs_nodes.graph.graph_nodes`` -> ``fgs_nodes.graph.write_params`` (params
-files in ``<out>/params``, ``use_sim_time`` by the same rule).
+files in ``<out>/params``, ``use_sim_time`` by the same rule). An ``out`` folder
+that exists and is not empty is refused before anything starts, as by ``fgs run``
+(``force:=true`` uses it; an existing bag is never overwritten).
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
@@ -21,7 +23,8 @@ def _nodes(context):
     dur = LaunchConfiguration('duration_s').perform(context)
     sc = load_run_scenario(LaunchConfiguration('scenario').perform(context), float(dur) if dur else None,
                            time_mode=LaunchConfiguration('time_mode').perform(context) or None)
-    out = prepare_run_dir(LaunchConfiguration('out').perform(context), sc)
+    force = LaunchConfiguration('force').perform(context).lower() in ('1', 'true', 'yes')
+    out = prepare_run_dir(LaunchConfiguration('out').perform(context), sc, allow_non_empty=force)
     actions = []
     clock = None
     for spec in graph_nodes(sc, out):
@@ -43,5 +46,7 @@ def generate_launch_description():
         DeclareLaunchArgument('out', default_value='fgs_run', description='run folder (bag, params)'),
         DeclareLaunchArgument('time_mode', default_value='', description='lockstep | realtime (default: the scenario)'),
         DeclareLaunchArgument('duration_s', default_value='', description='override the run length [s]'),
+        DeclareLaunchArgument('force', default_value='false',
+                              description='use an out folder that exists and is not empty (a bag is never overwritten)'),
         OpaqueFunction(function=_nodes),
     ])

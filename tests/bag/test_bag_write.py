@@ -71,7 +71,8 @@ def test_raw_stamp_matches_the_decoded_header(written):
         for _t, raw, msg in rows:
             if topic == T.SCENARIO:
                 continue
-            stamp = msg.clock if topic == T.CLOCK else msg.header.stamp
+            stamp = (msg.clock if topic == T.CLOCK else msg.stamp if topic == T.APPLIED_PARAMETERS  # Time first
+                     else msg.header.stamp)
             assert B.stamp_ns(raw) == stamp_ns_of(stamp), topic
 
 

@@ -13,9 +13,10 @@ def test_fgs_study_json_has_the_documented_keys(tmp_path):
     p = subprocess.run([str(REPO / "bin" / "fgs"), "study", "--duration-s", "20", "--json", str(out)],
                        capture_output=True, text=True, timeout=120, env=os.environ.copy())
     assert p.returncode == 0, p.stderr
-    assert "superbit" in p.stdout and "gigabit" in p.stdout and "study (SuperBIT row)" in p.stdout
+    assert "superbit" in p.stdout and "gigabit_imx811_field" in p.stdout and "study (SuperBIT row)" in p.stdout
     doc = json.loads(out.read_text())
-    for geom in ("superbit", "gigabit"):
+    # GigaBIT as the study read it (science stars at SuperBIT's positions in mm) and over the IMX811's field
+    for geom in ("superbit", "gigabit", "gigabit_imx811_field"):
         d = doc[geom]
         assert set(d) >= {"single", "multi", "reduction_pct", "fsc_rms"}
         assert 0 < d["multi"] < d["single"]

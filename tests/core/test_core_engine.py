@@ -18,7 +18,7 @@ REF = yaml.safe_load((SCEN / "study_reference.yaml").read_text())["superbit"]
 @pytest.fixture(scope="module")
 def study():
     out = {}
-    for geom in ("superbit", "gigabit"):
+    for geom in ("superbit", "gigabit", "gigabit_imx811_field"):
         for mode in ("single", "multi"):
             s = load_scenario(SCEN / f"{geom}_{mode}.yaml")
             for proj in ("exact", "uniform"):
@@ -64,10 +64,22 @@ def test_exact_projection_raises_single_star_about_13_percent_and_leaves_multi(s
     assert m_ratio == pytest.approx(1.0, abs=0.01)
 
 
+@pytest.mark.parametrize("proj", ["uniform", "exact"])
+def test_gigabit_multi_star_equals_superbit_s_at_superbit_s_science_positions(study, proj):
+    """The study's reading (spec §2): with the science stars at SuperBIT's positions in mm, multi-star σ̄_sci
+    is SuperBIT's within 2 % (the FSM barely moves; only the star positions and the roll matter), as in the
+    study's table; over the IMX811's field it is not (the stars are farther from the rotation centre)."""
+    sb, gb, field = (study[g, "multi", proj]["sigma_sci_arcsec"] for g in ("superbit", "gigabit", "gigabit_imx811_field"))
+    assert gb == pytest.approx(sb, rel=0.02)
+    assert field > 1.3 * gb
+
+
 @pytest.mark.parametrize("proj", ["exact", "uniform"])
-def test_gigabit_reduction_grows_with_focal_plane_size(study, proj):
+@pytest.mark.parametrize("gigabit", ["gigabit", "gigabit_imx811_field"])
+def test_gigabit_reduction_grows_with_focal_plane_size(study, proj, gigabit):
     red = {g: 1 - study[g, "multi", proj]["sigma_sci_arcsec"] / study[g, "single", proj]["sigma_sci_arcsec"]
-           for g in ("superbit", "gigabit")}
+           for g in ("superbit", gigabit)}
+    red["gigabit"] = red[gigabit]
     assert red["gigabit"] > red["superbit"] + 0.2
 
 

@@ -8,7 +8,8 @@ from fgs_nodes.core.scenario import ScenarioError, load_scenario
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCEN = REPO_ROOT / "scenarios"
-ALL = ["open_loop_roll", "superbit_single", "superbit_multi", "gigabit_single", "gigabit_multi"]
+ALL = ["open_loop_roll", "superbit_single", "superbit_multi", "gigabit_single", "gigabit_multi",
+       "gigabit_imx811_field_single", "gigabit_imx811_field_multi"]
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -25,11 +26,17 @@ def test_overrides_change_only_what_they_say():
     sb = load_scenario(SCEN / "superbit_multi.yaml")
     # GigaBIT differs from SuperBIT only in geometry, detectors and gain scale (spec §2)
     diff = {(n, k) for n in base.nodes for k in base.nodes[n] if base.nodes[n][k] != sb.nodes[n][k]}
-    assert diff == {("optics_plant", "fsm_to_focal_plane_mm"), ("optics_plant", "science_extent_x_mm"),
-                    ("optics_plant", "science_extent_y_mm"), ("fsc1", "position_y_mm"), ("fsc2", "position_y_mm"),
+    assert diff == {("optics_plant", "fsm_to_focal_plane_mm"), ("fsc1", "position_y_mm"), ("fsc2", "position_y_mm"),
                     ("fsc1", "pixel_um"), ("fsc2", "pixel_um"), ("fsm_controller", "gain_scale")} | {
                     (c, f"detector_{k}_px") for c in ("fsc1", "fsc2") for k in ("width", "height")}
     assert base.nodes["fsm_controller"]["gain_scale"] == pytest.approx(180 / 610)
+    # the second GigaBIT reading differs from the first in the science field only: the IMX811's 53.4 x 40 mm
+    for m in ("single", "multi"):
+        a, b = load_scenario(SCEN / f"gigabit_{m}.yaml"), load_scenario(SCEN / f"gigabit_imx811_field_{m}.yaml")
+        diff = {(n, k) for n in a.nodes for k in a.nodes[n] if a.nodes[n][k] != b.nodes[n][k]}
+        assert diff == {("optics_plant", "science_extent_x_mm"), ("optics_plant", "science_extent_y_mm")}
+        assert (b.nodes["optics_plant"]["science_extent_x_mm"], b.nodes["optics_plant"]["science_extent_y_mm"]) == (
+            53.4, 40.0)
 
 
 def test_round_trip_through_yaml(tmp_path):

@@ -95,6 +95,12 @@ def test_no_message_lost(runs, name):
     assert cd[B.SEED_KEY] == str(sc.seed) and 'superbit' in cd[B.SCENARIO_KEY]
     assert (s.run_dir / 'summary.json').is_file() and (s.run_dir / 'scenario.yaml').is_file()
     assert all((s.run_dir / 'logs' / f'{n}.log').is_file() for n in ('recorder', 'lockstep_clock', *sc.nodes))
+    # each node's start-up line: what it is, its time mode, what it publishes and subscribes to
+    for n in ('recorder', 'lockstep_clock', *sc.nodes):
+        lines = [x for x in (s.run_dir / 'logs' / f'{n}.log').read_text().splitlines() if f'/{n}: ' in x]
+        assert len(lines) == 1 and 'lockstep; publishes ' in lines[0] and '; subscribes ' in lines[0], (n, lines)
+    est = next(x for x in (s.run_dir / 'logs' / 'estimator.log').read_text().splitlines() if '/estimator: ' in x)
+    assert f'publishes /diagnostics, {T.ESTIMATE}' in est and T.centroid_topic('fsc2') in est, est
 
 
 def test_same_seed_identical_bag(runs, tmp_path):

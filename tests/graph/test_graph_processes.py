@@ -237,8 +237,9 @@ def test_launch_file_uses_graph_nodes_and_write_params(tmp_path, monkeypatch):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     scenario = Path(REPO_ROOT) / 'scenarios' / 'superbit_single.yaml'
-    actions = mod._nodes({'scenario': str(scenario), 'out': str(tmp_path / 'out'), 'time_mode': 'realtime',
-                          'duration_s': '2'})
+    args = {'scenario': str(scenario), 'out': str(tmp_path / 'out'), 'time_mode': 'realtime', 'duration_s': '2',
+            'force': 'false'}
+    actions = mod._nodes(args)
     nodes = [a for a in actions if isinstance(a, Node)]
     sc = load_run_scenario(scenario, 2.0, time_mode='realtime')
     mode = sc.time_mode
@@ -255,6 +256,10 @@ def test_launch_file_uses_graph_nodes_and_write_params(tmp_path, monkeypatch):
         assert yaml.safe_load(pf.read_text())[s.name]['ros__parameters']['use_sim_time'] is uses_sim_time(s.name, mode)
     assert (tmp_path / 'out' / 'scenario.yaml').is_file()
     assert actions[-1].args and isinstance(actions[-1].args[0], Action)  # the shutdown-on-clock-exit handler
+    # a relaunch into the same (now not empty) folder is refused before anything starts, as fgs run does
+    with pytest.raises(FileExistsError, match='not empty'):
+        mod._nodes(args)
+    assert len(mod._nodes({**args, 'force': 'true'})) == len(actions)
 
 
 # ---------------------------------------------------------------- run_scenario's shutdown

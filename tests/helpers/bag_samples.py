@@ -13,7 +13,7 @@ import numpy as np
 
 DTYPES = {'float64': np.float64, 'float32': np.float32, 'int8': np.int8, 'uint8': np.uint8,
           'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32, 'uint32': np.uint32,
-          'int64': np.int64, 'uint64': np.uint64, 'byte': np.uint8, 'char': np.uint8}
+          'int64': np.int64, 'uint64': np.uint64, 'byte': np.uint8, 'char': np.uint8, 'bool': np.bool_}
 
 
 def _scalar(name: str, k: int):

@@ -79,6 +79,9 @@ class BagData:
     skipped : dict
         ``{topic: {reason: n}}``: recorded per-step messages left out of the arrays (a stray
         publisher's: malformed, non-finite, a repeated or far-jumping step; see ``_screen``).
+    parameter_changes : list of dict
+        Tunable parameters set during the run, in time order: ``{"t_s", "node", "name", "value"}``
+        (``/fgs/parameters/applied``: ``t_s`` is the stamp of the step they apply from).
     """
 
     path: Path
@@ -113,6 +116,7 @@ class BagData:
     recovered: str | None = None
     rejections: dict[str, dict[str, dict[str, int]]] | None = None
     skipped: dict[str, dict[str, int]] = field(default_factory=dict)
+    parameter_changes: list[dict] = field(default_factory=list)
 
     @property
     def has_scenario(self) -> bool:
@@ -195,7 +199,8 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     scenario_yaml = None
     diag: dict[str, tuple[float, dict]] = {}
     wanted = [t for t in infos if (t.startswith(T.NS + '/') and (t in PER_STEP or t.endswith(CENTROID_SUFFIX)))
-              or t == T.DIAGNOSTICS]
+              or t in (T.DIAGNOSTICS, T.APPLIED_PARAMETERS)]
+    changes: list[dict] = []
     total = max(1, sum(infos[t].count for t in wanted))
     done, next_report = 0, 0.1
     for _t, topic, raw in messages(meta.folder, topics=wanted):
@@ -219,6 +224,9 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
             scenario_yaml = m.data
         elif topic == T.DIAGNOSTICS:
             _take_diagnostics(diag, m)
+        elif topic == T.APPLIED_PARAMETERS:
+            changes += [{"t_s": stamp_s(m.stamp), "node": m.node, "name": prm.name, "value": _parameter_value(prm.value)}
+                        for prm in m.changed_parameters]
         else:
             name = topic[len(T.NS) + 1:-len(CENTROID_SUFFIX)]
             role = ROLES[int(m.role)] if int(m.role) < len(ROLES) else str(m.role)
@@ -257,7 +265,22 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         command_step=c_step, command_t_s=c_t, command_rad=c_ang, integral_mm_s=c_int,
         state_step=s_step, state_t_s=s_t, fsm_rad=s_ang,
         cameras={n: _camera(n, cam_meta[n], rows) for n, rows in cams.items()}, recovered=recovered,
-        rejections=_rejections(diag) if T.DIAGNOSTICS in infos else None, skipped=skipped)
+        rejections=_rejections(diag) if T.DIAGNOSTICS in infos else None, skipped=skipped,
+        parameter_changes=sorted(changes, key=lambda c: c["t_s"]))
+
+
+_VALUE_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value", 5: "byte_array_value",
+                 6: "bool_array_value", 7: "integer_array_value", 8: "double_array_value", 9: "string_array_value"}
+
+
+def _parameter_value(v):
+    """An ``rcl_interfaces/ParameterValue`` as a plain JSON-ready value (None when not set)."""
+    f = _VALUE_FIELDS.get(int(v.type))
+    if f is None:
+        return None
+    x = getattr(v, f)
+    return [y.item() if hasattr(y, "item") else y for y in x] if f.endswith("array_value") else (
+        x.item() if hasattr(x, "item") else x)
 
 
 def _xy(x, y) -> np.ndarray:
@@ -273,7 +296,8 @@ def _screen(topic: str, rows: list, skipped: dict, *, key=None, finite=()) -> li
     camera names, ``key``, other than most of the topic's messages), ``non_finite`` (a field at an
     index in ``finite``), and by :func:`~fgs_nodes.core.gate.check_sequence` in step order from the
     first step its successor follows: ``seq_repeat`` (a step recorded twice: the first is kept) and
-    ``seq_jump`` (beyond ``topics.MAX_STEP_GAP`` past the last kept step).
+    ``seq_jump`` (further past the last kept step than the topic has messages, plus
+    ``topics.MAX_STEP_GAP``: a recording's real gaps are never that long).
     """
     bad: dict[str, int] = {}
     if key is not None and rows:
@@ -289,9 +313,10 @@ def _screen(topic: str, rows: list, skipped: dict, *, key=None, finite=()) -> li
     steps = {r[0] for r in rows}
     follow = [k for k in steps if k + 1 in steps]
     state = GateState(last_seq=(min(follow) if follow else min(steps, default=0)) - 1)
+    gap = len(rows) + T.MAX_STEP_GAP  # a real run's steps jump at most by what was lost, never past this
     kept = []
     for r in rows:
-        reason, new = check_sequence(state, r[0], T.MAX_STEP_GAP)
+        reason, new = check_sequence(state, r[0], gap)
         if reason is None:
             state = new
             kept.append(r)

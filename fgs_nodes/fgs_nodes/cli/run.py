@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -11,9 +12,21 @@ from .args import domain_id, positive_float
 
 def cmd_run(args: argparse.Namespace) -> int:
     from ..graph import DomainBusy, run_scenario
+    did = args.domain_id
+    exported = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if did is None and exported:   # the user's shell is on this domain: run there, so ros2 topic sees it
+        try:
+            did = domain_id(exported)
+        except argparse.ArgumentTypeError as exc:
+            print(f'fgs run: ROS_DOMAIN_ID={exported!r} in the environment: {exc} (or pass --domain-id)',
+                  file=sys.stderr)
+            return 2
+        if not args.quiet:
+            print(f'fgs run: on ROS_DOMAIN_ID={did} from the environment (--domain-id N for another)',
+                  file=sys.stderr)
     try:   # the domain is claimed, then the --out rule applied, before anything starts
         s = run_scenario(args.scenario, out_dir=args.out, time_mode=args.time_mode, duration_s=args.duration_s,
-                         domain_id=args.domain_id, progress=not args.quiet, share_domain=args.share_domain,
+                         domain_id=did, progress=not args.quiet, share_domain=args.share_domain,
                          allow_non_empty=args.force)
     except DomainBusy as exc:
         print(f'fgs run: {exc}', file=sys.stderr)
@@ -43,7 +56,7 @@ def add_run_parser(sub) -> None:
     p.add_argument('--out', type=Path, required=True, help='run folder (bag, logs, summary.json)')
     p.add_argument('--time-mode', choices=TIME_MODES, help="default: the scenario's time_mode")
     p.add_argument('--duration-s', type=positive_float, help='override the run length [s]')
-    p.add_argument('--domain-id', type=domain_id, help='ROS_DOMAIN_ID (default: lease a free one)')
+    p.add_argument('--domain-id', type=domain_id, help='ROS_DOMAIN_ID (default: an exported ROS_DOMAIN_ID, else a free one is leased)')
     p.add_argument('--share-domain', action='store_true',
                    help='with --domain-id: run even if another fgs run holds it (a 3 s probe still refuses a '
                         'domain that carries FGS traffic)')

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from ..core.params import PROJECTIONS
+from ..study import GEOMETRIES
 from .args import nonneg_int, positive_float
 
 
@@ -65,8 +66,9 @@ def add_study_parser(sub) -> None:
     p.add_argument("--seed", type=nonneg_int, help="override the scenario seed")
     p.add_argument("--projection", choices=PROJECTIONS + ("both",), default="both",
                    help="FSM projection model(s) to run (default: both; exact is listed first)")
-    p.add_argument("--geometries", nargs="+", choices=("superbit", "gigabit"), default=["superbit", "gigabit"],
-                   help="geometries to run (default: both)")
+    p.add_argument("--geometries", nargs="+", choices=GEOMETRIES, default=list(GEOMETRIES),
+                   help="geometries to run (default: all; gigabit = science stars at SuperBIT's positions in mm, "
+                        "the study's reading; gigabit_imx811_field = over the IMX811's field)")
     p.add_argument("--graph", action="store_true", help="run on the ROS 2 node graph instead of the reference engine")
     p.add_argument("--evaluate", action="store_true",
                    help="with --graph: also evaluate each single/multi pair of bags (report.md, figures)")

@@ -1,7 +1,9 @@
 """The parameter schema, defined once.
 
 Every parameter of the emulator is a :class:`ParamSpec` here, with its unit,
-default, range and meaning: the scenario block's settings
+default, range, meaning and whether it is tunable (settable at run time; the
+controller gains and gain scale, the estimator's weights, decay and maximum
+age, a camera's noise) or structural (read-only for the run): the scenario block's settings
 (:data:`SCENARIO_SETTINGS`), each node type's own keys (:data:`OWN`), and the
 scenario settings each node receives as ROS parameters (:data:`FROM_SCENARIO`);
 :data:`SCHEMA` is every ROS parameter of every node type. The scenario loader
@@ -42,7 +44,7 @@ class ParamSpec:
     min: float | None = None
     max: float | None = None
     choices: tuple[str, ...] | None = None
-    read_only: bool = True
+    read_only: bool = True       # False: tunable, settable at run time (``ros2 param set``), applied at the next step
     min_exclusive: bool = False  # True: the value must be > min (not >=)
 
     def check(self, value: Any) -> Any:
@@ -172,7 +174,7 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
         _p("rate_hz", "float", "[Hz] mean frame rate", min=0.01),
         _p("rate_sigma_hz", "float", "[Hz] frame-rate jitter (per-frame Gaussian)", min=0.0),
         _p("min_rate_hz", "float", "[Hz] rate draws below this are redrawn (guards non-positive draws)", 0.5, min=1e-3),
-        _p("noise_px", "float", "[px] centroid noise sigma per axis (at most 1000: a detector's width)", min=0.0, max=1000.0),
+        _p("noise_px", "float", "[px] centroid noise sigma per axis (at most 1000: a detector's width)", min=0.0, max=1000.0, read_only=False),
         _p("exposure_s", "float", "[s] exposure; 0 = instantaneous sample at readout", 0.0, min=0.0),
         _p("start_offset_s", "float", "[s] time of the first readout", 0.0, min=0.0),
         _p("dropout_probability", "float", "[-] probability that a frame loses its star (valid = false)", 0.0, min=0.0, max=1.0),
@@ -191,11 +193,11 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
         _p("mode", "str", "single: active camera only; multi: age-weighted mean", choices=ESTIMATOR_MODES),
         _p("inputs", "str_list", "Cameras feeding the estimator, in weight order"),
         _p("active_camera", "str", "Single-star: the camera that drives the loop"),
-        _p("weights", "float_list", "[-] multi-star base weights w~_i, one per input", min=0.0),
-        _p("decay_s", "float", "[s] multi-star age decay constant tau_d", min=1e-6),
+        _p("weights", "float_list", "[-] multi-star base weights w~_i, one per input", min=0.0, read_only=False),
+        _p("decay_s", "float", "[s] multi-star age decay constant tau_d", min=1e-6, read_only=False),
         _p("max_age_s", "float", "[s] an input whose latest frame is older is not used (its star is taken as lost): "
            "multi-star drops it, single-star holds; must exceed every input's longest frame interval "
-           "1/min_rate_hz", 2.5, min=0.0, min_exclusive=True, max=3600.0),
+           "1/min_rate_hz", 2.5, min=0.0, min_exclusive=True, max=3600.0, read_only=False),
         _p("future_tolerance_s", "float", "[s] a received centroid stamped more than this ahead of the estimator's "
            "clock is rejected (clock skew between hosts belongs here)", 0.5, min=0.0, max=3600.0),
         _p("max_frame_gap", "int", "[-] a received centroid whose frame_seq jumps more than this past the camera's "
@@ -203,11 +205,11 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
            "restarted camera)", 100, min=1, max=2 ** 31),
     ),
     "fsm_controller": (
-        _p("kp_x_rad_per_mm", "float", "[rad/mm] proportional gain, x loop (tilt)", min=0.0),
-        _p("kp_y_rad_per_mm", "float", "[rad/mm] proportional gain, y loop (tip)", min=0.0),
-        _p("ki_x_rad_per_mm_s", "float", "[rad/(mm s)] integral gain, x loop", min=0.0),
-        _p("ki_y_rad_per_mm_s", "float", "[rad/(mm s)] integral gain, y loop", min=0.0),
-        _p("gain_scale", "float", "[-] multiplies all four gains (GigaBIT: 180/610)", 1.0, min=0.0),
+        _p("kp_x_rad_per_mm", "float", "[rad/mm] proportional gain, x loop (tilt)", min=0.0, read_only=False),
+        _p("kp_y_rad_per_mm", "float", "[rad/mm] proportional gain, y loop (tip)", min=0.0, read_only=False),
+        _p("ki_x_rad_per_mm_s", "float", "[rad/(mm s)] integral gain, x loop", min=0.0, read_only=False),
+        _p("ki_y_rad_per_mm_s", "float", "[rad/(mm s)] integral gain, y loop", min=0.0, read_only=False),
+        _p("gain_scale", "float", "[-] multiplies all four gains (GigaBIT: 180/610)", 1.0, min=0.0, read_only=False),
         _p("tau_s", "float", "[s] FSM first-order time constant", min=1e-6),
         _p("limit_rad", "float", "[rad] FSM angle limit (command is clipped; at most 0.2 rad, far beyond any FSM's "
            "stroke, so the fold geometry holds)", 0.1, min=0.0, max=0.2),

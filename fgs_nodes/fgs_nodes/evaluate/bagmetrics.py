@@ -167,9 +167,9 @@ def screen_centroids(data: BagData, sc: Scenario | None) -> tuple[BagData, dict[
     for name, c in data.cameras.items():
         if sc is not None and name in sc.nodes:
             p = gate.GateParams.for_camera(CameraParams.from_params(name, sc.nodes[name]), future_tolerance_s=tol,
-                                           max_frame_gap=gap)
+                                           max_frame_gap=max(gap, len(c.stamp_s)))
         else:
-            p = gate.GateParams(c.camera_id, np.inf, np.inf, 1.0, tol, gap)
+            p = gate.GateParams(c.camera_id, np.inf, np.inf, 1.0, tol, max(gap, len(c.stamp_s)))
         state, ok, why = gate.GateState(), np.zeros(len(c.stamp_s), bool), {}
         for i in range(len(c.stamp_s)):
             reason, new = gate.check_centroid(p, state, camera_id=c.camera_id if c.camera_ids is None else
@@ -337,6 +337,10 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
     out["estimator_mode"] = data.estimate_mode
     out["estimator_weights"] = weights_summary(data)
     out["input_rejections"] = rejections_summary(data)
+    # run time of each change: its stamp less the run's t0 (0 in lockstep; the wall-clock start in realtime)
+    t0 = (float(data.attitude_t_s[0] - data.attitude_step[0] * sc.dt_s)
+          if sc is not None and data.attitude_t_s.size else 0.0)
+    out["parameter_changes"] = [dict(c, t_run_s=c["t_s"] - t0) for c in data.parameter_changes]
     # {topic: {reason: n}}: recorded messages the evaluation left out (failed the checks; a stray publisher's)
     out["recorded_messages_excluded"] = {**data.skipped, **{T.centroid_topic(c): v for c, v in screened.items()}}
     out["frame_intervals"] = frame_interval_stats(data)

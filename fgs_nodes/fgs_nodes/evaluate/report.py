@@ -114,6 +114,10 @@ def markdown_report(m: dict, figs: dict[str, Path], out: Path) -> str:
               "good value):", "", "| node | topic | reason | messages |", "|---|---|---|---|"]
         L += [f"| {node} | {topic} | {reason} | {n} |" for node, topics in rej["by_node"].items()
               for topic, reasons in topics.items() for reason, n in reasons.items()]
+    if m.get("parameter_changes"):
+        L += ["", "Parameters changed during the run (applied from the step at that time):", "",
+              "| t [s] | node | parameter | value |", "|---|---|---|---|"]
+        L += [f"| {c['t_run_s']:.3f} | {c['node']} | {c['name']} | {c['value']} |" for c in m["parameter_changes"]]
     fl = m.get("flight_analysis")
     if fl:
         L += ["", f"## Flight-data analysis (spec §9), RSC `{fl['rsc']}` rms {fl['rsc_rms_px']:.3f} px", "",

@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import topics as T
 from .processes import (CLOCK_NODE, PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, NodeSpec, Outcome,
                         await_domain_clear, claim_domain, lease_domain, prepare_run_dir, ros_env, start_nodes, stop,
                         supervise)
@@ -252,6 +253,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
         lease.release()
         raise
     specs = graph_nodes(sc, run_dir)
+    if progress:
+        print(f'{sc.name} {mode}: ROS domain {domain_id}; watch it with: ROS_DOMAIN_ID={domain_id} '
+              f'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ros2 topic hz {T.ESTIMATE}', file=sys.stderr, flush=True)
     events = GraphEvents(on_progress=_progress_printer(sc, mode) if progress else None)
     procs, how, outcome, interrupted = [], {}, Outcome('complete'), False
     interrupts = _Interrupts()

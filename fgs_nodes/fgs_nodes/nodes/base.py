@@ -30,12 +30,16 @@ class ParameterError(SystemExit):
     """A node parameter is missing or out of range (exits the process with the message)."""
 
 
-def descriptor(spec: ParamSpec, name: str | None = None) -> ParameterDescriptor:
-    """The ROS parameter descriptor of ``spec`` (declared as ``name``, default ``spec.name``)."""
-    d = ParameterDescriptor(name=name or spec.name, type=_PTYPE[spec.type], read_only=spec.read_only)
+def descriptor(spec: ParamSpec, name: str | None = None, *, read_only: bool | None = None) -> ParameterDescriptor:
+    """The ROS parameter descriptor of ``spec`` (declared as ``name``, default ``spec.name``; ``read_only``
+    overrides the spec's, e.g. for a copy of another node's parameter)."""
+    ro = spec.read_only if read_only is None else read_only
+    d = ParameterDescriptor(name=name or spec.name, type=_PTYPE[spec.type], read_only=ro)
     text = spec.description
     if spec.choices:
         text += f" (one of: {', '.join(spec.choices)})"
+    text += (' [read-only: structural, fixed for the run; set it in the scenario]' if ro else
+             ' [tunable: ros2 param set applies it at the next step]')
     d.description = text
     if spec.type == 'float' and (spec.min is not None or spec.max is not None):
         d.floating_point_range = [FloatingPointRange(
@@ -57,8 +61,12 @@ class FgsNode(Node):
     """A node whose parameters are ``SCHEMA[node_type]`` (:mod:`fgs_nodes.core.params`).
 
     Every parameter is declared with a descriptor (description with unit, range,
-    read-only), checked by an on-set callback with ``ParamSpec.check`` (bad
-    values are refused with the reason) and read once into ``self.p``.
+    read-only or tunable), checked by an on-set callback with ``ParamSpec.check``
+    (bad values are refused with the reason) and read once into ``self.p``. Once
+    the node runs (:meth:`announce`), a tunable parameter set with ``ros2 param
+    set`` is checked the same way plus the node's cross-key rules, lands in
+    ``self.p`` and in :meth:`take_changes`, which the node applies at its next
+    step (and records with :meth:`publish_applied`); a structural one is refused.
     """
 
     node_type = ''
@@ -66,7 +74,11 @@ class FgsNode(Node):
     def __init__(self, default_name: str):
         super().__init__(default_name)
         self._specs: dict[str, ParamSpec] = {}
+        self._running = False            # set by announce(): from then on, parameter sets are run-time changes
+        self._changes: list[tuple[str, object]] = []
+        self.camera_blocks = None        # nodes with camera.<name>.* parameters: {name: block} (cross-key rules)
         self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
         self.p = self.declare_specs(SCHEMA[self.node_type])
         self.check_problems(node_problems(self.node_type, self.p))
         self.time_mode = self.p.get('time_mode', 'lockstep')
@@ -86,7 +98,8 @@ class FgsNode(Node):
                     value = _UNSET[s.type]
                 else:
                     value = s.default
-                param = self.declare_parameter(name, value, descriptor(s, name))
+                # a copy of another node's block (camera.<name>.*) is read-only here: it is set there
+                param = self.declare_parameter(name, value, descriptor(s, name, read_only=True if prefix else None))
             except Exception as exc:  # InvalidParameterValueException, type mismatch
                 self._fail(f'parameter {name!r}: {exc}')
             v = param.value
@@ -124,6 +137,46 @@ class FgsNode(Node):
         self.lockstep = self.time_mode == 'lockstep'
         return sc
 
+    def describe(self) -> str:
+        """What this node is, for its start-up line (nodes add their rates and roles)."""
+        return self.node_type
+
+    def announce(self) -> None:
+        """The one start-up line a ROS user expects: node, type, time mode, what it publishes and
+        subscribes to (topic names as resolved)."""
+        pubs = sorted({p.topic_name for p in self.publishers} - {'/rosout', '/parameter_events'})
+        subs = sorted({s.topic_name for s in self.subscriptions} - {'/parameter_events'})
+        self.get_logger().info(f'{self.get_fully_qualified_name()}: {self.describe()}, {self.time_mode}; '
+                               f'publishes {", ".join(pubs) or "nothing"}; subscribes {", ".join(subs) or "nothing"}')
+        if any(not spec.read_only for spec in self._specs.values()) and getattr(self, '_applied_pub', None) is None:
+            from rcl_interfaces.msg import ParameterEvent
+
+            from .. import qos as Q
+            from .. import topics as T
+            self._applied_pub = self.create_publisher(ParameterEvent, T.APPLIED_PARAMETERS,
+                                                      Q.qos_for(T.APPLIED_PARAMETERS, self.time_mode))
+        self._running = True
+
+    # ------------------------------------------------------------ run-time (tunable) parameters
+
+    def take_changes(self) -> list[tuple[str, object]]:
+        """Tunable parameters set since the last call, ``[(name, value)]`` in the order set (``self.p``
+        already holds them); a node calls it once per step and applies them from that step."""
+        out, self._changes = self._changes, []
+        return out
+
+    def publish_applied(self, changes, stamp) -> None:
+        """Record that ``changes`` apply from the step stamped ``stamp``: an ``rcl_interfaces/ParameterEvent``
+        on ``topics.APPLIED_PARAMETERS`` (stamp = that step's time, so a lockstep bag stays deterministic)."""
+        from rcl_interfaces.msg import ParameterEvent
+        e = ParameterEvent()
+        e.stamp = stamp
+        e.node = self.get_fully_qualified_name()
+        e.changed_parameters = [Parameter(n, value=v).to_parameter_msg() for n, v in changes]
+        self._applied_pub.publish(e)
+        self.get_logger().info(f'applied from t = {stamp.sec + stamp.nanosec * 1e-9:.3f} s: '
+                               + ', '.join(f'{n} = {v}' for n, v in changes))
+
     def stop_threads(self) -> None:
         """Stop the node's own threads (called before it is destroyed); nodes with threads override it."""
 
@@ -132,16 +185,35 @@ class FgsNode(Node):
         raise ParameterError(f'{self.get_name()}: {message}')
 
     def _on_set(self, params) -> SetParametersResult:
+        """Every value against its spec; at run time also the node's cross-key rules on the values it would
+        have (``core.checks``: estimator weights pairing with inputs and summing > 0, ...)."""
+        proposed = dict(self.p) if self._running else {}
         for prm in params:
             s = self._specs.get(prm.name)
             if s is None or prm.value is None:
                 continue
             try:
                 v = prm.value
-                s.check(list(v) if s.type.endswith('_list') else v)
+                v = s.check(list(v) if s.type.endswith('_list') else v)
             except ValueError as exc:
                 return SetParametersResult(successful=False, reason=f'{prm.name}: {exc}')
+            if self._running and s.read_only:
+                return SetParametersResult(successful=False, reason=f'{prm.name} is structural (read-only for the '
+                                                                    'run): set it in the scenario')
+            proposed[prm.name] = v
+        if self._running:
+            for key, message in node_problems(self.node_type, proposed, cameras=self.camera_blocks):
+                return SetParametersResult(successful=False, reason=f'{key}: {message}')
         return SetParametersResult(successful=True)
+
+    def _after_set(self, params) -> None:
+        if not self._running:
+            return
+        for prm in params:
+            s = self._specs[prm.name]
+            v = s.check(list(prm.value) if s.type.endswith('_list') else prm.value)
+            self.p[prm.name] = v
+            self._changes.append((prm.name, v))
 
 
 def make_executor():
@@ -229,6 +301,7 @@ def spin_main(node_cls, args=None) -> None:
     node = None
     try:
         node = node_cls()
+        node.announce()
         spin_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -49,6 +49,10 @@ class Disturbance(FgsNode):
         m.pitch_rad, m.cross_pitch_rad, m.roll_rad = self.att[k]
         self.pub.publish(m)
 
+    def describe(self) -> str:
+        src = f'attitude from {self.p["attitude_csv"]}' if self.p['attitude_csv'] else 'synthetic modes'
+        return f'{src}, {self.K} steps of {self.dt:g} s'
+
     def on_clock(self, msg: Clock) -> None:
         if self.lockstep:
             c = step_of_stamp(msg.clock, self.dt)

@@ -56,6 +56,7 @@ class Estimator(FgsNode):
         self.last_ack = {c: -1 for c in self.inputs}
         self.centroids = {c: StepBuffer() for c in self.inputs}  # by frame_seq; .next: frames held so far
         blocks = {c: self.declare_specs(OWN['fsc_camera'], prefix=f'{CAMERA_PREFIX}{c}.') for c in self.inputs}
+        self.camera_blocks = blocks
         self.check_problems(node_problems('estimator', self.p, cameras=blocks))
         try:
             cams = {c: CameraParams.from_params(c, blocks[c]) for c in self.inputs}
@@ -72,6 +73,11 @@ class Estimator(FgsNode):
         self.epoch = 0.0
         self.clock_sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, Q.qos_for(T.CLOCK, q))
         self.ack_sub = self.create_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, Q.qos_for(T.LOCKSTEP_ACK, q))
+
+    def describe(self) -> str:
+        e = self.ep
+        how = f'active {e.active_camera}' if e.mode == 'single' else f'weights {list(e.weights)}, decay {e.decay_s:g} s'
+        return f'{e.mode}-star over {", ".join(e.inputs)} ({how}, inputs stale after {e.max_age_s:g} s)'
 
     def _centroid_cb(self, camera: str):
         topic = T.centroid_topic(camera)
@@ -143,9 +149,14 @@ class Estimator(FgsNode):
                     # lockstep: a centroid read out in step k is stamped t_k exactly
                     t_c = t if self.lockstep else stamp_s(m.header.stamp) - self.epoch
                     self.zoh = est.hold(self.ep, self.zoh, c, m.x_mm, m.y_mm, t_c, bool(m.valid))
+            stamp = stamp if stamp is not None else to_time(t)
+            changes = self.take_changes()   # weights, decay, max age set at run time: from this step on
+            if changes:
+                self.ep = est.EstimatorParams.from_params(self.p)
+                self.publish_applied(changes, stamp)
             e = est.estimate(self.ep, self.zoh, t)
             out = Estimate()
-            out.header.stamp = stamp if stamp is not None else to_time(t)
+            out.header.stamp = stamp
             out.header.frame_id = 'focal_plane'
             out.step = k
             out.mode = self.mode_code

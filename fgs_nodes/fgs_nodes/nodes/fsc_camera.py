@@ -57,6 +57,11 @@ class FscCamera(FgsNode):
         self.sub = self.create_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, Q.qos_for(T.PLANT_TRUTH, q))
         self.clock_sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, Q.qos_for(T.CLOCK, q))
 
+    def describe(self) -> str:
+        c = self.cp
+        return (f'camera {c.camera_id} ({c.role}), {c.rate_hz:g} +- {c.rate_sigma_hz:g} Hz, '
+                f'{c.noise_px:g} px noise, {c.detector_width_px} x {c.detector_height_px} px of {c.pixel_um:g} um')
+
     def on_clock(self, msg: Clock) -> None:
         if self.lockstep:
             self.clock_step = step_of_stamp(msg.clock, self.dt)
@@ -93,6 +98,10 @@ class FscCamera(FgsNode):
 
     def step(self, k: int, truth) -> None:
         t = k * self.dt
+        changes = self.take_changes()   # noise set at run time: from this step's readout on
+        if changes:
+            self.cp = cam.CameraParams.from_params(self.name, self.p)
+            self.publish_applied(changes, truth.header.stamp if truth is not None else to_time(self.epoch + t))
         if truth is not None:
             try:
                 xy = (truth.camera_x_mm[self.index], truth.camera_y_mm[self.index])

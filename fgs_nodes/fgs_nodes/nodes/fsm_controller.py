@@ -43,6 +43,11 @@ class FsmController(FgsNode):
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
         self.sub = self.create_subscription(Estimate, T.ESTIMATE, self.on_estimate, Q.qos_for(T.ESTIMATE, q))
 
+    def describe(self) -> str:
+        c = self.cp
+        return (f'PI at {1 / self.dt:g} Hz ({"closed" if self.closed else "open"} loop), FSM tau {c.tau_s:g} s, '
+                f'limit {c.limit_rad:g} rad')
+
     def on_estimate(self, msg: Estimate) -> None:
         if not self.lockstep:  # realtime: the newest estimate, skipping any that arrive late
             if not self.checks.in_sequence(T.ESTIMATE, msg.step):
@@ -58,6 +63,10 @@ class FsmController(FgsNode):
 
     def control(self, e: Estimate) -> None:
         k = e.step
+        changes = self.take_changes()   # gains set at run time: from this step on
+        if changes:
+            self.cp = ControllerParams.from_params(self.p)
+            self.publish_applied(changes, e.header.stamp)
         if e.valid and not (math.isfinite(e.x_mm) and math.isfinite(e.y_mm)):
             self.checks.reject(T.ESTIMATE, 'non_finite', f'step {k}: x {e.x_mm!r} mm, y {e.y_mm!r} mm; command held',
                                held=True)

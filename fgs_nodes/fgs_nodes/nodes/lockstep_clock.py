@@ -93,6 +93,10 @@ class LockstepClock(FgsNode):
         self.conflict = None
         self.wait_timer = self.create_timer(0.05, self.check_graph)
 
+    def describe(self) -> str:
+        return (f'run coordinator, {self.K} steps of {self.dt:g} s'
+                + (f', /clock every {T.CLOCK_EVERY_STEPS} steps' if self.lockstep else ', wall clock'))
+
     # ------------------------------------------------------------ another graph on the domain?
 
     def foreign_publishers(self) -> list[str]:
@@ -248,6 +252,7 @@ def main(args=None):
     watch_signals()
     rclpy.init(args=args)
     node = LockstepClock()
+    node.announce()
     rc = 1
     try:
         spin_node(node, until=node.done)

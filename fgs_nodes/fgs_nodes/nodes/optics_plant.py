@@ -58,6 +58,10 @@ class OpticsPlant(FgsNode):
         self.sub_fsm = self.create_subscription(FsmState, T.FSM_STATE, self.on_fsm,
                                                 Q.qos_for(T.FSM_STATE, self.time_mode))
 
+    def describe(self) -> str:
+        return (f'{self.p["projection"]} projection, d = {self.p["fsm_to_focal_plane_mm"]:g} mm, cameras '
+                f'{", ".join(self.names)}, {len(self.model.science_mm)} science stars')
+
     def on_attitude(self, msg: Attitude) -> None:
         if self.lockstep:
             if not self.steps.put(msg.step, msg, slot=0):

@@ -72,8 +72,9 @@ class Recorder(FgsNode):
                      for topic, ty in self.topics.items()]
         self.flush_timer = self.create_timer(FLUSH_CHECK_S, self._flush_tick,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f'recording {len(self.topics)} topics to {self.bag_path} '
-                               f'(flushed every {FLUSH_S:g} s)')
+
+    def describe(self) -> str:
+        return f'recording {len(self.topics)} topics to {self.bag_path} (flushed every {FLUSH_S:g} s)'
 
     def _flush_tick(self) -> None:
         try:
@@ -164,6 +165,7 @@ def main(args=None):
     rclpy.init(args=args)
     try:
         node = Recorder()
+        node.announce()
     except (OSError, FileExistsError) as exc:
         print(f'recorder: cannot create the bag: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
