@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import evaluate, replay, run, study
+from . import evaluate, replay, run, study, sweep
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -20,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_run_parser(sub)
     evaluate.add_parsers(sub)
     replay.add_parsers(sub)
+    sweep.add_sweep_parser(sub)
     return parser
 
 

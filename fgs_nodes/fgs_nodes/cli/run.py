@@ -21,13 +21,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f'fgs run: ROS_DOMAIN_ID={exported!r} in the environment: {exc} (or pass --domain-id)',
                   file=sys.stderr)
             return 2
-        if not args.quiet:
-            print(f'fgs run: on ROS_DOMAIN_ID={did} from the environment (--domain-id N for another)',
-                  file=sys.stderr)
     try:   # the domain is claimed, then the --out rule applied, before anything starts
         s = run_scenario(args.scenario, out_dir=args.out, time_mode=args.time_mode, duration_s=args.duration_s,
                          domain_id=did, progress=not args.quiet, share_domain=args.share_domain,
-                         allow_non_empty=args.force)
+                         allow_non_empty=args.force,
+                         domain_source=('ROS_DOMAIN_ID from the environment; --domain-id N for another'
+                                        if did is not None and args.domain_id is None else None))
     except DomainBusy as exc:
         print(f'fgs run: {exc}', file=sys.stderr)
         return 3

@@ -195,7 +195,7 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
 
 def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, duration_s=None,
                  progress=True, timeout_s=None, extra_env=None, share_domain=False,
-                 allow_non_empty=True) -> RunSummary:
+                 allow_non_empty=True, domain_source=None) -> RunSummary:
     """Run one scenario on the node graph; returns the :class:`RunSummary` (also in ``summary.json``).
 
     Parameters
@@ -224,6 +224,8 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     allow_non_empty : bool
         False (``fgs run`` without ``--force``): an ``out_dir`` that exists and is not empty is refused
         (``FileExistsError``), after the domain is claimed and before anything is written.
+    domain_source : str, optional
+        Where ``domain_id`` came from, for the progress line (e.g. the exported ``ROS_DOMAIN_ID``).
 
     Returns
     -------
@@ -254,8 +256,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
         raise
     specs = graph_nodes(sc, run_dir)
     if progress:
-        print(f'{sc.name} {mode}: ROS domain {domain_id}; watch it with: ROS_DOMAIN_ID={domain_id} '
-              f'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ros2 topic hz {T.ESTIMATE}', file=sys.stderr, flush=True)
+        print(f'{sc.name} {mode}: ROS domain {domain_id}' + (f' ({domain_source})' if domain_source else '')
+              + f'; watch it with: ROS_DOMAIN_ID={domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST '
+              f'ros2 topic hz {T.ESTIMATE}', file=sys.stderr, flush=True)
     events = GraphEvents(on_progress=_progress_printer(sc, mode) if progress else None)
     procs, how, outcome, interrupted = [], {}, Outcome('complete'), False
     interrupts = _Interrupts()

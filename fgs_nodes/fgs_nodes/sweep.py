@@ -1,0 +1,479 @@
+"""``fgs sweep``: any scenario parameter over a range, every estimator mode at every point, on Dask.
+
+A sweep is a base scenario, axes (``--set block.key=SPEC``), links
+(``--link target=FACTOR*source``: e.g. FSC2 at minus FSC1's position), seeds and
+estimator modes. :func:`plan` expands them into points (the Cartesian product of
+the axes, or the axes zipped), each a complete, validated scenario, before
+anything runs; :func:`run_sweep` runs the points on a Dask distributed cluster
+(an in-process ``LocalCluster`` on the machine's cores by default, or any
+scheduler address), appends each result to ``points.jsonl`` as it arrives (a
+restarted sweep skips what is there), and writes the tidy table
+``points.csv``, ``summary.json`` (seed mean, min and max per point) and
+``sweep.png``.
+
+Every row holds its full resolved scenario (``points.jsonl``), so any point can be
+re-run alone with ``fgs run`` or ``fgs engine-record``. Points run on the
+reference engine (:func:`run_point`); the same point gives the same metrics
+wherever it runs.
+
+SPEC: ``a:b:step`` (a to b inclusive), ``v1,v2,...`` (a list), ``[v1, v2]`` (a
+YAML list), or one value. ``block`` is a node block (``optics_plant``,
+``fsc1``, ...) or ``scenario``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+import yaml
+
+from .core.params import ESTIMATOR_MODES
+from .core.scenario import Scenario, ScenarioError, from_document, load_scenario, parse_yaml
+
+RESULTS = "points.jsonl"
+
+
+class SweepError(ValueError):
+    """A sweep specification or one of its points is not valid (named)."""
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept parameter: ``path`` = ``block.key``, its values in order."""
+
+    path: str
+    values: tuple
+
+
+@dataclass(frozen=True)
+class Link:
+    """``target = factor * source`` at every point (``fsc2.position_y_mm = -1 * fsc1.position_y_mm``)."""
+
+    target: str
+    source: str
+    factor: float = 1.0
+
+
+def _finite(v, text: str):
+    """``v`` (a value or nested lists of them) with every number finite, else a SweepError."""
+    if isinstance(v, list):
+        return [_finite(x, text) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        raise SweepError(f"{text!r}: expected finite numbers")
+    return v
+
+
+def _scalar(text: str):
+    try:
+        number = float(text)   # 'nan', 'inf', '-Infinity': YAML would read them as strings
+    except ValueError:
+        number = 0.0
+    if not math.isfinite(number):
+        raise SweepError(f"{text!r}: expected a finite number")
+    return _finite(yaml.safe_load(text), text)
+
+
+def parse_values(text: str) -> tuple:
+    """The values of a SPEC: ``a:b:step`` (inclusive), ``v1,v2``, ``[v1, v2]`` or one value."""
+    text = text.strip()
+    m = re.fullmatch(r"([^:]+):([^:]+):([^:]+)", text)
+    if m:
+        try:
+            a, b, step = (float(x) for x in m.groups())
+        except ValueError:
+            raise SweepError(f"{text!r}: a range is a:b:step of numbers") from None
+        if not all(math.isfinite(x) for x in (a, b, step)) or step <= 0 or b < a:
+            raise SweepError(f"{text!r}: a range needs finite a <= b and step > 0")
+        n = int(math.floor((b - a) / step + 1e-9)) + 1
+        return tuple(a + i * step for i in range(n))
+    if text.startswith("["):
+        v = yaml.safe_load(text)
+        if not isinstance(v, list) or not v:
+            raise SweepError(f"{text!r}: expected a non-empty YAML list")
+        return tuple(_finite(v, text))
+    return tuple(_scalar(x) for x in text.split(",")) if "," in text else (_scalar(text),)
+
+
+def parse_set(text: str) -> Axis:
+    """``block.key=SPEC`` -> :class:`Axis`."""
+    path, sep, spec = text.partition("=")
+    if not sep or "." not in path:
+        raise SweepError(f"--set {text!r}: expected block.key=SPEC (e.g. optics_plant.science_extent_x_mm=24:72:8)")
+    return Axis(path.strip(), parse_values(spec))
+
+
+def parse_link(text: str) -> Link:
+    """``target=source``, ``target=-source`` or ``target=FACTOR*source`` -> :class:`Link`."""
+    target, sep, expr = text.partition("=")
+    m = re.fullmatch(r"\s*(-?)\s*(?:([0-9.eE+-]+)\s*\*\s*)?([A-Za-z_][\w]*\.[\w.]+)\s*", expr)
+    if not sep or "." not in target or not m:
+        raise SweepError(f"--link {text!r}: expected target=[-][FACTOR*]source, e.g. "
+                         "fsc2.position_y_mm=-fsc1.position_y_mm")
+    factor = float(m.group(2)) if m.group(2) else 1.0
+    if not math.isfinite(factor):
+        raise SweepError(f"--link {text!r}: the factor must be finite")
+    return Link(target.strip(), m.group(3), -factor if m.group(1) else factor)
+
+
+def seeds_of(text: str) -> tuple[int, ...]:
+    """``1:5`` (inclusive) or ``1,2,7`` -> seeds."""
+    m = re.fullmatch(r"(\d+):(\d+)", text.strip())
+    if m:
+        a, b = int(m.group(1)), int(m.group(2))
+        if b < a:
+            raise SweepError(f"--seeds {text!r}: expected a <= b")
+        return tuple(range(a, b + 1))
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise SweepError(f"--seeds {text!r}: expected a:b or a list of integers") from None
+
+
+@dataclass(frozen=True)
+class Point:
+    """One run of a sweep: the swept values, the seed, the estimator mode and the full scenario."""
+
+    params: dict
+    seed: int
+    mode: str
+    scenario_yaml: str
+    key: str = field(default="")
+
+    @property
+    def label(self) -> str:
+        return ", ".join(f"{k}={v}" for k, v in self.params.items()) + f", seed {self.seed}, {self.mode}"
+
+
+def _set_path(doc: dict, path: str, value) -> None:
+    block, key = path.split(".", 1)
+    if block == "scenario":
+        doc["scenario"][key] = value
+        return
+    if block not in doc:
+        raise SweepError(f"{path}: no block {block!r} in the scenario (blocks: {', '.join(doc)})")
+    doc[block]["ros__parameters"][key] = value
+
+
+def _get_path(doc: dict, path: str):
+    block, key = path.split(".", 1)
+    src = doc["scenario"] if block == "scenario" else doc.get(block, {}).get("ros__parameters", {})
+    if key not in src:
+        raise SweepError(f"{path}: not a parameter of the scenario")
+    return src[key]
+
+
+def with_estimator_mode(doc: dict, mode: str) -> None:
+    """Set ``estimator.mode`` and the inputs' roles the way the shipped pairs do: multi-star, every input
+    an ``estimator_input``; single-star, the active camera ``active`` and the other inputs ``passive``."""
+    est = doc["estimator"]["ros__parameters"]
+    est["mode"] = mode
+    for cam in est["inputs"]:
+        r = doc[cam]["ros__parameters"]
+        if r.get("role") == "roll_sensor":
+            continue
+        r["role"] = "estimator_input" if mode == "multi" else ("active" if cam == est["active_camera"] else "passive")
+
+
+def plan(base: str | Path | Scenario, axes: Iterable[Axis] = (), links: Iterable[Link] = (), *,
+         seeds: Iterable[int] | None = None, modes: Iterable[str] = ("single", "multi"),
+         duration_s: float | None = None, zip_axes: bool = False) -> list[Point]:
+    """Every point of a sweep, each a validated scenario.
+
+    Parameters
+    ----------
+    base : path or Scenario
+    axes : iterable of Axis
+        Swept parameters; their Cartesian product, or zipped with ``zip_axes`` (equal lengths).
+    links : iterable of Link
+        Parameters set from another at every point.
+    seeds : iterable of int, optional
+        Scenario seeds (default: the base's).
+    modes : iterable of str
+        Estimator modes run at every point.
+    duration_s : float, optional
+        Override the run length [s].
+
+    Raises
+    ------
+    SweepError
+        Naming the axis, link or point that is not valid (a point's scenario error included), before
+        anything runs.
+    """
+    import itertools
+    sc = base if isinstance(base, Scenario) else load_scenario(base)
+    axes, links, modes = tuple(axes), tuple(links), tuple(modes)
+    for m in modes:
+        if m not in ESTIMATOR_MODES:
+            raise SweepError(f"--modes: {m!r} is not one of {list(ESTIMATOR_MODES)}")
+    base_doc = sc.to_document()
+    for p in [a.path for a in axes] + [x.source for x in links] + [x.target for x in links]:
+        _get_path(base_doc, p)
+    if zip_axes and len({len(a.values) for a in axes}) > 1:
+        raise SweepError("--zip: every --set needs the same number of values "
+                         f"({', '.join(f'{a.path}: {len(a.values)}' for a in axes)})")
+    combos = (list(zip(*(a.values for a in axes))) if zip_axes else list(itertools.product(*(a.values for a in axes)))) \
+        if axes else [()]
+    seeds = tuple(seeds) if seeds is not None else (sc.seed,)
+    out = []
+    for combo in combos:
+        params = {a.path: v for a, v in zip(axes, combo)}
+        for seed in seeds:
+            for mode in modes:
+                doc = sc.to_document()
+                for path, v in params.items():
+                    _set_path(doc, path, v)
+                for link in links:
+                    v = link.factor * _get_path(doc, link.source)
+                    _set_path(doc, link.target, v)
+                with_estimator_mode(doc, mode)
+                doc["scenario"]["seed"] = int(seed)
+                if duration_s is not None:
+                    doc["scenario"]["duration_s"] = float(duration_s)
+                doc["scenario"]["name"] = f"{sc.name}_sweep"
+                try:
+                    point_sc = from_document(doc, source=sc.source)
+                except ScenarioError as exc:
+                    label = ", ".join(f"{k}={v}" for k, v in params.items())
+                    raise SweepError(f"point {label or '(base)'}, seed {seed}, {mode}: {exc}") from None
+                text = point_sc.to_yaml()
+                out.append(Point(params, int(seed), mode, text, hashlib.sha256(text.encode()).hexdigest()[:16]))
+    return out
+
+
+METRIC_KEYS = ("sigma_sci_arcsec",)
+
+
+def run_point(scenario_yaml: str) -> dict:
+    """Run one point's scenario on the reference engine; its metrics (JSON-ready, finite or None).
+
+    A function of the scenario text alone, so a Dask worker anywhere gives the same numbers."""
+    from .core.engine import run
+    sc = from_document(parse_yaml(scenario_yaml))
+    t0 = time.perf_counter()
+    m = run(sc).metrics()
+    out = {"sigma_sci_arcsec": m["sigma_sci_arcsec"],
+           "fsc_rms_arcsec": {c: v["total_arcsec"] for c, v in m["fsc_rms"].items()},
+           "wall_s": time.perf_counter() - t0}
+    if not (isinstance(out["sigma_sci_arcsec"], float) and math.isfinite(out["sigma_sci_arcsec"])):
+        raise ValueError(f"point {sc.name} seed {sc.seed}: sigma_sci is {out['sigma_sci_arcsec']!r}")
+    return out
+
+
+def load_done(out: Path) -> dict[str, dict]:
+    """Rows already in ``out/points.jsonl`` by point key (a cut last line, from a killed sweep, is ignored)."""
+    done = {}
+    path = Path(out) / RESULTS
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            done[row["key"]] = row
+    return done
+
+
+# Worker settings for engine points (pure Python + small numpy arrays), measured with benchmarks/sweep.py:
+# Dask's default MALLOC_TRIM_THRESHOLD_=65536 for its workers made every point 15-20 % slower (glibc's
+# dynamic mmap threshold is off once it is set), and the statistical profiler takes the GIL every 10 ms.
+WORKER_CONFIG = {
+    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1},
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+def _client(scheduler: str | None, workers: int | None):
+    import dask
+    from dask.distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler), None
+    with dask.config.set(WORKER_CONFIG):
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
+              runner: Callable[[str], dict] = run_point, limit: int | None = None,
+              log: Callable[[str], None] | None = lambda s: print(s, file=sys.stderr, flush=True)) -> list[dict]:
+    """Run the points not yet in ``out`` on Dask; returns every row of the sweep, in plan order.
+
+    Parameters
+    ----------
+    points : list of Point
+        From :func:`plan`.
+    out : path
+        The sweep folder (``points.jsonl``, ``points.csv``, ``summary.json``, ``sweep.png``).
+    scheduler : str, optional
+        A Dask scheduler address (``tcp://host:8786``); default: an in-process ``LocalCluster``.
+    workers : int, optional
+        ``LocalCluster`` worker processes (default: the machine's cores).
+    runner : callable
+        ``scenario_yaml -> metrics`` (default :func:`run_point`, the reference engine).
+    limit : int, optional
+        Stop after this many new points (the rest stay to do: a later run resumes).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    done = load_done(out)
+    todo = [p for p in points if p.key not in done]
+    already = len(points) - len(todo)
+    if limit is not None:
+        todo = todo[:limit]
+    if log:
+        log(f"sweep: {len(points)} points, {already} already in {out}, {len(todo)} to run")
+    if todo:
+        from dask.distributed import as_completed
+        client, cluster = _client(scheduler, workers)
+        t0, shown = time.monotonic(), 0.0
+        try:
+            futures = client.map(runner, [p.scenario_yaml for p in todo], key=[f"fgs-point-{p.key}" for p in todo],
+                                 pure=False)
+            by_key = {f.key: p for f, p in zip(futures, todo)}
+            with open(out / RESULTS, "a+b") as fb:   # a killed sweep may have left a cut last line: end it
+                if fb.tell() and (fb.seek(-1, os.SEEK_END), fb.read(1))[1] != b"\n":
+                    fb.write(b"\n")
+            with open(out / RESULTS, "a") as f:
+                for i, fut in enumerate(as_completed(futures), 1):
+                    p = by_key[fut.key]
+                    row = {"key": p.key, "params": p.params, "seed": p.seed, "mode": p.mode, **fut.result(),
+                           "scenario_yaml": p.scenario_yaml}
+                    f.write(json.dumps(row) + "\n")
+                    f.flush()
+                    os.fsync(f.fileno())
+                    done[p.key] = row
+                    now = time.monotonic()
+                    if log and (now - shown > 1.0 or i == len(todo)):
+                        eta = (now - t0) / i * (len(todo) - i)
+                        log(f"sweep: {i}/{len(todo)} points ({100 * i / len(todo):.0f} %), "
+                            f"{now - t0:.1f} s, ETA {eta:.0f} s")
+                        shown = now
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    return [done[p.key] for p in points if p.key in done]
+
+
+def tidy(rows: list[dict]) -> list[dict]:
+    """One flat dict per row: the swept values, seed, mode, the metrics (no scenario text)."""
+    out = []
+    for r in rows:
+        d = dict(r["params"])
+        d.update(seed=r["seed"], mode=r["mode"], sigma_sci_arcsec=r["sigma_sci_arcsec"])
+        d.update({f"fsc_rms_{c}_arcsec": v for c, v in r["fsc_rms_arcsec"].items()})
+        d["key"] = r["key"]
+        out.append(d)
+    return out
+
+
+def summarise(rows: list[dict], axes: list[str]) -> list[dict]:
+    """Per point of the swept values: each mode's σ̄_sci over seeds (mean, min, max, n) and the
+    multi-star reduction ``1 - multi/single`` per seed (mean, min, max) [%]."""
+    groups: dict = {}
+    for r in rows:
+        k = tuple(r["params"].get(a) for a in axes)
+        groups.setdefault(k, {}).setdefault(r["mode"], {})[r["seed"]] = r["sigma_sci_arcsec"]
+    out = []
+    for k, by_mode in groups.items():
+        d = {"params": dict(zip(axes, k))}
+        for mode, by_seed in by_mode.items():
+            v = list(by_seed.values())
+            d[mode] = {"mean": sum(v) / len(v), "min": min(v), "max": max(v), "n": len(v)}
+        if "single" in by_mode and "multi" in by_mode:
+            red = [100 * (1 - by_mode["multi"][s] / by_mode["single"][s]) for s in by_mode["single"]
+                   if s in by_mode["multi"]]
+            if red:
+                d["reduction_pct"] = {"mean": sum(red) / len(red), "min": min(red), "max": max(red), "n": len(red)}
+        out.append(d)
+    return out
+
+
+def write_outputs(rows: list[dict], axes: list[str], out: str | Path, *, title: str = "", zipped: bool = False,
+                  x_label: str | None = None) -> dict[str, Path]:
+    """``points.csv`` (tidy), ``summary.json`` and ``sweep.png`` in ``out`` (the figure: against the first axis;
+    one curve per combination of the others, or a single curve when the axes were ``zipped``)."""
+    import csv
+    out = Path(out)
+    flat = tidy(rows)
+    cols = list(dict.fromkeys(k for d in flat for k in d))
+    with open(out / "points.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        w.writerows(flat)
+    summ = summarise(rows, axes)
+    (out / "summary.json").write_text(json.dumps({"axes": axes, "points": summ}, indent=1) + "\n")
+    paths = {"csv": out / "points.csv", "summary": out / "summary.json"}
+    if axes and summ:
+        paths["figure"] = _figure(summ, axes, out / "sweep.png", title, zipped=zipped, x_label=x_label)
+    return paths
+
+
+def _figure(summ: list[dict], axes: list[str], path: Path, title: str, *, zipped: bool, x_label: str | None) -> Path:
+    """σ̄_sci per mode and the reduction against the first swept value, the seed range as a band; one curve per
+    combination of the other swept values (or one curve for zipped axes)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    x_axis, others = axes[0], ([] if zipped else axes[1:])
+    curves: dict = {}
+    for d in summ:
+        curves.setdefault(tuple(d["params"][a] for a in others), []).append(d)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for other, ds in curves.items():
+        ds = sorted(ds, key=lambda d: d["params"][x_axis])
+        xs = [d["params"][x_axis] for d in ds]
+        tag = (" (" + ", ".join(f"{a.split('.')[-1]}={v}" for a, v in zip(others, other)) + ")") if others else ""
+        for mode, style in (("single", "-o"), ("multi", "-s")):
+            if all(mode in d for d in ds):
+                ax1.plot(xs, [d[mode]["mean"] for d in ds], style, label=f"{mode}-star{tag}")
+                ax1.fill_between(xs, [d[mode]["min"] for d in ds], [d[mode]["max"] for d in ds], alpha=0.2)
+        if all("reduction_pct" in d for d in ds):
+            ax2.plot(xs, [d["reduction_pct"]["mean"] for d in ds], "-o", label=f"reduction{tag}")
+            ax2.fill_between(xs, [d["reduction_pct"]["min"] for d in ds], [d["reduction_pct"]["max"] for d in ds],
+                             alpha=0.2)
+    ax1.set_xlabel(x_label or x_axis)
+    ax1.set_ylabel("σ̄_sci [arcsec]")
+    ax1.legend(fontsize=8)
+    ax1.grid(alpha=0.3)
+    ax2.set_xlabel(x_label or x_axis)
+    ax2.set_ylabel("multi-star reduction of σ̄_sci [%]")
+    ax2.grid(alpha=0.3)
+    if ax2.lines:
+        ax2.legend(fontsize=8)
+    fig.suptitle((title or "fgs sweep") + " (band: min to max over seeds)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --- presets ------------------------------------------------------------------------------------
+
+SUPERBIT_L_MM, GIGABIT_L_MM = 40.6, 150.0          # spec §2: FSC separation l
+SUPERBIT_FIELD_MM, IMX811_FIELD_MM = (36.0, 24.0), (53.4, 40.0)   # spec §2 science fields (x, y)
+
+
+def focal_plane_size(*, n: int = 8, scenarios_dir: Path | None = None) -> tuple[Path, list[Axis]]:
+    """The study's question as a curve: on GigaBIT's optics (d, detectors, gain scale), the FSC separation
+    l and the science field together from SuperBIT's scale (l = 40.6 mm, 36 x 24 mm) to GigaBIT's
+    (l = 150 mm, the IMX811's 53.4 x 40 mm), in ``n`` zipped steps; FSC1 at +l/2, FSC2 at -l/2."""
+    from .study import SCENARIOS
+    base = (scenarios_dir or SCENARIOS) / "gigabit_multi.yaml"
+    u = [i / (n - 1) for i in range(n)]
+    half = tuple(round(0.5 * (SUPERBIT_L_MM + f * (GIGABIT_L_MM - SUPERBIT_L_MM)), 6) for f in u)
+    fx = tuple(round(SUPERBIT_FIELD_MM[0] + f * (IMX811_FIELD_MM[0] - SUPERBIT_FIELD_MM[0]), 6) for f in u)
+    fy = tuple(round(SUPERBIT_FIELD_MM[1] + f * (IMX811_FIELD_MM[1] - SUPERBIT_FIELD_MM[1]), 6) for f in u)
+    return base, [Axis("fsc1.position_y_mm", half), Axis("fsc2.position_y_mm", tuple(-h for h in half)),
+                  Axis("optics_plant.science_extent_x_mm", fx), Axis("optics_plant.science_extent_y_mm", fy)]
