@@ -128,7 +128,7 @@ def test_fgs_sweep_focal_plane_size_preset(tmp_path):
                         '--seeds', '1', '--duration-s', '30', '--workers', '2', '--out', str(out)],
                        capture_output=True, text=True, timeout=280, cwd=REPO_ROOT)
     assert r.returncode == 0, r.stderr
-    assert 'sweep: 6/6 points (100 %)' in r.stderr and 'ETA' in r.stderr
+    assert 'sweep points: 6/6 (100 %)' in r.stderr and 'ETA' in r.stderr
     summ = json.loads((out / 'summary.json').read_text())['points']
     halves = [d['params']['fsc1.position_y_mm'] for d in summ]
     assert halves == [20.3, 47.65, 75.0]

@@ -35,6 +35,7 @@ from typing import Callable, Iterable
 
 import yaml
 
+from .cluster import map_as_completed
 from .core.params import ESTIMATOR_MODES
 from .core.scenario import Scenario, ScenarioError, from_document, load_scenario, parse_yaml
 
@@ -281,29 +282,6 @@ def load_done(out: Path) -> dict[str, dict]:
     return done
 
 
-# Worker settings for engine points (pure Python + small numpy arrays), measured with benchmarks/sweep.py:
-# Dask's default MALLOC_TRIM_THRESHOLD_=65536 for its workers made every point 15-20 % slower (glibc's
-# dynamic mmap threshold is off once it is set), and the statistical profiler takes the GIL every 10 ms.
-WORKER_CONFIG = {
-    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1},
-    "distributed.worker.profile.enabled": False,
-    "distributed.admin.tick.interval": "1s",
-    "distributed.admin.system-monitor.interval": "5s",
-    "distributed.worker.memory.monitor-interval": "1s",
-}
-
-
-def _client(scheduler: str | None, workers: int | None):
-    import dask
-    from dask.distributed import Client, LocalCluster
-    if scheduler:
-        return Client(scheduler), None
-    with dask.config.set(WORKER_CONFIG):
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-    return Client(cluster), cluster
-
-
 def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
               runner: Callable[[str], dict] = run_point, limit: int | None = None,
               log: Callable[[str], None] | None = lambda s: print(s, file=sys.stderr, flush=True)) -> list[dict]:
@@ -334,35 +312,20 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
     if log:
         log(f"sweep: {len(points)} points, {already} already in {out}, {len(todo)} to run")
     if todo:
-        from dask.distributed import as_completed
-        client, cluster = _client(scheduler, workers)
-        t0, shown = time.monotonic(), 0.0
-        try:
-            futures = client.map(runner, [p.scenario_yaml for p in todo], key=[f"fgs-point-{p.key}" for p in todo],
-                                 pure=False)
-            by_key = {f.key: p for f, p in zip(futures, todo)}
-            with open(out / RESULTS, "a+b") as fb:   # a killed sweep may have left a cut last line: end it
-                if fb.tell() and (fb.seek(-1, os.SEEK_END), fb.read(1))[1] != b"\n":
-                    fb.write(b"\n")
-            with open(out / RESULTS, "a") as f:
-                for i, fut in enumerate(as_completed(futures), 1):
-                    p = by_key[fut.key]
-                    row = {"key": p.key, "params": p.params, "seed": p.seed, "mode": p.mode, **fut.result(),
-                           "scenario_yaml": p.scenario_yaml}
-                    f.write(json.dumps(row) + "\n")
-                    f.flush()
-                    os.fsync(f.fileno())
-                    done[p.key] = row
-                    now = time.monotonic()
-                    if log and (now - shown > 1.0 or i == len(todo)):
-                        eta = (now - t0) / i * (len(todo) - i)
-                        log(f"sweep: {i}/{len(todo)} points ({100 * i / len(todo):.0f} %), "
-                            f"{now - t0:.1f} s, ETA {eta:.0f} s")
-                        shown = now
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        with open(out / RESULTS, "a+b") as fb:   # a killed sweep may have left a cut last line: end it
+            if fb.tell() and (fb.seek(-1, os.SEEK_END), fb.read(1))[1] != b"\n":
+                fb.write(b"\n")
+        with open(out / RESULTS, "a") as f:
+            for i, result in map_as_completed(runner, [p.scenario_yaml for p in todo],
+                                              keys=[f"fgs-point-{p.key}" for p in todo], scheduler=scheduler,
+                                              workers=workers, what="sweep points", log=log):
+                p = todo[i]
+                row = {"key": p.key, "params": p.params, "seed": p.seed, "mode": p.mode, **result,
+                       "scenario_yaml": p.scenario_yaml}
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+                done[p.key] = row
     return [done[p.key] for p in points if p.key in done]
 
 

@@ -207,7 +207,7 @@ def test_batch_histograms(tmp_path, capsys):
                  "--scenario", os.path.join(SCEN, "superbit_single_rsc.yaml"),
                  os.path.join(SCEN, "superbit_single_fsc1_rsc.yaml")]) == 0
     err = capsys.readouterr().err
-    assert "batch 4/4 (100 %)" in err
+    assert "batch exposures: 4/4 (100 %)" in err   # on Dask workers (fgs_nodes.cluster)
     data = json.loads((tmp_path / "b" / "batch.json").read_text())
     rows = data["exposures"]
     assert [r["passive"] for r in rows] == ["fsc1", "fsc2", "fsc1", "fsc2"]
@@ -222,3 +222,13 @@ def test_batch_histograms(tmp_path, capsys):
     again = json.loads((tmp_path / "c" / "batch.json").read_text())["exposures"]
     assert [r["roll_phases_rad"] for r in again] == [r["roll_phases_rad"] for r in rows[:2]]
     assert not (tmp_path / "c" / "bags" / rows[0]["scenario"]).exists()
+    # an exposure run in this process gives the rows the workers gave (where it runs does not matter)
+    import numpy as np
+    from fgs_nodes.core.scenario import load_scenario
+    from fgs_nodes.evaluate import batch
+    sc, drawn = batch.draw_scenario(load_scenario(os.path.join(SCEN, "superbit_single_rsc.yaml")),
+                                    np.random.default_rng(7), 0, seed=7, duration_s=10.0, roll_amplitude_arcsec=(0.5, 2.0),
+                                    roll_frequency_hz=(0.4, 0.6), slow_amplitude_arcsec=(2.0, 6.0))
+    here = batch.run_exposure((0, sc.to_yaml(), drawn, str(tmp_path / "here" / sc.name), False))
+    assert [{k: v for k, v in r.items() if k != "bag"} for r in here] == [
+        {k: v for k, v in r.items() if k != "bag"} for r in rows if r["exposure"] == 0]

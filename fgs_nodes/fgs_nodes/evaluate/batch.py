@@ -39,10 +39,35 @@ def draw_scenario(base, rng: np.random.Generator, i: int, *, seed: int, duration
     return from_document(doc, source=base.source), drawn
 
 
+def run_exposure(task: tuple) -> list[dict]:
+    """One exposure, in a worker: run the scenario on the reference engine, record it as a bag, analyse it
+    like flight data; the rows (one per passive FSC). ``task`` = (i, scenario_yaml, drawn values, bag path,
+    keep_bags)."""
+    from ..core.scenario import parse_yaml
+    i, text, drawn, bag, keep_bags = task
+    sc = from_document(parse_yaml(text))
+    bag = Path(bag)
+    write_result(run(sc), bag, overwrite=True)
+    m, _ = bagmetrics.evaluate(read_bag(bag))
+    fl = m["flight_analysis"]
+    rows = [{"exposure": i, "scenario": sc.name, "bag": str(bag), "passive": passive,
+             "rsc_rms_px": fl["rsc_rms_px"], "sigma_sci_arcsec": m["sigma_sci_arcsec"], **drawn,
+             **{k: a[k] for k in ("rho", "k_fit", "k_fit_stderr", "alpha", "max_fsc_range_px",
+                                  "rsc_range_px", "range_ok", "high_roll")}}
+            for passive, a in fl["by_fsc"].items()]
+    if not keep_bags:
+        shutil.rmtree(bag)
+    return rows
+
+
 def run_batch(*, scenarios: list[Path], n: int, out: Path, seed: int = 0, duration_s: float = 60.0,
               roll_amplitude_arcsec=(0.5, 2.0), roll_frequency_hz=(0.4, 0.6), slow_amplitude_arcsec=(2.0, 6.0),
-              keep_bags: bool = True, log=lambda s: print(s, file=sys.stderr, flush=True)) -> list[dict]:
-    """Run, record and analyse ``n`` exposures; writes ``batch.json``, ``batch.md`` and ``histograms.png``."""
+              keep_bags: bool = True, scheduler: str | None = None, workers: int | None = None,
+              log=lambda s: print(s, file=sys.stderr, flush=True)) -> list[dict]:
+    """Run, record and analyse ``n`` exposures on Dask (:mod:`fgs_nodes.cluster`: a local cluster on the cores,
+    or ``scheduler``); writes ``batch.json``, ``batch.md`` and ``histograms.png``. The draws are made here, in
+    exposure order, so the result does not depend on where or in which order exposures run."""
+    from ..cluster import map_as_completed
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bases = [load_scenario(s) for s in scenarios]
@@ -50,26 +75,20 @@ def run_batch(*, scenarios: list[Path], n: int, out: Path, seed: int = 0, durati
         if not any(b.nodes[c]["role"] == "roll_sensor" for c in b.cameras):
             raise SystemExit(f"fgs batch: {b.source}: no camera with role roll_sensor (the RSC is needed)")
     rng = np.random.default_rng(seed)
-    rows = []
+    tasks = []
     for i in range(n):
         sc, drawn = draw_scenario(bases[i % len(bases)], rng, i, seed=seed, duration_s=duration_s,
                                   roll_amplitude_arcsec=roll_amplitude_arcsec, roll_frequency_hz=roll_frequency_hz,
                                   slow_amplitude_arcsec=slow_amplitude_arcsec)
-        bag = out / "bags" / sc.name
-        result = run(sc)
-        write_result(result, bag, overwrite=True)
-        m, _ = bagmetrics.evaluate(read_bag(bag))
-        fl = m["flight_analysis"]
-        for passive, a in fl["by_fsc"].items():
-            rows.append({"exposure": i, "scenario": sc.name, "bag": str(bag), "passive": passive,
-                         "rsc_rms_px": fl["rsc_rms_px"], "sigma_sci_arcsec": m["sigma_sci_arcsec"], **drawn,
-                         **{k: a[k] for k in ("rho", "k_fit", "k_fit_stderr", "alpha", "max_fsc_range_px",
-                                              "rsc_range_px", "range_ok", "high_roll")}})
-        r = rows[-1]
-        log(f"  batch {i + 1}/{n} ({100 * (i + 1) / n:3.0f} %): {sc.name} passive {r['passive']} "
-            f"rho {r['rho']:+.3f} k_fit {r['k_fit']:.3f} RSC rms {r['rsc_rms_px']:.3f} px")
-        if not keep_bags:
-            shutil.rmtree(bag)
+        tasks.append((i, sc.to_yaml(), drawn, str(out / "bags" / sc.name), keep_bags))
+    by_exposure: dict[int, list[dict]] = {}
+    for i, rows_i in map_as_completed(run_exposure, tasks, keys=[f"fgs-exposure-{seed}-{i}" for i in range(n)],
+                                      scheduler=scheduler, workers=workers, what="batch exposures", log=log):
+        by_exposure[i] = rows_i
+        r = rows_i[-1]
+        log(f"  exposure {i}: {r['scenario']} passive {r['passive']} rho {r['rho']:+.3f} k_fit {r['k_fit']:.3f} "
+            f"RSC rms {r['rsc_rms_px']:.3f} px")
+    rows = [r for i in sorted(by_exposure) for r in by_exposure[i]]
     (out / "batch.json").write_text(json.dumps({"seed": seed, "n": n, "duration_s": duration_s,
                                                 "roll_amplitude_arcsec": list(roll_amplitude_arcsec),
                                                 "roll_frequency_hz": list(roll_frequency_hz),
