@@ -192,10 +192,11 @@ class _Driver:
         self.pubs[T.LOCKSTEP_ACK] = self.node.create_publisher(StepAck, T.LOCKSTEP_ACK, Q.qos_for(T.LOCKSTEP_ACK, q))
         self.clock_pub = self.node.create_publisher(Clock, T.CLOCK, Q.qos_for(T.CLOCK, q))
         self.cmd = {}
+        self.est = {}
         self.completed = 0
         self.next_step = 0
         self.subs = [
-            self.node.create_subscription(Estimate, T.ESTIMATE, lambda m: self._rec(T.ESTIMATE, m), Q.qos_for(T.ESTIMATE, q)),
+            self.node.create_subscription(Estimate, T.ESTIMATE, self._on_estimate, Q.qos_for(T.ESTIMATE, q)),
             self.node.create_subscription(FsmCommand, T.FSM_COMMAND, self._on_cmd, Q.qos_for(T.FSM_COMMAND, q)),
             self.node.create_subscription(FsmState, T.FSM_STATE, self._on_state, Q.qos_for(T.FSM_STATE, q)),
         ]
@@ -206,6 +207,10 @@ class _Driver:
     def _rec(self, topic, msg, k=None):
         with self.lock:
             self.writer.write(topic, TB.stamp_ns(msg.header.stamp), bytes(self._ser(msg)))
+
+    def _on_estimate(self, msg) -> None:
+        self._rec(self.T.ESTIMATE, msg)
+        self.est[int(msg.step)] = True
 
     def _on_cmd(self, msg) -> None:
         self._rec(self.T.FSM_COMMAND, msg)
@@ -280,9 +285,9 @@ class _Driver:
                     raise HilError(f'unit(s) {dead} exited during the run at step {self.completed}')
                 if time.monotonic() - t0 > timeout_s:
                     raise HilError(f'run did not finish within {timeout_s:.0f} s (step {self.completed}/{self.K})')
-            # the last FsmCommand may trail the last FsmState by a callback
+            # the last FsmCommands and Estimates may trail the last FsmState (other readers, other callbacks)
             deadline = time.monotonic() + 5.0
-            while _steps_of(self.cmd) < self.K and time.monotonic() < deadline:
+            while (_steps_of(self.cmd) < self.K or _steps_of(self.est) < self.K) and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
             return {'connect_s': t_conn, 'run_wall_s': time.monotonic() - self.t_start}
         finally:
