@@ -26,6 +26,9 @@ _UNSET = {
 }
 
 
+CAMERA_PREFIX = 'camera.'  # a node's copy of each camera's block: parameters camera.<name>.<key>
+
+
 class ParameterError(SystemExit):
     """A node parameter is missing or out of range (exits the process with the message)."""
 
@@ -112,6 +115,20 @@ class FgsNode(Node):
             except ValueError as exc:
                 self._fail(f'parameter {name!r}: {exc}')
         return out
+
+    def declare_cameras(self, names) -> dict:
+        """Declare a copy of each named camera's block as ``camera.<name>.<key>`` (the ``fsc_camera``
+        schema, read-only here), check this node's cross-key rules against them (kept in
+        :attr:`camera_blocks` for run-time sets), and return ``{name: CameraParams}``; a bad block
+        stops the node with a message naming it."""
+        from ..core.camera import CameraParams
+        from ..core.params import OWN
+        self.camera_blocks = {n: self.declare_specs(OWN['fsc_camera'], prefix=f'{CAMERA_PREFIX}{n}.') for n in names}
+        self.check_problems(node_problems(self.node_type, self.p, cameras=self.camera_blocks))
+        try:
+            return {n: CameraParams.from_params(n, b) for n, b in self.camera_blocks.items()}
+        except ValueError as exc:
+            self._fail(str(exc))
 
     def check_problems(self, problems) -> None:
         """Stop the node on the first ``(parameter, message)`` of ``core.checks.node_problems``."""
@@ -259,7 +276,7 @@ class _Signalled:
     """Set by the node's own SIGINT/SIGTERM handler (rclpy's handler chains to it). A plain attribute,
     not a ``threading.Event``: ``Event.set`` takes a lock, and a second signal arriving inside it (the
     parent-death SIGTERM right after another) would deadlock the handler on that lock; the node then
-    never exits (seen once in ~15 SIGKILLs of the launcher)."""
+    never exits (4 of 28 SIGKILLs of the launcher left a node running)."""
 
     flag = False
 

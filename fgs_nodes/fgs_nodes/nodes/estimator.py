@@ -17,27 +17,23 @@ Parameters: the ``estimator`` block and each input camera's block as
 """
 from __future__ import annotations
 
+import math
+import time
+
 from rosgraph_msgs.msg import Clock
 
 from fgs_msgs.msg import Centroid, Estimate, StepAck
-
-import math
-import time
 
 from .. import qos as Q
 from .. import topics as T
 from ..core import estimator as est
 from ..core import gate
-from ..core.camera import CameraParams
-from ..core.checks import node_problems
-from ..core.params import OWN
 from ..core.timebase import n_steps, stamp_s
 from .base import FgsNode, spin_main, to_time
 from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
 RT_SKIP_STEPS = 5
-CAMERA_PREFIX = 'camera.'  # each input camera's block: parameters camera.<name>.<key>
 REJECTED = object()        # lockstep: a frame that failed a value check still fills its frame_seq slot
 
 
@@ -55,13 +51,7 @@ class Estimator(FgsNode):
         self.acks = StepBuffer(len(self.inputs))  # step -> (frames_published, stamp) per input; .next: next step
         self.last_ack = {c: -1 for c in self.inputs}
         self.centroids = {c: StepBuffer() for c in self.inputs}  # by frame_seq; .next: frames held so far
-        blocks = {c: self.declare_specs(OWN['fsc_camera'], prefix=f'{CAMERA_PREFIX}{c}.') for c in self.inputs}
-        self.camera_blocks = blocks
-        self.check_problems(node_problems('estimator', self.p, cameras=blocks))
-        try:
-            cams = {c: CameraParams.from_params(c, blocks[c]) for c in self.inputs}
-        except ValueError as exc:
-            self._fail(str(exc))
+        cams = self.declare_cameras(self.inputs)
         self.gates = {c: gate.GateParams.for_camera(cams[c], future_tolerance_s=self.p['future_tolerance_s'],
                                                     max_frame_gap=self.p['max_frame_gap']) for c in self.inputs}
         self.gate_state = {c: gate.GateState() for c in self.inputs}

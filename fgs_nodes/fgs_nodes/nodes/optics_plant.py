@@ -21,16 +21,12 @@ from fgs_msgs.msg import Attitude, FsmState, PlantTruth
 
 from .. import qos as Q
 from .. import topics as T
-from ..core.camera import CameraParams
-from ..core.checks import node_problems
 from ..core.model import plant_model
-from ..core.params import OWN
 from ..core.timebase import n_steps
 from .base import FgsNode, spin_main
 from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
-CAMERA_PREFIX = 'camera.'  # the plant's copy of each camera block: parameters camera.<name>.<key>
 
 
 class OpticsPlant(FgsNode):
@@ -39,10 +35,8 @@ class OpticsPlant(FgsNode):
     def __init__(self):
         super().__init__('optics_plant')
         self.names = list(self.p['cameras'])
-        blocks = {n: self.declare_specs(OWN['fsc_camera'], prefix=f'{CAMERA_PREFIX}{n}.') for n in self.names}
-        self.check_problems(node_problems('optics_plant', self.p, cameras=blocks))
+        self.cams = list(self.declare_cameras(self.names).values())
         try:
-            self.cams = [CameraParams.from_params(n, blocks[n]) for n in self.names]
             self.model = plant_model(self.p, self.cams)
         except ValueError as exc:
             self._fail(str(exc))
