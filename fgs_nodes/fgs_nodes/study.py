@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Mapping
 
 import numpy as np
 import yaml
@@ -82,8 +82,8 @@ def study_scenarios(*, scenarios_dir: Path = SCENARIOS, duration_s: float | None
                 for m in ("single", "multi")} for g in geometries}
 
 
-def mode_scenarios(base: Scenario, geometry: str, modes: Iterable[str] = ESTIMATOR_MODES
-                   ) -> tuple[dict[str, Scenario], dict[str, str]]:
+def mode_scenarios(base: Scenario, geometry: str, modes: Iterable[str] = ESTIMATOR_MODES, *,
+                   gyro: Mapping | None = None) -> tuple[dict[str, Scenario], dict[str, str]]:
     """Every estimator mode on ``base``'s disturbance: ``base`` with only the mode changed (:func:`with_estimator_mode`).
 
     Parameters
@@ -94,6 +94,11 @@ def mode_scenarios(base: Scenario, geometry: str, modes: Iterable[str] = ESTIMAT
         Names the derived scenarios ``<geometry>_<mode>`` (the shipped files' names).
     modes : iterable of str
         Default: every mode of ``params.ESTIMATOR_MODES`` (a new mode is picked up by adding it there).
+    gyro : mapping, optional
+        A ``gyro`` block's parameters (:func:`gyro_block`). A mode the scenario refuses is tried again with this
+        gyro added when ``base`` has none (``kalman``'s gyro-aided filter); only that mode gets it, so the
+        other modes run exactly ``base``. The gyro draws from its own random stream (``core.gyro.STREAM``),
+        so the disturbance and the cameras' noise are the same with and without it.
 
     Returns
     -------
@@ -106,18 +111,40 @@ def mode_scenarios(base: Scenario, geometry: str, modes: Iterable[str] = ESTIMAT
     from .core.model import estimator_params
     scenarios: dict[str, Scenario] = {}
     skipped: dict[str, str] = {}
-    for mode in modes:
+    def derive(mode: str, gyro_params: Mapping | None) -> Scenario:
         doc = base.to_document()
         with_estimator_mode(doc, mode)
         doc["scenario"]["name"] = f"{geometry}_{mode}"
+        if gyro_params is not None:
+            doc["gyro"] = {"ros__parameters": dict(gyro_params)}
+        sc = from_document(doc, source=base.source)
+        estimator_params(sc)
+        return sc
+
+    for mode in modes:
         try:
-            sc = from_document(doc, source=base.source)
-            estimator_params(sc)
-        except (ScenarioError, ValueError) as exc:
-            skipped[mode] = str(exc).replace(f"{base.source or '<scenario>'}: ", "", 1)
+            scenarios[mode] = derive(mode, None)
             continue
-        scenarios[mode] = sc
+        except (ScenarioError, ValueError) as exc:
+            reason = str(exc).replace(f"{base.source or '<scenario>'}: ", "", 1)
+        if gyro is not None and "gyro" not in base.nodes:
+            try:
+                scenarios[mode] = derive(mode, gyro)
+                continue
+            except (ScenarioError, ValueError) as exc:
+                reason = str(exc).replace(f"{base.source or '<scenario>'}: ", "", 1)
+        skipped[mode] = reason
     return scenarios, skipped
+
+
+def gyro_block(path: Path) -> dict:
+    """The ``gyro`` block's own parameters (``ros__parameters``, the run-wide keys left out) of the scenario
+    at ``path``; a :class:`ScenarioError` naming the file when it has none."""
+    doc = load_scenario(path).to_document()
+    if "gyro" not in doc:
+        raise ScenarioError(f"{path}: gyro: expected a gyro block (rate and noise of the gyro to add for the "
+                            f"gyro-aided estimator), the scenario has none")
+    return dict(doc["gyro"]["ros__parameters"])
 
 
 def run_each(runner: Runner, jobs: Iterable[tuple[str, Scenario]], *,
@@ -222,7 +249,8 @@ def against(sigma_arcsec: float, requirement_arcsec: float) -> dict:
 def run_estimators(runner: Runner, *, geometries: Iterable[str] = ESTIMATOR_GEOMETRIES,
                    projections: Iterable[str] = PROJECTIONS, seeds: Iterable[int] | None = None,
                    duration_s: float | None = None, requirement_arcsec: float | None = None,
-                   modes: Iterable[str] = ESTIMATOR_MODES,
+                   modes: Iterable[str] = ESTIMATOR_MODES, gyro: Mapping | None = None,
+                   gyro_source: str | None = None,
                    log: Callable[[str], None] = lambda s: print(s, file=sys.stderr, flush=True)) -> dict:
     """Every estimator mode on each geometry's disturbance, under each FSM projection and seed.
 
@@ -243,6 +271,9 @@ def run_estimators(runner: Runner, *, geometries: Iterable[str] = ESTIMATOR_GEOM
         [arcsec] the pointing requirement σ̄_sci is held against (default: GigaBIT's, :func:`requirement`).
     modes : iterable of str
         Default: every mode of ``params.ESTIMATOR_MODES``.
+    gyro : mapping, optional
+        A gyro block's parameters given to the modes that need one where the geometry has none
+        (:func:`mode_scenarios`); ``gyro_source`` says where it came from (kept in the result).
 
     Returns
     -------
@@ -263,9 +294,11 @@ def run_estimators(runner: Runner, *, geometries: Iterable[str] = ESTIMATOR_GEOM
     for geom in geometries:
         for seed in (tuple(seeds) if seeds is not None else (None,)):
             base = geometry_scenario(geom, "multi", duration_s=duration_s, seed=seed)
-            scen, skipped = mode_scenarios(base, geom, modes)
+            scen, skipped = mode_scenarios(base, geom, modes, gyro=gyro)
             rows.setdefault(geom, {"scenario": base.source.name if base.source else base.name,
-                                   "cameras": base.cameras, "skipped": skipped})
+                                   "cameras": base.cameras, "skipped": skipped,
+                                   "gyro_added": [m for m, sc in scen.items()
+                                                  if "gyro" in sc.nodes and "gyro" not in base.nodes]})
             all_seeds += [base.seed] if base.seed not in all_seeds else []
             for proj in projections:
                 for mode, sc in scen.items():
@@ -296,7 +329,8 @@ def run_estimators(runner: Runner, *, geometries: Iterable[str] = ESTIMATOR_GEOM
     durations = sorted({s.duration_s for _, s in jobs})
     return {"by_projection": by_proj, "projections": list(projections), "modes": list(modes),
             "seeds": all_seeds, "duration_s": durations[0] if len(durations) == 1 else durations,
-            "requirement": req}
+            "requirement": req,
+            "gyro": None if gyro is None else {"source": gyro_source or "given", "ros__parameters": dict(gyro)}}
 
 
 def _duration(result: dict) -> str:
@@ -332,6 +366,12 @@ def format_estimators_table(result: dict) -> str:
             for mode, why in row["skipped"].items():
                 skipped.setdefault((mode, why), []).append(geom)
         lines += [f"  skipped: {mode} on {', '.join(gs)}: {why}" for (mode, why), gs in skipped.items()]
+    if result.get("gyro"):
+        added = sorted({m for geoms in result["by_projection"].values() for row in geoms.values()
+                        for m in row.get("gyro_added", ())})
+        if added:
+            lines += ["", f"{', '.join(added)}: with the gyro of {result['gyro']['source']} (the geometries' "
+                          f"scenarios have none; the other modes run without it)"]
     return "\n".join(lines)
 
 

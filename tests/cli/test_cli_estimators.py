@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import pytest
+import yaml
 
 from fgs_nodes.cli import main
 from fgs_nodes.core.engine import run
@@ -37,6 +38,9 @@ def _engine_sigma(geometry, mode, projection, *, seed=None, duration_s=DURATION_
     doc = load_scenario(SCEN / f"{geometry}_multi.yaml", **over).to_document()
     doc["estimator"]["ros__parameters"]["mode"] = mode
     doc["optics_plant"]["ros__parameters"]["projection"] = projection
+    if mode == "kalman" and "gyro" not in doc:      # the default --gyro: superbit_kalman.yaml's block, as written there
+        doc["gyro"] = {"ros__parameters": yaml.safe_load((SCEN / "superbit_kalman.yaml").read_text())["gyro"]
+                       ["ros__parameters"]}
     return run(from_document(doc)).metrics()["sigma_sci_arcsec"]
 
 
@@ -61,6 +65,10 @@ def test_every_mode_of_every_geometry_is_run_or_skipped_with_a_reason(comparison
             for mode, d in row["modes"].items():
                 assert set(d["fsc_rms_arcsec"]) == set(row["cameras"]), (geom, mode)
     assert "superbit_3axis" in doc["by_projection"]["exact"]        # the 3-axis disturbance as an extra row
+    for geoms in doc["by_projection"].values():                     # kalman runs everywhere, with the default gyro
+        assert all("kalman" in row["modes"] and row["gyro_added"] == ["kalman"] for row in geoms.values())
+    assert doc["gyro"]["source"] == "scenarios/superbit_kalman.yaml"
+    assert "kalman: with the gyro of scenarios/superbit_kalman.yaml" in stdout
     n = sum(len(row["modes"]) for geoms in doc["by_projection"].values() for row in geoms.values())
     assert n >= len(PROJECTIONS) * 15 and f"[{n}/{n}] estimators:" in stderr   # progress, run by run
     png = (out / "estimators.png").read_bytes()
@@ -118,6 +126,19 @@ def test_seeds_average_runs_of_each_seed_and_the_requirement_is_an_option(tmp_pa
     assert "(min-max)" in stdout and "mean over seeds" in stdout
 
 
+def test_without_a_gyro_kalman_is_skipped_with_the_reason_and_the_other_modes_are_unchanged(comparison, tmp_path):
+    code, stdout, stderr = _fgs("--geometries", "superbit", "--projection", "exact", "--duration-s", DURATION_S,
+                                "--gyro", "none", "--out", tmp_path)
+    assert code == 0, stderr
+    doc = json.loads((tmp_path / "estimators.json").read_text())
+    row = doc["by_projection"]["exact"]["superbit"]
+    assert doc["gyro"] is None and row["gyro_added"] == [] and "kalman" not in row["modes"]
+    assert "needs a gyro block" in row["skipped"]["kalman"] and "skipped: kalman on superbit" in stdout
+    with_gyro = comparison[0]["by_projection"]["exact"]["superbit"]["modes"]
+    assert {m: d["sigma_sci_arcsec"] for m, d in row["modes"].items()} == \
+        {m: with_gyro[m]["sigma_sci_arcsec"] for m in row["modes"]}       # the gyro only goes to kalman
+
+
 def test_derived_modes_are_the_shipped_mode_files():
     """Only the mode (and the roles that label it) changes: where a <geometry>_<mode>.yaml ships, the derived
     scenario has exactly its node parameters."""
@@ -152,6 +173,9 @@ def test_a_mode_the_scenario_cannot_run_is_skipped_with_the_reason():
     (["--seeds", "1,-2"], "argument --seeds: expected an integer >= 0"),
     (["--requirement-arcsec", "-0.02"], "argument --requirement-arcsec: expected a number > 0"),
     (["--json"], "argument --json: expected one argument"),
+    (["--gyro", "scenarios/superbit_multi.yaml"], "argument --gyro: expected 'none' or a scenario file with a gyro "
+                                                  "block, got 'scenarios/superbit_multi.yaml'"),
+    (["--gyro", "nope.yaml"], "nope.yaml: scenario file not found"),
 ])
 def test_bad_options_are_one_line_naming_the_option(argv, fragment, tmp_path):
     code, stdout, stderr = _fgs(*argv, "--out", tmp_path / "est")

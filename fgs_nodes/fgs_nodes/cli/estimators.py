@@ -10,10 +10,34 @@ import argparse
 from pathlib import Path
 
 from ..core.params import PROJECTIONS
-from ..study import ESTIMATOR_GEOMETRIES, GEOMETRIES, N_CAMERA_GEOMETRIES, THREE_AXIS_GEOMETRIES, requirement
+from ..core.scenario import ScenarioError
+from ..study import ESTIMATOR_GEOMETRIES, GEOMETRIES, SCENARIOS, N_CAMERA_GEOMETRIES, THREE_AXIS_GEOMETRIES, requirement
 from .args import one_line_errors, positive_float, seed_list
 
 JSON_NAME, PLOT_NAME = "estimators.json", "estimators.png"
+DEFAULT_GYRO = SCENARIOS / "superbit_kalman.yaml"
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the checkout when it is inside it (``scenarios/...``), else as given."""
+    try:
+        return str(path.resolve().relative_to(SCENARIOS.parent))
+    except ValueError:
+        return str(path)
+
+
+def _gyro_file(text: str) -> Path | None:
+    """``--gyro``: ``none``, or a scenario file with a gyro block (checked here, so a bad one stops before any run)."""
+    if text.strip().lower() == "none":
+        return None
+    from ..study import gyro_block
+    path = Path(text)
+    try:
+        gyro_block(path)
+    except (ScenarioError, OSError) as exc:
+        raise argparse.ArgumentTypeError(f"expected 'none' or a scenario file with a gyro block, got {text!r}: "
+                                         f"{exc}") from None
+    return path
 
 
 def _engine_metrics(scenario) -> dict:
@@ -24,9 +48,11 @@ def _engine_metrics(scenario) -> dict:
 def cmd_estimators(args: argparse.Namespace) -> int:
     from .. import study
     projections = PROJECTIONS if args.projection == "both" else (args.projection,)
+    gyro = None if args.gyro is None else study.gyro_block(args.gyro)
     result = study.run_estimators(_engine_metrics, geometries=tuple(dict.fromkeys(args.geometries)),
                                   projections=projections, seeds=args.seeds, duration_s=args.duration_s,
-                                  requirement_arcsec=args.requirement_arcsec)
+                                  requirement_arcsec=args.requirement_arcsec, gyro=gyro,
+                                  gyro_source=None if args.gyro is None else _shown(args.gyro))
     result["runner"] = "reference engine"
     print("\nEvery estimator mode on the same disturbance (reference engine)")
     print(study.format_estimators_table(result))
@@ -57,6 +83,10 @@ def add_estimators_parser(sub) -> None:
     p.add_argument("--requirement-arcsec", type=positive_float, default=req["arcsec"],
                    help=f"[arcsec] pointing requirement sigma_sci is held against (default {req['arcsec']:g}: "
                         f"{req['source']})")
+    p.add_argument("--gyro", type=_gyro_file, default=DEFAULT_GYRO,
+                   help="a scenario whose gyro block is given to the modes that need a gyro (kalman) on geometries "
+                        f"without one; 'none' skips them (default {_shown(DEFAULT_GYRO)}: a DSP-1760-class fibre-optic gyro, "
+                        "assumed values with their reasoning in the file)")
     p.add_argument("--out", type=Path, default=Path("runs/estimators"),
                    help=f"folder for {JSON_NAME} and {PLOT_NAME} (default runs/estimators)")
     p.add_argument("--json", type=Path, help=f"write the JSON here instead of <out>/{JSON_NAME}")
