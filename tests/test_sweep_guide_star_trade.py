@@ -62,6 +62,12 @@ def test_the_faintest_usable_star_is_read_off_the_table():
         # fainter: fewer electrons, more noise, lower SNR; the budget is the scenario's (V 18 is 10^4 x fainter than V 8)
         assert all(a["centroid_sigma_px"] < b["centroid_sigma_px"] and a["snr"] > b["snr"] for a, b in zip(fsc2, fsc2[1:]))
         assert fsc2[0]["star_e"] == pytest.approx(1e4 * fsc2[-1]["star_e"], rel=1e-12)
+        # latency: FSC2's ROI readout (64 x 64 px at 5e7 px/s (SuperBIT) or 1e9 px/s (GigaBIT) + 1 ms), one 10 ms
+        # step to publication; the age of the exposure's middle when the loop gets it: exposure / 2 + 10 ms
+        for q in fsc2:
+            assert q["latency_s"] == pytest.approx(readout_time_s(64, 64, {0.5: 5e7, 1.2: 1e9}[d], 0.001), rel=1e-12)
+            assert q["delay_s"] == pytest.approx(0.01, abs=1e-15)
+            assert q["age_at_publication_s"] == pytest.approx(q["exposure_s"] / 2 + 0.01, rel=1e-12)
     # GigaBIT's 1.2 m saturates at the bright end at 20 Hz (exposure 0.049 s), SuperBIT's 0.5 m not at V 10 ...
     assert table[1.2]["points"][0]["saturated"] and not table[0.5]["points"][2]["saturated"]
     # ... so its curve starts at the brightest unsaturated star

@@ -609,13 +609,23 @@ def guide_star_trade(*, n: int = 11, rates_hz: Iterable[float] = TRADE_RATES_HZ,
     return out
 
 
+def latency_figures(c, dt_s: float) -> dict[str, float]:
+    """A camera's latency as the loop sees it: ``latency_s`` (end of exposure to publication: ROI readout plus
+    processing, :attr:`~fgs_nodes.core.camera.CameraParams.latency_s`), ``delay_s`` (the whole steps of
+    ``dt_s`` that takes: a frame is published at the first step at or after stamp + latency) and
+    ``age_at_publication_s`` (the exposure's middle to publication: ``exposure_s / 2 + delay_s``) [s]."""
+    from .core.camera import TIME_EPS_S
+    delay = math.ceil(max(c.latency_s - TIME_EPS_S, 0.0) / dt_s) * dt_s
+    return {"latency_s": c.latency_s, "delay_s": delay, "age_at_publication_s": 0.5 * c.exposure_s + delay}
+
+
 def trade_table(rows: list[dict], *, margin: float = TRADE_USABLE_MARGIN, min_snr: float = TRADE_MIN_SNR) -> list[dict]:
     """The trade per aperture and update rate: each magnitude's photometric budget and σ̄_sci, and the faintest
     usable guide star.
 
     Each row's budget comes from its own scenario (:attr:`fgs_nodes.core.camera.CameraParams.budget`, no run
     needed): per camera the star's electrons, SNR, centroid noise [px] and [arcsec] (× the camera's
-    ``pixel_scale_arcsec_per_px``) and whether it saturates. Per mode, counted from the brightest unsaturated
+    ``pixel_scale_arcsec_per_px``), whether it saturates, and its latency (:func:`latency_figures`). Per mode, counted from the brightest unsaturated
     magnitude towards fainter ones while every magnitude on the way qualifies:
 
     * ``faintest_by_sigma_sci_mag``: unsaturated, σ̄_sci (seed mean) at most ``(1 + margin)`` times the best
@@ -634,6 +644,7 @@ def trade_table(rows: list[dict], *, margin: float = TRADE_USABLE_MARGIN, min_sn
         key = (ref.aperture_diameter_m, ref.rate_hz)
         pt = curves.setdefault(key, {}).setdefault(ref.guide_star_mag, {"mag": ref.guide_star_mag, "sigma_sci": {}})
         pt["cameras"] = {n: {"star_e": c.budget.star_e, "snr": c.budget.snr, "exposure_s": c.exposure_s,
+                             **latency_figures(c, sc.dt_s),
                              "centroid_sigma_px": c.budget.centroid_sigma_px,
                              "centroid_sigma_arcsec": c.budget.centroid_sigma_px * c.pixel_scale_arcsec_per_px,
                              "peak_e": c.budget.peak_e, "saturated": c.budget.saturated} for n, c in cams.items()}
@@ -692,10 +703,11 @@ def write_trade(rows: list[dict], out: str | Path, *, margin: float = TRADE_USAB
                           label=f"{cam}, {f:g} Hz")
                 ax_r.plot(mags, [p["cameras"][cam]["snr"] for p in pts], style, color=col, label=f"{cam}, {f:g} Hz")
             guided = [p for p in pts if not p["saturated"]]
+            age = max(q["age_at_publication_s"] for q in pts[0]["cameras"].values())   # exposure mid -> loop
             for mode, style in (("multi", "-o"), ("single", ":s")):
                 if guided and all(mode in p["sigma_sci_arcsec"] for p in guided):
                     ax_s.plot([p["mag"] for p in guided], [p["sigma_sci_arcsec"][mode] for p in guided], style,
-                              color=col, ms=3, label=f"{mode}-star, {f:g} Hz")
+                              color=col, ms=3, label=f"{mode}-star, {f:g} Hz, centroid age {age * 1e3:.0f} ms")
             u = c["usable"].get("multi", {}).get("faintest_usable_mag")
             if u is not None:
                 pu = next(p for p in pts if p["mag"] == u)
@@ -715,7 +727,8 @@ def write_trade(rows: list[dict], out: str | Path, *, margin: float = TRADE_USAB
         ax_r.set_title(f"aperture {d:g} m: SNR per frame (line: {min_snr:g}; ▼ faintest usable, multi-star)",
                        fontsize=9)
         ax_r.set_ylabel("SNR per frame")
-        ax_s.set_title(f"aperture {d:g} m: σ̄_sci, guided points (saturated left off)", fontsize=9)
+        ax_s.set_title(f"aperture {d:g} m: σ̄_sci, guided points; centroid age = exposure middle → published",
+                       fontsize=9)
         ax_s.set_ylabel("σ̄_sci [arcsec]")
         ax_s.set_xlabel("guide-star magnitude [V]")
     fig.suptitle(f"guide-star trade: exposure = 1/rate − ROI readout, both FSCs synchronous; usable: unsaturated, "

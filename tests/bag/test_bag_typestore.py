@@ -76,3 +76,29 @@ def test_the_bag_layer_imports_no_ros_and_no_evaluation():
             'if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)')
     r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_a_bag_recorded_with_an_older_fgs_definition_decodes_with_its_own(tmp_path):
+    """Centroid before the guider's fields (mode, snr, flux_e; issue 16): the bag's own definition decodes
+    it, the shared store is untouched, and read_bag gives those frames TRACK with no SNR."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    ours = (B.msg_dir() / 'Centroid.msg').read_text()
+    old_def = ours[:ours.index('uint8 MODE_TRACK')] + ours[ours.index('uint8 camera_id'):ours.index('uint8 mode ')]
+    assert 'flux_e' not in old_def and 'exposure_s' in old_def
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    ts.register(get_types_from_msg(old_def, 'fgs_msgs/msg/Centroid'))
+    C, Time = ts.types['fgs_msgs/msg/Centroid'], ts.types['builtin_interfaces/msg/Time']
+    Header = ts.types['std_msgs/msg/Header']
+    msgs = [('/fgs/fsc1/centroid', 'fgs_msgs/msg/Centroid', 10_000_000 * i,
+             C(header=Header(stamp=Time(sec=0, nanosec=10_000_000 * i), frame_id='fsc1'), camera_id=1, role=2,
+               frame_seq=i, valid=True, x_px=0.5 * i, y_px=-0.25 * i, x_mm=0.1 * i, y_mm=0.2, exposure_start=
+               Time(sec=0, nanosec=10_000_000 * i), exposure_s=0.0)) for i in range(3)]
+    path = plain_bag(tmp_path / 'old', msgs, typestore=ts)
+    before = dict(B.typestore().fielddefs)
+    dec = B.decoder(B.open_bag(path))
+    assert dec is not B.typestore() and dict(B.typestore().fielddefs) == before
+    got = [m for m in B.read_messages(path)['/fgs/fsc1/centroid']]
+    assert [(m.frame_seq, m.x_px) for m in got] == [(i, 0.5 * i) for i in range(3)]
+    from fgs_nodes.bag import read_bag
+    rec = read_bag(path).cameras['fsc1']
+    assert list(rec.x_px) == [0.0, 0.5, 1.0] and (rec.mode == 0).all() and (rec.snr == 0).all()

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from fgs_nodes.core import camera, control, estimator, gyro, kalman, optics, params
+from fgs_nodes.core import camera, control, estimator, guiding, gyro, kalman, optics, params
 from fgs_nodes.core.scenario import FROM_SCENARIO_KEYS, ScenarioError, load_scenario
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -13,7 +13,7 @@ SCENARIOS = sorted(p for p in (REPO_ROOT / "scenarios").glob("*.yaml") if p.name
 # (dataclass, node type it is built from)
 DATACLASSES = [(camera.CameraParams, "fsc_camera"), (optics.OpticsParams, "optics_plant"),
                (estimator.EstimatorParams, "estimator"), (control.ControllerParams, "fsm_controller"),
-               (kalman.KalmanParams, "estimator"), (gyro.GyroParams, "gyro")]
+               (kalman.KalmanParams, "estimator"), (gyro.GyroParams, "gyro"), (guiding.GuidingParams, "fsc_camera")]
 
 
 @pytest.mark.parametrize("cls,node_type", DATACLASSES)
@@ -31,6 +31,7 @@ def test_no_dataclass_restates_a_schema_default(cls, node_type):
     (camera.CameraParams, "fsc_camera", "dropout_probability", 1.5, "expected <= 1.0"),
     (estimator.EstimatorParams, "estimator", "decay_s", 0.0, "expected >= 1e-06"),
     (control.ControllerParams, "fsm_controller", "tau_s", -1.0, "expected >= 1e-06"),
+    (guiding.GuidingParams, "fsc_camera", "acquire_frames", 0, "expected >= 1"),
 ])
 def test_dataclasses_are_checked_against_the_schema(cls, node_type, field, bad, fragment):
     sc = load_scenario(REPO_ROOT / "scenarios" / "superbit_multi.yaml")

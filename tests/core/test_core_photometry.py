@@ -164,10 +164,12 @@ def _frames(p, duration_s=30.0, **kw):
 def test_a_photometric_camera_gives_a_fixed_cameras_frames_with_its_computed_noise():
     p = _sb_camera(rate_sigma_hz=0.0)
     sigma = p.budget.centroid_sigma_px
-    fixed = dataclasses.replace(p, noise_model="fixed", noise_px=sigma)
-    assert fixed.budget is None and fixed.centroid_noise_px == sigma
+    # the fixed camera with the photometric one's ROI readout as its processing latency: the same frames
+    fixed = dataclasses.replace(p, noise_model="fixed", noise_px=sigma, processing_latency_s=p.budget.readout_s)
+    assert fixed.budget is None and fixed.centroid_noise_px == sigma and fixed.latency_s == p.latency_s > 0
     a, b = _frames(p), _frames(fixed)
-    assert a == b and all(c.valid for c in a)    # the same draws, bit for bit
+    assert [c._replace(snr=0.0, flux_e=0.0) for c in a] == b and all(c.valid for c in a)   # the same draws, bit for bit
+    assert {(c.snr, c.flux_e) for c in a} == {(p.budget.snr, p.budget.star_e)}             # the budget's (no modes)
     x = np.array([c.x_px for c in _frames(p, duration_s=200.0)])
     assert np.std(x) == pytest.approx(sigma, rel=0.1)                     # 4000 frames: ~1 % sampling error
     assert np.mean(x) == pytest.approx(0.01 / 4.54e-3, abs=3 * sigma)
@@ -230,13 +232,15 @@ def test_schema_refuses_bad_photometric_values(key, value):
 
 @pytest.mark.parametrize("name", ["superbit_multi_photometric", "gigabit_multi_photometric"])
 def test_engine_runs_a_photometric_scenario_as_fixed_noise_of_the_computed_sigma(name):
-    """Over 20 s: every frame valid, and the run bit-equal to the same scenario with noise_model fixed and
-    noise_px set to each camera's computed noise (the photometric model changes only sigma)."""
+    """Over 20 s: every frame valid, and the run bit-equal to the same scenario with noise_model fixed,
+    noise_px set to each camera's computed noise and processing_latency_s to its ROI readout time (the
+    photometric model changes only sigma and the latency)."""
     sc = load_scenario(SCENARIOS / f"{name}.yaml", duration_s=20.0)
     sigma = {c.name: c.budget.centroid_sigma_px for c in camera_params(sc)}
+    readout = {c.name: c.budget.readout_s for c in camera_params(sc)}
     doc = sc.to_document()
     for c, s in sigma.items():
-        doc[c]["ros__parameters"].update(noise_model="fixed", noise_px=s)
+        doc[c]["ros__parameters"].update(noise_model="fixed", noise_px=s, processing_latency_s=readout[c])
     r, f = run(sc), run(from_document(doc))
     for c in sigma:
         a, b = r.cameras[c], f.cameras[c]

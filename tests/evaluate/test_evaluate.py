@@ -158,7 +158,8 @@ def _plain_bag(result, path):
                 m = T["fgs_msgs/msg/Centroid"](header=hdr(c.stamp_s[i]), camera_id=1, role=1 if n == "fsc1" else 0,
                                                frame_seq=int(c.frame_seq[i]), valid=True, x_px=float(c.x_px[i]),
                                                y_px=float(c.y_px[i]), x_mm=float(c.x_mm[i]), y_mm=float(c.y_mm[i]),
-                                               exposure_start=hdr(c.stamp_s[i]).stamp, exposure_s=0.0)
+                                               exposure_start=hdr(c.stamp_s[i]).stamp, exposure_s=0.0, mode=0,
+                                               snr=0.0, flux_e=0.0)
                 w.write(cams[n], ns_from_s(c.stamp_s[i]) + 999, ts.serialize_cdr(m, "fgs_msgs/msg/Centroid"))
     return path
 

@@ -39,6 +39,9 @@ def assert_bag_equals_engine(bag_path, *, tol=1e-12, steps=None):
         assert len(g.x_mm) == len(rec.x_mm) > 0, cam
         assert (g.frame_seq == rec.frame_seq).all()
         assert (g.valid == rec.valid).all()
+        assert (g.mode == rec.mode).all(), cam                               # the guider's modes
+        np.testing.assert_allclose(g.snr, rec.snr, rtol=1e-12, atol=0, err_msg=cam)
+        np.testing.assert_allclose(g.flux_e, rec.flux_e, rtol=1e-12, atol=0, err_msg=cam)
         for key in ('x_mm', 'y_mm'):
             assert np.abs(getattr(g, key) - getattr(rec, key)).max() * MM <= tol, (cam, key)
         for key in ('x_px', 'y_px'):

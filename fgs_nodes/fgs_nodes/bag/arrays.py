@@ -168,14 +168,14 @@ def _stacked(rows, shapes):
 
 def _camera(name, role, rows) -> CameraRecord:
     rows.sort(key=lambda r: (r[0], r[1]))
-    r = _cols(rows, 9)
+    r = _cols(rows, 12)
     ids = r[8].astype(np.int64)
     values, n = np.unique(ids, return_counts=True)
     cid = int(values[np.argmax(n)]) if len(ids) else 0  # the camera's own id: its frames' most common one
     return CameraRecord(name, cid, role, stamp_s=r[0].astype(float), frame_seq=r[1].astype(np.int64),
                         valid=r[2].astype(bool), x_px=r[3].astype(float), y_px=r[4].astype(float),
                         x_mm=r[5].astype(float), y_mm=r[6].astype(float), exposure_s=r[7].astype(float),
-                        camera_ids=ids)
+                        camera_ids=ids, mode=r[9].astype(np.int64), snr=r[10].astype(float), flux_e=r[11].astype(float))
 
 
 @one_warning
@@ -248,7 +248,9 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
             role = ROLES[int(m.role)] if int(m.role) < len(ROLES) else str(m.role)
             cam_meta.setdefault(name, role)
             cams.setdefault(name, []).append((stamp_s(m.header.stamp), m.frame_seq, m.valid, m.x_px, m.y_px,
-                                              m.x_mm, m.y_mm, m.exposure_s, int(m.camera_id)))
+                                              m.x_mm, m.y_mm, m.exposure_s, int(m.camera_id),
+                                              int(getattr(m, 'mode', 0)), float(getattr(m, 'snr', 0.0)),
+                                              float(getattr(m, 'flux_e', 0.0))))
         done += 1
         if progress is not None and done / total >= next_report:
             progress(done / total)

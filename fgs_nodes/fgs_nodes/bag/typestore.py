@@ -37,15 +37,17 @@ def msg_dir() -> Path:
     raise FileNotFoundError('fgs_msgs/msg/*.msg not found (AMENT_PREFIX_PATH or source tree)')
 
 
-def _new_typestore(*, fgs_msgs: bool = True):
-    """A fresh (unshared) ROS 2 Jazzy Typestore, with the fgs_msgs types unless ``fgs_msgs=False``."""
+def _new_typestore(*, fgs_msgs: bool = True, skip=()):
+    """A fresh (unshared) ROS 2 Jazzy Typestore, with the fgs_msgs types unless ``fgs_msgs=False``
+    (but those named in ``skip``)."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     ts = get_typestore(Stores.ROS2_JAZZY)
     if fgs_msgs:
         d = msg_dir()
         types = {}
         for name in MSG_NAMES:
-            types.update(get_types_from_msg((d / f'{name}.msg').read_text(), f'fgs_msgs/msg/{name}'))
+            if f'fgs_msgs/msg/{name}' not in skip:
+                types.update(get_types_from_msg((d / f'{name}.msg').read_text(), f'fgs_msgs/msg/{name}'))
         ts.register(types)
     return ts
 
@@ -71,7 +73,9 @@ def with_definitions(definitions) -> object:
     definitions : iterable of (msgtype, text, format)
         A bag's own message definitions: ``'pkg/msg/Name'``, the definition text and its
         format (``'msg'`` / ``'ros2msg'``, or ``'idl'`` / ``'ros2idl'``). Types the shared
-        store already has, and entries with no text, are ignored.
+        store already has, and entries with no text, are ignored, but for an ``fgs_msgs`` type
+        whose fields differ from ours (a bag recorded before a field was added, e.g.
+        ``Centroid.mode``): the bag's own definition decodes it.
 
     Returns
     -------
@@ -90,17 +94,23 @@ def with_definitions(definitions) -> object:
     except FileNotFoundError:
         base = None
     known = base.fielddefs if base is not None else _new_typestore(fgs_msgs=False).fielddefs
-    missing = {}
+    missing, older = {}, set()
     for msgtype, text, fmt in definitions:
-        if msgtype in known or msgtype in missing or not text:
+        if msgtype in missing or not text or (msgtype in known and not msgtype.startswith('fgs_msgs/')):
             continue
         try:
-            missing.update(get_types_from_idl(text) if 'idl' in fmt else get_types_from_msg(text, msgtype))
+            types = get_types_from_idl(text) if 'idl' in fmt else get_types_from_msg(text, msgtype)
         except Exception as exc:  # noqa: BLE001 - rosbags raises several parser errors
             raise ValueError(f'cannot parse the definition of {msgtype} ({exc})') from None
+        if msgtype in known:
+            if msgtype not in types or types[msgtype] == known[msgtype]:
+                continue
+            older.add(msgtype)                 # the bag's version of one of ours: it decodes the bag
+            types = {msgtype: types[msgtype]}
+        missing.update(types)
     if base is not None and not missing:
         return base
-    ts = _new_typestore(fgs_msgs=base is not None)
+    ts = _new_typestore(fgs_msgs=base is not None, skip=older)
     ts.register(missing)
     return ts
 

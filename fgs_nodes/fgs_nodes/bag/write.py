@@ -260,13 +260,16 @@ class FgsMessages:
             roll_sensor_x_px=float(roll_sensor_x_px))
 
     def centroid(self, ns: int, camera: str, camera_id: int, role: int, frame_seq: int, valid: bool,
-                 x_px: float, y_px: float, x_mm: float, y_mm: float, exposure_start_ns: int, exposure_s: float):
-        """``fgs_msgs/Centroid`` read out at ``ns`` by ``camera`` (its frame id); ``role`` a ``ROLE_*`` code."""
+                 x_px: float, y_px: float, x_mm: float, y_mm: float, exposure_start_ns: int, exposure_s: float,
+                 mode: int = 0, snr: float = 0.0, flux_e: float = 0.0):
+        """``fgs_msgs/Centroid`` read out at ``ns`` by ``camera`` (its frame id); ``role`` a ``ROLE_*`` code,
+        ``mode`` a ``MODE_*`` code (TRACK by default)."""
         return self.M['fgs_msgs/msg/Centroid'](
             header=self.header(ns, camera), camera_id=camera_id, role=role,
             frame_seq=int(frame_seq), valid=bool(valid), x_px=float(x_px),
             y_px=float(y_px), x_mm=float(x_mm), y_mm=float(y_mm),
-            exposure_start=stamp_from_ns(exposure_start_ns, self.Time), exposure_s=float(exposure_s))
+            exposure_start=stamp_from_ns(exposure_start_ns, self.Time), exposure_s=float(exposure_s),
+            mode=int(mode), snr=float(snr), flux_e=float(flux_e))
 
     def estimate(self, ns: int, step: int, mode: int, valid: bool, x_mm: float, y_mm: float, camera_names,
                  weights, ages_s, roll_rad: float, roll_valid: bool):
@@ -376,9 +379,11 @@ def write_result(result, path, *, overwrite: bool = False, include_scenario: boo
                 r = recs[ci]
                 sns = ns_from_s(r.stamp_s[fi])
                 ens = max(0, ns_from_s(r.stamp_s[fi] - r.exposure_s[fi]))
-                w.write_msg(T.centroid_topic(r.name), sns, fm.centroid(
+                guide = () if r.mode is None else (int(r.mode[fi]), r.snr[fi], r.flux_e[fi])
+                # logged at the step it was published (its stamp, the readout, is the camera's latency earlier)
+                w.write_msg(T.centroid_topic(r.name), ns, fm.centroid(
                     sns, r.name, r.camera_id, ROLE_CODES[r.role], r.frame_seq[fi], r.valid[fi], r.x_px[fi],
-                    r.y_px[fi], r.x_mm[fi], r.y_mm[fi], ens, r.exposure_s[fi]))
+                    r.y_px[fi], r.x_mm[fi], r.y_mm[fi], ens, r.exposure_s[fi], *guide))
             w.write_msg(T.ESTIMATE, ns, fm.estimate(
                 ns, k, MODE_CODES[ep.mode], result.estimate_valid[k], result.estimate_mm[k, 0],
                 result.estimate_mm[k, 1], list(ep.inputs), result.weights[k], result.ages_s[k],

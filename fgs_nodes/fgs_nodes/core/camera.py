@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import photometry
+from . import guiding, photometry
 from .params import ROLES, check_fields, resolve, schema_fields
 
 ROLE_CODES = {name: code for code, name in enumerate(ROLES)}  # = fgs_msgs/Centroid ROLE_* (tested)
@@ -70,18 +70,28 @@ class CameraParams:
     pixel_rate_px_per_s: float
     readout_overhead_s: float
     snr_aperture_radius_fwhm: float
+    processing_latency_s: float
+    flux_events: tuple[float, ...]
+    guiding: guiding.GuidingParams    # the guider's keys (guiding_modes, acquire_frames, ...)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "star_lost_intervals_s", tuple(self.star_lost_intervals_s))
+        object.__setattr__(self, "flux_events", tuple(self.flux_events))
         check_fields(self, "fsc_camera")
         budget = None
+        block = {f: getattr(self, f) for f in schema_fields(type(self), "fsc_camera")}
         if self.noise_model == "photometric":
-            block = {f: getattr(self, f) for f in schema_fields(type(self), "fsc_camera")}
             bad = photometry.problems(block)
             if bad:
                 raise ValueError(f"fsc_camera.{bad[0][0]}: {bad[0][1]}")
             budget = photometry.frame_budget(block)
-        object.__setattr__(self, "_photometry", budget)   # not a field: derived, so eq and repr stay the fields'
+        elif self.guiding.guiding_modes or self.flux_events:
+            raise ValueError(f"fsc_camera.{'guiding_modes' if self.guiding.guiding_modes else 'flux_events'}: "
+                             f"needs noise_model: photometric, got {self.noise_model}")
+        # not fields: derived, so eq and repr stay the fields'
+        object.__setattr__(self, "_photometry", budget)
+        object.__setattr__(self, "_block", block)
+        object.__setattr__(self, "_budgets", {1.0: budget})
 
     @property
     def pixel_mm(self) -> float:
@@ -91,6 +101,19 @@ class CameraParams:
     def budget(self) -> photometry.FrameBudget | None:
         """The frame's photometric budget (``noise_model: photometric``; None with ``fixed``)."""
         return self._photometry
+
+    def budget_at(self, flux_scale: float) -> photometry.FrameBudget | None:
+        """The photometric budget with the star's flux times ``flux_scale`` (a ``flux_events`` factor;
+        computed once per factor); None with the fixed noise model."""
+        b = self._budgets.get(flux_scale)
+        if b is None and self._photometry is not None:
+            b = self._budgets[flux_scale] = photometry.frame_budget(self._block, flux_scale=flux_scale)
+        return b
+
+    @property
+    def latency_s(self) -> float:
+        """[s] end of exposure to publication: the ROI readout time (photometric) plus ``processing_latency_s``."""
+        return (self._photometry.readout_s if self._photometry is not None else 0.0) + self.processing_latency_s
 
     @property
     def centroid_noise_px(self) -> float:
@@ -105,7 +128,8 @@ class CameraParams:
     @classmethod
     def from_params(cls, name: str, p: dict) -> "CameraParams":
         """From a camera block (``fsc_camera`` keys; missing ones take the schema's defaults)."""
-        return cls(name=name, **resolve("fsc_camera", p, keys=schema_fields(cls, "fsc_camera")))
+        return cls(name=name, **resolve("fsc_camera", p, keys=schema_fields(cls, "fsc_camera")),
+                   guiding=guiding.GuidingParams.from_params(p))
 
 
 class CameraState(NamedTuple):
@@ -123,6 +147,8 @@ class CameraState(NamedTuple):
         Samples accumulated in the current exposure.
     exposure_start_s : float
         First sample time of the current exposure [s] (NaN before any).
+    guide : GuideState
+        The guider's state (:mod:`fgs_nodes.core.guiding`; carried from frame to frame).
     """
 
     next_readout_s: float
@@ -131,10 +157,11 @@ class CameraState(NamedTuple):
     sum_y_mm: float = 0.0
     n_samples: int = 0
     exposure_start_s: float = float("nan")
+    guide: guiding.GuideState = guiding.GuideState(mode="track")
 
 
 class Centroid(NamedTuple):
-    """One readout (mirrors ``fgs_msgs/Centroid``)."""
+    """One readout (mirrors ``fgs_msgs/Centroid``; ``available_s`` is when it is published)."""
 
     camera_id: int
     role: str
@@ -147,6 +174,33 @@ class Centroid(NamedTuple):
     stamp_s: float
     exposure_start_s: float
     exposure_s: float
+    mode: str = "track"          # guiding.MODES
+    snr: float = 0.0             # [-] 0 = not computed (fixed noise model)
+    flux_e: float = 0.0          # [e-] 0 = not computed
+    available_s: float = 0.0     # [s] stamp + latency_s: published at the first step at or after it
+
+
+MODE_CODES = guiding.MODE_CODES
+
+
+def guide_stream(name: str) -> str:
+    """The name of camera ``name``'s guider stream (``core.rng.stream``): measured SNR and flux draws."""
+    return f"camera/{name}/guiding"
+
+
+def flux_factor(params: CameraParams, t_s: float) -> float:
+    """[-] The star's flux factor at ``t_s`` [s]: the ``flux_events`` factor whose ``[t_start, t_end)`` holds
+    ``t_s``, else 1."""
+    ev = params.flux_events
+    for i in range(0, len(ev) - 2, 3):
+        if ev[i] - TIME_EPS_S <= t_s < ev[i + 1] - TIME_EPS_S:
+            return ev[i + 2]
+    return 1.0
+
+
+def published(c: Centroid, t_s: float) -> bool:
+    """True when the step at ``t_s`` [s] is at or after the centroid's publication time ``available_s``."""
+    return t_s >= c.available_s - TIME_EPS_S
 
 
 def describe_noise(params: CameraParams) -> str:
@@ -160,8 +214,9 @@ def describe_noise(params: CameraParams) -> str:
 
 
 def initial_state(params: CameraParams) -> CameraState:
-    """The camera before its first frame: first readout at ``start_offset_s``."""
-    return CameraState(next_readout_s=params.start_offset_s)
+    """The camera before its first frame: first readout at ``start_offset_s``; the guider in ACQUIRE when
+    its modes run."""
+    return CameraState(next_readout_s=params.start_offset_s, guide=guiding.initial_state(params.guiding))
 
 
 def is_exposing(params: CameraParams, state: CameraState, t_s: float) -> bool:
@@ -180,7 +235,7 @@ def integrate(params: CameraParams, state: CameraState, t_s: float, x_mm: float,
         return state
     start = t_s if state.n_samples == 0 else state.exposure_start_s
     return CameraState(state.next_readout_s, state.frame_seq, state.sum_x_mm + x_mm, state.sum_y_mm + y_mm,
-                       state.n_samples + 1, start)
+                       state.n_samples + 1, start, state.guide)
 
 
 def star_lost(params: CameraParams, t_s: float) -> bool:
@@ -202,19 +257,30 @@ def draw_interval_s(params: CameraParams, rng: np.random.Generator) -> float:
             return 1.0 / f
 
 
-def read_out(params: CameraParams, state: CameraState, t_s: float,
-             rng: np.random.Generator) -> tuple[Centroid | None, CameraState]:
+def read_out(params: CameraParams, state: CameraState, t_s: float, rng: np.random.Generator,
+             guide_rng: np.random.Generator | None = None) -> tuple[Centroid | None, CameraState]:
     """Read the exposure out as a centroid and schedule the next frame.
 
+    The centroid is the mean of the true displacement over the exposure's samples (the motion blur of a
+    star moving during the exposure: :func:`integrate` adds the plant's truth at every step the shutter
+    is open), plus noise. It is stamped ``t_s`` (the end of the exposure) and published at
+    ``available_s = t_s + latency_s`` (:attr:`CameraParams.latency_s`: the ROI readout and the
+    processing), i.e. at the first step at or after it (:func:`published`).
+
     Draw order from ``rng`` (fixed, so every process reproduces it): x noise,
-    y noise (standard normals times :attr:`CameraParams.centroid_noise_px`), the
-    dropout draw when ``dropout_probability > 0``, the next interval.
+    y noise (standard normals times the centroid noise: ``noise_px``, or the photometric budget's at the
+    frame's flux factor, :func:`flux_factor`), the dropout draw when ``dropout_probability > 0``, the next
+    interval. With ``guiding_modes``, one more standard normal from ``guide_rng`` (the camera's
+    ``camera/<name>/guiding`` stream, so ``rng``'s draws are those of a camera without modes) gives the
+    measured SNR ``snr + n`` and flux ``N (1 + n / snr)`` the guider (:mod:`fgs_nodes.core.guiding`) acts
+    on; without the modes a photometric frame reports its budget's SNR and flux, a fixed one 0.
     The frame has no star (``valid`` false) after a dropout draw, inside a
     ``star_lost_intervals_s`` interval, when the measured centroid is off the
     detector, or when it is saturated (photometric model: brightest pixel above
     ``full_well_e``); inside an interval with ``star_lost_mode: no_frames`` there is no
-    frame at all (``None``; ``frame_seq`` does not advance), the draws are made
-    all the same, so the noise after the star returns is the run's without loss.
+    frame at all (``None``; ``frame_seq`` does not advance, nor does the guider), the draws are made
+    all the same, so the noise after the star returns is the run's without loss. With the modes, only
+    a frame the guider tracks is valid.
 
     Parameters
     ----------
@@ -225,21 +291,38 @@ def read_out(params: CameraParams, state: CameraState, t_s: float,
         Readout time [s].
     rng : numpy.random.Generator
         The camera's own stream.
+    guide_rng : numpy.random.Generator, optional
+        The guider's stream; required when ``params.guiding.guiding_modes``.
     """
     if state.n_samples == 0:
         raise ValueError(f"{params.name}: read_out at t={t_s} s with nothing integrated")
     pix = params.pixel_mm
-    nx, ny = rng.standard_normal(2) * params.centroid_noise_px
+    scale = flux_factor(params, t_s) if params.flux_events else 1.0
+    budget = params.budget_at(scale)
+    sigma_px = params.noise_px if budget is None else budget.centroid_sigma_px
+    nx, ny = rng.standard_normal(2) * sigma_px
     x_px = state.sum_x_mm / state.n_samples / pix + nx
     y_px = state.sum_y_mm / state.n_samples / pix + ny
     valid = not (params.dropout_probability > 0.0 and rng.random() < params.dropout_probability)
     interval_s = draw_interval_s(params, rng)
     lost = bool(params.star_lost_intervals_s) and star_lost(params, t_s)
+    if params.guiding.guiding_modes:
+        if guide_rng is None:
+            raise ValueError(f"{params.name}: guiding_modes needs the guider's random stream")
+        n = float(guide_rng.standard_normal())
+        snr, flux_e = (n, budget.star_e * n / budget.snr) if lost else \
+            (budget.snr + n, budget.star_e * (1.0 + n / budget.snr))
+    else:
+        snr, flux_e = (0.0, 0.0) if budget is None else (budget.snr, budget.star_e)
     if lost and params.star_lost_mode == "no_frames":
-        return None, CameraState(next_readout_s=state.next_readout_s + interval_s, frame_seq=state.frame_seq)
-    valid = valid and not lost and not params.saturated and on_detector(params, x_px, y_px)
+        return None, CameraState(next_readout_s=state.next_readout_s + interval_s, frame_seq=state.frame_seq,
+                                 guide=state.guide)
+    saturated = budget is not None and budget.saturated
+    valid = valid and not lost and not saturated and on_detector(params, x_px, y_px)
+    mode, valid, guide = guiding.update(params.guiding, state.guide, usable=valid, snr=snr, flux_e=flux_e,
+                                        x_px=x_px, y_px=y_px)
     exposure_s = max(t_s - state.exposure_start_s, 0.0)
     c = Centroid(params.camera_id, params.role, state.frame_seq, valid, x_px, y_px, x_px * pix, y_px * pix,
-                 t_s, state.exposure_start_s, exposure_s)
-    nxt = CameraState(next_readout_s=state.next_readout_s + interval_s, frame_seq=state.frame_seq + 1)
+                 t_s, state.exposure_start_s, exposure_s, mode, snr, flux_e, t_s + params.latency_s)
+    nxt = CameraState(next_readout_s=state.next_readout_s + interval_s, frame_seq=state.frame_seq + 1, guide=guide)
     return c, nxt

@@ -9,7 +9,9 @@ by every node to its own ROS parameters, so a scenario file, ``fgs run``,
   ordered start/end pairs; a photometric camera (``noise_model: photometric``)
   with a key it needs left unset, a region of interest larger than its
   detector, or a mean rate above what its exposure and ROI readout allow
-  (:func:`fgs_nodes.core.photometry.problems`);
+  (:func:`fgs_nodes.core.photometry.problems`); guiding modes or flux events on a
+  camera that is not photometric, flux events that are not ordered, disjoint
+  ``[t_start, t_end, factor]`` triples with factors > 0;
 * an estimator whose ``weights`` do not pair with ``inputs``, sum to zero
   (the loop would never close) or whose ``active_camera`` is not an input;
   a ``max_age_s`` that a normal frame interval of an input (up to
@@ -52,6 +54,17 @@ def _camera(p: Mapping) -> list[Problem]:
                                              f"start < end, got {lost}"))
     if p["noise_model"] == "photometric":
         out += photometric_problems(p)
+    else:
+        for key in ("guiding_modes", "flux_events"):
+            if p[key]:
+                out.append((key, f"needs noise_model: photometric (the guider's modes and a star's flux changes "
+                                 f"act on the frame's measured SNR and flux), got noise_model {p['noise_model']}"))
+    ev = list(p["flux_events"])
+    starts, ends, factors = ev[0::3], ev[1::3], ev[2::3]
+    if len(ev) % 3 or any(not a < b for a, b in zip(starts, ends)) or starts != sorted(starts) \
+            or any(b > a for b, a in zip(ends, starts[1:])) or any(not f > 0 for f in factors):
+        out.append(("flux_events", f"expected triples [t_start_s, t_end_s, factor, ...] with t_start < t_end, "
+                                   f"the intervals in order and not overlapping, and each factor > 0, got {ev}"))
     return out
 
 

@@ -5,7 +5,9 @@ random streams, so the graph can be checked against it message by message:
 
 1. disturbance: attitude δθ(t_k)
 2. optics plant: true displacements with the applied FSM state u_k
-3. each camera (scenario order): integrate, and read out if due
+3. each camera (scenario order): integrate, and read out if due; a frame is
+   published (held by the estimator) at the first step at or after its
+   stamp + the camera's latency (at once when the latency is 0)
 4. estimator: zero-order hold of every readout, then the estimate at t_k
    (``kalman``: first the gyro samples taken by t_k and the FSM state u_k, then
    the step's frames, :mod:`fgs_nodes.core.kalman`)
@@ -58,10 +60,13 @@ class CameraRecord:
     exposure_s : ndarray, shape (F,)
         [s] exposure length of each frame.
     step : ndarray of int64, shape (F,), or None
-        Plant step of each readout (engine runs; None when read from a bag).
+        Plant step each frame was published at (the readout's step plus the camera's latency; engine runs,
+        None when read from a bag).
     camera_ids : ndarray of int64, shape (F,), or None
         ``camera_id`` of each frame as recorded (read from a bag, where a stray publisher may
         have sent another id; None for engine runs: every frame is ``camera_id``).
+    mode, snr, flux_e : ndarray, shape (F,), or None
+        The guider's mode code (:data:`fgs_nodes.core.guiding.MODES`), measured SNR [-] and flux [e-].
     """
 
     name: str
@@ -77,6 +82,9 @@ class CameraRecord:
     exposure_s: NDArray[np.float64]             # (F,) [s]
     step: NDArray[np.int64] | None = None       # (F,) [-], engine runs only
     camera_ids: NDArray[np.int64] | None = None  # (F,) [-], bags only
+    mode: NDArray[np.int64] | None = None       # (F,) [-] guiding.MODES code (0 TRACK); None: not recorded
+    snr: NDArray[np.float64] | None = None      # (F,) [-] measured SNR (0: fixed noise model)
+    flux_e: NDArray[np.float64] | None = None   # (F,) [e-] measured star flux (0: fixed noise model)
 
 
 @dataclass
@@ -143,6 +151,9 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
     plant = scenario_plant_model(scenario)
     cams = camera_params(scenario)
     rngs = [stream(scenario.seed, f"camera/{c.name}") for c in cams]
+    guide_rngs = [stream(scenario.seed, cam.guide_stream(c.name)) if c.guiding.guiding_modes else None for c in cams]
+    pending: list[list[tuple[int, cam.Centroid]]] = [[] for _ in cams]   # read out, not yet published: (step, c)
+    latent = any(c.latency_s > 0.0 for c in cams)
     cstate = [cam.initial_state(c) for c in cams]
     ep = estimator_params(scenario)
     zoh = est.initial_state(ep)
@@ -187,14 +198,20 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
                 c = cams[i]
                 cstate[i] = cam.integrate(c, cstate[i], t, truth[i][0], truth[i][1])
                 if cam.readout_due(cstate[i], t):
-                    m, cstate[i] = cam.read_out(c, cstate[i], t, rngs[i])
-                    if m is None:  # star lost, no frame
-                        continue
-                    frames[i].append((t, k, m.frame_seq, m.valid, m.x_px, m.y_px, m.x_mm, m.y_mm))
+                    m, cstate[i] = cam.read_out(c, cstate[i], t, rngs[i], guide_rngs[i])
+                    if m is not None:  # None: star lost, no frame
+                        pending[i].append((k, m))
+            next_event = min(s.next_readout_s - c.exposure_s for s, c in zip(cstate, cams))
+        # 3b. the frames whose readout and processing are over by t_k are published (at once without latency)
+        if latent or any(pending):
+            for i, c in enumerate(cams):
+                while pending[i] and cam.published(pending[i][0][1], t):
+                    k_r, m = pending[i].pop(0)
+                    frames[i].append((m.stamp_s, k, m.frame_seq, m.valid, m.x_px, m.y_px, m.x_mm, m.y_mm,
+                                      cam.MODE_CODES[m.mode], m.snr, m.flux_e))
                     zoh = est.hold(ep, zoh, c.name, m.x_mm, m.y_mm, m.stamp_s, m.valid)
                     if kf is not None and m.valid and c.name in slot:
-                        step_frames.append(Frame(slot[c.name], m.frame_seq, m.x_mm, m.y_mm, m.exposure_s))
-            next_event = min(s.next_readout_s - c.exposure_s for s, c in zip(cstate, cams))
+                        step_frames.append(Frame(slot[c.name], m.frame_seq, m.x_mm, m.y_mm, m.exposure_s, k - k_r))
         # 4. estimator
         if kf is not None:
             kf.add_frames(k, step_frames)
@@ -226,11 +243,12 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
     science_truth = plant.science_truth_mm(att_all, fsm_rad[:, 0], fsm_rad[:, 1])
     records = {}
     for c, fr in zip(cams, frames):
-        a = np.array(fr, dtype=float).reshape(-1, 8)
+        a = np.array(fr, dtype=float).reshape(-1, 11)
         records[c.name] = CameraRecord(c.name, c.camera_id, c.role, stamp_s=a[:, 0],
                                        frame_seq=a[:, 2].astype(np.int64), valid=a[:, 3].astype(bool),
                                        x_px=a[:, 4], y_px=a[:, 5], x_mm=a[:, 6], y_mm=a[:, 7],
-                                       exposure_s=np.full(len(a), float(c.exposure_s)), step=a[:, 1].astype(np.int64))
+                                       exposure_s=np.full(len(a), float(c.exposure_s)), step=a[:, 1].astype(np.int64),
+                                       mode=a[:, 8].astype(np.int64), snr=a[:, 9], flux_e=a[:, 10])
     return Result(scenario, t_all, att_all, fsm_rad, command, integ, est_xy, est_valid, weights, ages,
                   records, camera_truth, science_truth, plant.science_mm, plant.plate_scale_arcsec_per_mm,
                   wall_s=time.perf_counter() - wall0, roll_rad=roll, roll_valid=roll_valid,

@@ -284,7 +284,10 @@ def kalman_model(kp: KalmanParams, inputs: Sequence[str], cameras: Mapping, corr
     p0[:3, :3] = np.diag([kp.kalman_initial_translation_sigma_mm ** 2] * 2 + [kp.kalman_initial_roll_sigma_rad ** 2])
     p0[3:, 3:] = p0_v
     r = np.array([(max(c.centroid_noise_px, MIN_NOISE_PX) * c.pixel_mm) ** 2 for c in cams], dtype=float)
-    max_exp = max((int(round(c.exposure_s / dt_s)) for c in cams), default=0)
+    # steps a frame's exposure reaches back from its publication: the exposure, plus the latency (stamp to
+    # publication, one step of slack) of a camera with one
+    max_exp = max((int(round(c.exposure_s / dt_s)) + (int(math.ceil(c.latency_s / dt_s)) + 1 if c.latency_s > 0 else 0)
+                   for c in cams), default=0)
     horizon = ns_from_s((max_exp + 1) * dt_s)
     return KalmanModel(m_g, sky, h[:-1], fsm[:-1], h[-1], fsm[-1], r, q_c, q_gyro, p0, pos, float(dt_s), g,
                        max_exp, horizon)
@@ -349,12 +352,13 @@ class Frame(NamedTuple):
     x_mm: float          # [mm] centroid, focal-plane axes
     y_mm: float          # [mm]
     exposure_s: float    # [s] exposure length (0: an instantaneous sample at the readout step)
+    latency_steps: int = 0   # [steps] publication step minus readout step (the camera's readout and processing)
 
 
 def frame_order(frames: Sequence[Frame]) -> list[Frame]:
     """The order the filter takes one step's frames in: by exposure length (longest first: earliest mid
     time), input, frame sequence — whatever order they were received in."""
-    return sorted(frames, key=lambda f: (-f.exposure_s, f.input_index, f.frame_seq))
+    return sorted(frames, key=lambda f: (-f.latency_steps, -f.exposure_s, f.input_index, f.frame_seq))
 
 
 _GYRO, _MEAS = 0, 1
@@ -410,15 +414,17 @@ class KalmanFilter:
             del self._fsm[old]
 
     def add_frames(self, k: int, frames: Sequence[Frame]) -> None:
-        """The valid frames read out at step ``k``, applied at their exposure times in :func:`frame_order`."""
+        """The valid frames published at step ``k`` (read out at ``k - latency_steps``), applied at their
+        exposure times in :func:`frame_order`."""
         m = self.model
         for f in frame_order(frames):
+            k_r = k - f.latency_steps
             back = int(round(f.exposure_s / m.dt_s))
-            ks = k - back
-            u = np.mean([self._fsm.get(s, (0.0, 0.0)) for s in range(ks, k + 1)], axis=0)
+            ks = k_r - back
+            u = np.mean([self._fsm.get(s, (0.0, 0.0)) for s in range(ks, k_r + 1)], axis=0)
             i = f.input_index
             z = np.array([f.x_mm, f.y_mm]) - m.fsm[i] @ u
-            t_ns = max(ns_from_s(0.5 * (ks + k) * m.dt_s), self._cp[0])   # never before the checkpoint
+            t_ns = max(ns_from_s(0.5 * (ks + k_r) * m.dt_s), self._cp[0])   # never before the checkpoint
             self._seq += 1
             key = (t_ns, _MEAS, self._seq)
             at = bisect.bisect_right(self._keys, key)

@@ -240,6 +240,33 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
            "overheads, transfer)", 0.0, min=0.0, max=10.0),
         _p("snr_aperture_radius_fwhm", "float", "[FWHM] photometric: radius of the aperture the reported SNR is "
            "computed over (CCD equation), in PSF FWHMs", 1.0, min=0.0, min_exclusive=True, max=10.0),
+        # readout and processing latency (issue 16; core/camera.py): a centroid stamped at the end of its exposure
+        # reaches the estimator this much later (the ROI readout time of a photometric camera plus this)
+        _p("processing_latency_s", "float", "[s] time from the end of the readout to the centroid's publication "
+           "(centroiding, transfer); the centroid keeps its end-of-exposure stamp and is published at the first "
+           "step at or after stamp + ROI readout time (photometric, pixel_rate_px_per_s set) + this", 0.0, min=0.0,
+           max=10.0),
+        # guiding modes (issue 16; core/guiding.py): ACQUIRE -> TRACK -> LOST -> ACQUIRE, photometric cameras only
+        _p("guiding_modes", "bool", "Run the guider's modes (photometric cameras): ACQUIRE (acquire_frames co-added "
+           "until their SNR reaches acquire_snr_min), TRACK, LOST (lost_after_frames frames in a row below "
+           "track_snr_min, off the acquisition flux by more than flux_change_max, or beyond jump_gate_px of the last "
+           "tracked centroid) and back to ACQUIRE; only TRACK frames are valid. false: every frame is TRACK", False),
+        _p("acquire_frames", "int", "[frames] guiding: frames co-added in ACQUIRE before the star is declared found or "
+           "not (N)", 3, min=1, max=1000),
+        _p("acquire_snr_min", "float", "[-] guiding: SNR of the N co-added frames (the sum of their measured SNRs "
+           "over sqrt(N)) at or above which ACQUIRE finds the star", 10.0, min=0.0, min_exclusive=True, max=1e6),
+        _p("track_snr_min", "float", "[-] guiding: a TRACK frame whose measured SNR is below this is a miss", 5.0,
+           min=0.0, min_exclusive=True, max=1e6),
+        _p("flux_change_max", "float", "[-] guiding: a TRACK frame whose measured flux differs from the acquisition's "
+           "mean flux by more than this fraction is a miss (a cloud, a satellite trail through the window)", 0.5,
+           min=0.0, min_exclusive=True, max=1e6),
+        _p("jump_gate_px", "float", "[px] guiding: a TRACK frame farther than this from the last tracked centroid is "
+           "a miss; 0 = no gate", 0.0, min=0.0, max=1e6),
+        _p("lost_after_frames", "int", "[frames] guiding: misses in a row after which TRACK declares the star LOST "
+           "(K); a miss is an invalid frame", 3, min=1, max=1000),
+        _p("flux_events", "float_list", "[s, s, -] photometric: changes of the guide star's flux as triples "
+           "[t_start_s, t_end_s, factor, ...]: in [t_start, t_end) the flux is multiplied by factor (< 1: clouds, a "
+           "dimming; > 1: a satellite trail, a transient); read at each frame's readout time", [], min=0.0),
     ),
     "estimator": (
         _p("mode", "str", "single: active camera only; multi: age-weighted mean; rigid: age-weighted least-squares "

@@ -308,11 +308,12 @@ def psf_sigma_arcsec_of(p: Mapping[str, Any]) -> float:
     return _check("psf_sigma_arcsec", p["psf_sigma_arcsec"], low_open=True)
 
 
-def frame_budget(p: Mapping[str, Any]) -> FrameBudget:
+def frame_budget(p: Mapping[str, Any], *, flux_scale: float = 1.0) -> FrameBudget:
     """The photometric budget of one frame of a camera block (``fsc_camera`` keys, see :data:`PHOTOMETRIC_KEYS`).
 
     The exposure is the block's nominal ``exposure_s``; the star's flux is ``star_photon_rate_per_s_m2``
-    when it is > 0, else from ``guide_star_mag`` and ``guide_star_color_mag``.
+    when it is > 0, else from ``guide_star_mag`` and ``guide_star_color_mag``, times ``flux_scale`` [-]
+    (a ``flux_events`` factor: clouds, a transient; the sky is not scaled).
 
     Raises
     ------
@@ -329,6 +330,9 @@ def frame_budget(p: Mapping[str, Any]) -> FrameBudget:
     zp = p["band_zero_point_photons_per_s_m2"]
     flux = (float(p["star_photon_rate_per_s_m2"]) if p["star_photon_rate_per_s_m2"] > 0.0 else
             photon_flux_per_s_m2(p["guide_star_mag"], zp, p["guide_star_color_mag"]))
+    if not (math.isfinite(flux_scale) and flux_scale > 0.0):
+        raise ValueError(f"flux_scale: expected a finite number > 0, got {flux_scale!r}")
+    flux *= flux_scale
     tau, qe, scale = p["throughput"], p["quantum_efficiency"], p["pixel_scale_arcsec_per_px"]
     n = electrons(flux, area, tau, qe, t)
     sky = sky_electrons_per_px(p["sky_mag_per_arcsec2"], zp, area, tau, qe, scale, t)

@@ -41,7 +41,7 @@ from ..core import gate
 from ..core import gyro as G
 from ..core.kalman import Frame, filter_from_blocks
 from ..core.params import OWN
-from ..core.timebase import n_steps, stamp_ns, stamp_s
+from ..core.timebase import n_steps, stamp_ns, stamp_s, step_of_stamp
 from .base import FgsNode, spin_main, to_time
 from .inputs import InputChecks
 from .stepbuffer import StepBuffer
@@ -157,6 +157,10 @@ class Estimator(FgsNode):
             u = self.latest_fsm
         self.kf.set_fsm(k, *u)
 
+    def _latency_steps(self, m: Centroid, t: float) -> int:
+        """Realtime: steps from a centroid's stamp (its readout) to the step ``t`` [s] it is estimated in."""
+        return max(0, int(round((t - (stamp_s(m.header.stamp) - self.epoch)) / self.dt)))
+
     def _centroid_cb(self, camera: str):
         topic = T.centroid_topic(camera)
 
@@ -233,11 +237,13 @@ class Estimator(FgsNode):
                     m = buf.take(seq)
                     if m is REJECTED:
                         continue
-                    # lockstep: a centroid read out in step k is stamped t_k exactly
-                    t_c = t if self.lockstep else stamp_s(m.header.stamp) - self.epoch
+                    # lockstep: a centroid is stamped at its readout step's time (its latency earlier than t_k)
+                    k_r = step_of_stamp(m.header.stamp, self.dt) if self.lockstep else k
+                    t_c = k_r * self.dt if self.lockstep else stamp_s(m.header.stamp) - self.epoch
                     self.zoh = est.hold(self.ep, self.zoh, c, m.x_mm, m.y_mm, t_c, bool(m.valid))
                     if self.kalman and m.valid and math.isfinite(t_c):
-                        frames.append(Frame(self.slot[c], m.frame_seq, m.x_mm, m.y_mm, m.exposure_s))
+                        frames.append(Frame(self.slot[c], m.frame_seq, m.x_mm, m.y_mm, m.exposure_s,
+                                            k - k_r if self.lockstep else self._latency_steps(m, t)))
             stamp = stamp if stamp is not None else to_time(t)
             changes = self.take_changes()   # weights, decay, max age set at run time: from this step on
             if changes:

@@ -1,7 +1,8 @@
 """fsc_camera: one focal-plane star camera (FSC1, FSC2, RSC: instances named by node name).
 
 Samples the plant's truth at its own asynchronous frame times (core.camera
-schedule, jittered rate), publishes a Centroid at each readout, and acks every
+schedule, jittered rate), publishes a Centroid for each readout once the
+camera's latency has passed (core.camera.published), and acks every
 step on /fgs/lockstep/ack with the number of frames published so far, so the
 estimator knows whether a centroid is still to come for that step.
 
@@ -40,6 +41,8 @@ class FscCamera(FgsNode):
         self.cp = cam.CameraParams.from_params(self.name, self.p)
         self.state = cam.initial_state(self.cp)
         self.rng = stream(self.p['seed'], f'camera/{self.name}')
+        self.guide_rng = stream(self.p['seed'], cam.guide_stream(self.name)) if self.cp.guiding.guiding_modes else None
+        self.pending = []   # read out, not yet published (the camera's latency): (centroid, stamp)
         self.dt = self.p['dt_s']
         self.K = n_steps(self.p['duration_s'], self.dt)
         self.role_code = cam.ROLE_CODES[self.cp.role]
@@ -59,7 +62,9 @@ class FscCamera(FgsNode):
     def describe(self) -> str:
         c = self.cp
         return (f'camera {c.camera_id} ({c.role}), {c.rate_hz:g} +- {c.rate_sigma_hz:g} Hz, '
-                f'{cam.describe_noise(c)}, {c.detector_width_px} x {c.detector_height_px} px of {c.pixel_um:g} um')
+                f'{cam.describe_noise(c)}, {c.detector_width_px} x {c.detector_height_px} px of {c.pixel_um:g} um'
+                + (f', latency {c.latency_s * 1e3:.3g} ms' if c.latency_s else '')
+                + (', guiding modes' if c.guiding.guiding_modes else ''))
 
     def on_clock(self, msg: Clock) -> None:
         if self.lockstep:
@@ -112,9 +117,11 @@ class FscCamera(FgsNode):
             self.last_truth = xy
             self.state = cam.integrate(self.cp, self.state, t, *xy)
             if cam.readout_due(self.state, t):
-                c, self.state = cam.read_out(self.cp, self.state, t, self.rng)
+                c, self.state = cam.read_out(self.cp, self.state, t, self.rng, self.guide_rng)
                 if c is not None:  # None: star lost, no frame
-                    self.publish_centroid(c, truth.header.stamp)
+                    self.pending.append((c, truth.header.stamp))
+        while self.pending and cam.published(self.pending[0][0], t):   # readout and processing over by t_k
+            self.publish_centroid(*self.pending.pop(0))
         a = StepAck()
         a.header.stamp = truth.header.stamp if truth is not None else to_time(self.epoch + t)
         a.node_name = self.name
@@ -135,6 +142,9 @@ class FscCamera(FgsNode):
         start = c.exposure_start_s if c.exposure_start_s == c.exposure_start_s else c.stamp_s
         m.exposure_start = to_time(self.epoch + start)
         m.exposure_s = float(c.exposure_s)
+        m.mode = cam.MODE_CODES[c.mode]
+        m.snr = float(c.snr)
+        m.flux_e = float(c.flux_e)
         self.pub.publish(m)
         self.frames += 1
 
