@@ -3,7 +3,8 @@
 The same points (SuperBIT multi/single, science extent swept, several seeds; --duration-s each) are run
 three ways on this machine, one after the other: a plain Python loop over ``fgs_nodes.sweep.run_point``
 (the baseline), and ``fgs_nodes.sweep.run_sweep`` on an in-process LocalCluster of 1 and of 2 worker
-processes (cluster start-up included, as a user sees it). Prints points/s and the ratio to the loop, and
+processes (cluster start-up included, as a user sees it). Prints points/s and the ratio to the loop (also
+the steady rate after start-up: first finished point to last), and
 each worker's RSS after its first and after its last point (memory flat over a sweep). Also checks that
 all three give the same metrics, bit for bit.
 
@@ -57,9 +58,14 @@ def main(argv=None) -> int:
             res[f'{workers} worker' + ('s' if workers > 1 else '')] = (time.perf_counter() - t0, rows)
         same = all(r['sigma_sci_arcsec'] == a['sigma_sci_arcsec'] for r, a in zip(rows, loop))
         print(f'  {workers} worker(s): metrics equal to the loop, bit for bit: {same}')
-    print(f"\n  {'runner':<10} {'wall [s]':>9} {'points/s':>9} {'vs loop':>8}")
-    for name, (wall, _rows) in res.items():
-        print(f'  {name:<10} {wall:9.2f} {len(points) / wall:9.2f} {t_loop / wall:7.2f}x')
+    print(f"\n  {'runner':<10} {'wall [s]':>9} {'points/s':>9} {'vs loop':>8}   {'steady points/s':>15} {'vs loop':>8}")
+    for name, (wall, rows) in res.items():
+        steady = ''
+        if rows:   # after cluster start-up: from the first finished point to the last (each worker warm)
+            done = sorted(r['t_done'] for r in rows)
+            rate = (len(done) - 1) / (done[-1] - done[0])
+            steady = f'{rate:15.2f} {rate / (len(points) / t_loop):7.2f}x'
+        print(f'  {name:<10} {wall:9.2f} {len(points) / wall:9.2f} {t_loop / wall:7.2f}x   {steady}')
     rows = res['2 workers'][1]
     by_pid: dict = {}
     for r in sorted(rows, key=lambda r: r['t_done']):   # in the order each worker finished them
