@@ -1,8 +1,10 @@
 """Node-graph benchmark, in one run.
 
 1. lockstep: simulated seconds per wall second for SuperBIT multi-star (300 s
-   by default, all nodes as separate processes), beside the reference engine's
-   figure for the same scenario, and their ratio;
+   by default), all nodes as separate processes and composed (``fgs run
+   --compose``: the scenario nodes in one process), with the graph's CPU
+   seconds per simulated second, beside the reference engine's figure for the
+   same scenario;
 2. realtime (wall clock, --realtime-s): per-topic rates, disturbance step lag
    (message receive time minus its absolute deadline), centroid-to-command
    latency p50/p99 (recorder receive time of FsmCommand(k) minus that of the
@@ -62,10 +64,14 @@ class CpuSampler(threading.Thread):
 
     def _procs(self):
         out = {}
+        params = str(self.run_dir / 'params')
         for p in psutil.process_iter(['pid', 'cmdline']):
             cmd = p.info['cmdline'] or []
+            if any(x.endswith('/composed') for x in cmd[:2]) and any(params in a for a in cmd):
+                out['composed'] = p          # fgs run --compose: every scenario node in this one process
+                continue
             for a in cmd:
-                if a.startswith(str(self.run_dir / 'params')):
+                if a.startswith(params):
                     out[Path(a).stem] = p
         return out
 
@@ -79,24 +85,44 @@ class CpuSampler(threading.Thread):
                     self.cpu[name] = (now, ct.user + ct.system)
                 except psutil.Error:
                     pass
-            time.sleep(0.5)
+            time.sleep(0.2)
+
+    def cpu_s(self) -> float:
+        """CPU seconds of every sampled process between its first and last sample (a lower bound: up to
+        0.2 s of each process's start and end fall outside)."""
+        return sum(self.cpu[n][1] - self.first[n][1] for n in self.cpu)
 
     def percent(self):
         return {n: 100.0 * (self.cpu[n][1] - self.first[n][1]) / max(self.cpu[n][0] - self.first[n][0], 1e-9)
                 for n in self.cpu}
 
 
+def _lockstep_run(sc, run_dir, *, compose):
+    sampler = CpuSampler(run_dir)
+    sampler.start()
+    s = run_scenario(sc, out_dir=run_dir, time_mode='lockstep', progress=False, compose=compose)
+    sampler.stop = True
+    sampler.join()
+    if not s.ok:
+        raise SystemExit(f'lockstep run failed ({"composed" if compose else "separate processes"}): {s.message}')
+    return {'sim_s_per_wall_s': s.data['sim_s_per_wall_s'], 'run_wall_s': s.data['run_wall_s'],
+            'total_wall_s_incl_startup': s.data['total_wall_s'],
+            'cpu_s_per_sim_s': sampler.cpu_s() / s.data['sim_s'], 'processes': len(sampler.cpu)}
+
+
 def bench_lockstep(duration_s, tmp):
+    """The engine, the graph as separate processes and the graph composed (one process for the scenario
+    nodes), on the same scenario one after the other."""
     sc = load_scenario(SCENARIO, duration_s=duration_s)
     ref = run(sc)
     eng = duration_s / ref.wall_s
-    s = run_scenario(sc, out_dir=tmp / 'lockstep', time_mode='lockstep', progress=False)
-    if not s.ok:
-        raise SystemExit(f'lockstep run failed: {s.message}')
-    return {'duration_s': duration_s, 'graph_sim_s_per_wall_s': s.data['sim_s_per_wall_s'],
-            'graph_run_wall_s': s.data['run_wall_s'], 'graph_total_wall_s_incl_startup': s.data['total_wall_s'],
+    sep = _lockstep_run(sc, tmp / 'lockstep', compose=False)
+    comp = _lockstep_run(sc, tmp / 'lockstep_composed', compose=True)
+    return {'duration_s': duration_s, 'graph_sim_s_per_wall_s': sep['sim_s_per_wall_s'],
+            'graph_run_wall_s': sep['run_wall_s'], 'graph_total_wall_s_incl_startup': sep['total_wall_s_incl_startup'],
+            'graph_cpu_s_per_sim_s': sep['cpu_s_per_sim_s'], 'composed': comp,
             'engine_sim_s_per_wall_s': eng, 'engine_wall_s': ref.wall_s,
-            'engine_over_graph': eng / s.data['sim_s_per_wall_s']}
+            'engine_over_graph': eng / sep['sim_s_per_wall_s']}
 
 
 def bench_realtime(duration_s, tmp):
@@ -126,11 +152,17 @@ def main(argv=None):
         ls = bench_lockstep(args.lockstep_s, tmp)
         print(f'realtime: SuperBIT multi-star, {args.realtime_s:g} s ...', file=sys.stderr, flush=True)
         rt = bench_realtime(args.realtime_s, tmp)
-    print(f"\nlockstep, SuperBIT multi-star {ls['duration_s']:g} s, every node its own process:")
-    print(f"  node graph        {ls['graph_sim_s_per_wall_s']:8.2f} sim-s per wall-s  ({ls['graph_run_wall_s']:.1f} s; "
-          f"{ls['graph_total_wall_s_incl_startup']:.1f} s with start-up)")
-    print(f"  reference engine  {ls['engine_sim_s_per_wall_s']:8.1f} sim-s per wall-s  ({ls['engine_wall_s']:.2f} s)")
-    print(f"  engine / graph    {ls['engine_over_graph']:8.1f}x      (aim: graph >= 10x real time)")
+    c = ls['composed']
+    print(f"\nlockstep, SuperBIT multi-star {ls['duration_s']:g} s:")
+    print(f"  node graph, separate processes {ls['graph_sim_s_per_wall_s']:8.2f} sim-s per wall-s  "
+          f"({ls['graph_run_wall_s']:.1f} s; {ls['graph_total_wall_s_incl_startup']:.1f} s with start-up; "
+          f"CPU {ls['graph_cpu_s_per_sim_s']:.3f} s per sim-s)")
+    print(f"  node graph, composed           {c['sim_s_per_wall_s']:8.2f} sim-s per wall-s  ({c['run_wall_s']:.1f} s; "
+          f"{c['total_wall_s_incl_startup']:.1f} s with start-up; CPU {c['cpu_s_per_sim_s']:.3f} s per sim-s; "
+          f"{c['sim_s_per_wall_s'] / ls['graph_sim_s_per_wall_s']:.2f}x the separate processes)")
+    print(f"  reference engine               {ls['engine_sim_s_per_wall_s']:8.1f} sim-s per wall-s  ({ls['engine_wall_s']:.2f} s)")
+    print(f"  engine / graph                 {ls['engine_over_graph']:8.1f}x      (issue 13's aim: separate processes "
+          f">= 30x real time)")
     print(f"\nrealtime, {rt['duration_s']:g} s wall clock:")
     print('  topic                          count    rate [Hz]')
     for t, v in rt['rates'].items():

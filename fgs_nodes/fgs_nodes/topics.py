@@ -80,6 +80,18 @@ def resolved(topic: str, namespace: str | None = '/') -> str:
     return topic if ns == '/' else ns + topic
 
 
+def node_remaps(name: str, namespace: str | None = '/') -> list[str]:
+    """The ``--ros-args`` remaps of an FGS node named ``name`` in ``namespace``: ``-r __node:=<name>``, and in a
+    namespace ``-r __ns:=<ns> -r /clock:=<ns>/clock`` (rclpy's sim-time subscription is the absolute
+    ``/clock``; the graph's coordinator publishes the namespace's). A node process and a node of a composed
+    process get the same."""
+    ns = normalize_namespace(namespace)
+    remaps = ['-r', f'__node:={name}']
+    if ns != '/':
+        remaps += ['-r', f'__ns:={ns}', '-r', f'{CLOCK}:={resolved(CLOCK, ns)}']
+    return remaps
+
+
 def canonical(name: str, namespace: str | None = '/') -> str:
     """Inverse of :func:`resolved`: ``('/bench1/clock', '/bench1')`` -> ``'/clock'``; a name outside
     ``namespace`` is returned unchanged."""

@@ -394,12 +394,16 @@ class NodeSpec:
     prefix : tuple of str
         Put before the command line, e.g. ``('ip', 'netns', 'exec', 'sim')`` to run the node in a network
         namespace (the command must ``exec`` the node, so signals and the parent-death signal reach it).
+    children : tuple of NodeSpec
+        A composed process (``exe`` ``composed``, :mod:`fgs_nodes.nodes.composed`): the nodes it holds, each
+        with its own params file; ``params`` is then unused.
     """
     name: str
     exe: str
     params: dict = field(default_factory=dict)
     namespace: str = '/'
     prefix: tuple = ()
+    children: tuple = ()
 
 
 def uses_sim_time(node: str, time_mode: str) -> bool:
@@ -468,17 +472,20 @@ def write_params(run_dir, spec: NodeSpec, *, time_mode: str) -> Path:
 
 def node_command(spec: NodeSpec, params_file) -> list[str]:
     """The ``ros2 run``-style command line of a node: ``[prefix] exe --ros-args -r __node:=<name>
-    [-r __ns:=<ns> -r /clock:=<ns>/clock] --params-file <file>``.
+    [-r __ns:=<ns> -r /clock:=<ns>/clock] --params-file <file>`` (:func:`fgs_nodes.topics.node_remaps`);
+    of a composed process (``spec.children``; ``params_file`` one per child, in order): ``[prefix] composed
+    --node <name>=<type>=<file> ... --namespace <ns>``.
 
     In a namespace, rclpy's sim-time subscription (the absolute ``/clock``) is remapped to the
     namespace's clock, the one the graph's coordinator publishes (:func:`fgs_nodes.topics.resolved`).
     """
     from .. import topics as T
-    ns = T.normalize_namespace(spec.namespace)
-    remaps = ['-r', f'__node:={spec.name}']
-    if ns != '/':
-        remaps += ['-r', f'__ns:={ns}', '-r', f'{T.CLOCK}:={T.resolved(T.CLOCK, ns)}']
-    return [*map(str, spec.prefix), str(executable(spec.exe)), '--ros-args', *remaps, '--params-file', str(params_file)]
+    if spec.children:   # a composed process: its nodes' own params files (written by start_nodes)
+        nodes = [a for c, pf in zip(spec.children, params_file) for a in ('--node', f'{c.name}={c.exe}={pf}')]
+        return [*map(str, spec.prefix), str(executable(spec.exe)), *nodes, '--namespace',
+                T.normalize_namespace(spec.namespace)]
+    return [*map(str, spec.prefix), str(executable(spec.exe)), '--ros-args', *T.node_remaps(spec.name, spec.namespace),
+            '--params-file', str(params_file)]
 
 
 # ---------------------------------------------------------------- processes
@@ -704,7 +711,10 @@ def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict
     """
     started = [] if started is None else started
     for spec in specs:
-        pf = write_params(run_dir, spec, time_mode=time_mode)
+        if spec.children:
+            pf = [write_params(run_dir, c, time_mode=time_mode) for c in spec.children]
+        else:
+            pf = write_params(run_dir, spec, time_mode=time_mode)
         started.append(spawn(spec, pf, env=env_for(spec.name) if env_for else env,
                              log_path=Path(run_dir) / 'logs' / f'{spec.name}.log', echo=echo, on_line=on_line,
                              inherit_fds=lease.inherit_fds if lease is not None else ()))

@@ -64,21 +64,28 @@ def load_run_scenario(scenario_or_path, duration_s=None, *, time_mode=None):
     return load_scenario(scenario_or_path, **over)
 
 
-def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool = True) -> list[NodeSpec]:
+COMPOSED_NODE = 'composed'   # the process of fgs run --compose (nodes/composed.py): every scenario node
+
+
+def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool = True,
+                compose: bool = False) -> list[NodeSpec]:
     """Every process of the run, in start order: recorder, scenario nodes, coordinator.
 
     Scenario nodes get ``Scenario.ros_parameters`` (their ``params.SCHEMA``); the recorder and the
     coordinator read the run's ``<run_dir>/scenario.yaml`` (:func:`~.processes.prepare_run_dir`).
     ``namespace`` (keyword only) is every node's ROS namespace (the whole graph moves with it);
     ``record=False`` (keyword only; the launch file's ``record:=false``) leaves the recorder out and
-    tells the coordinator not to wait for it.
+    tells the coordinator not to wait for it. ``compose=True`` (keyword only; ``fgs run --compose``) puts
+    every scenario node in one process, :data:`COMPOSED_NODE` (:mod:`fgs_nodes.nodes.composed`), on one
+    executor; the recorder and the coordinator stay processes of their own.
     """
     ns = T.normalize_namespace(namespace)
     scenario_file = str(Path(run_dir) / 'scenario.yaml')
     specs = [NodeSpec(RECORDER_NODE, 'recorder', {'scenario_file': scenario_file,
                                                    'bag_path': str(Path(run_dir) / 'bag')}, namespace=ns)] if record else []
-    for node, node_type in scenario.node_types.items():
-        specs.append(NodeSpec(node, node_type, scenario.ros_parameters(node), namespace=ns))
+    nodes = [NodeSpec(node, node_type, scenario.ros_parameters(node), namespace=ns)
+             for node, node_type in scenario.node_types.items()]
+    specs += [NodeSpec(COMPOSED_NODE, 'composed', namespace=ns, children=tuple(nodes))] if compose else nodes
     specs.append(NodeSpec(CLOCK_NODE, 'lockstep_clock', {'scenario_file': scenario_file, 'expect_recorder': bool(record)},
                           namespace=ns))
     return specs
@@ -242,7 +249,8 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
 
 def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, duration_s=None,
                  progress=True, timeout_s=None, extra_env=None, share_domain=False,
-                 allow_non_empty=True, domain_source=None, namespace=None, split=None) -> RunSummary:
+                 allow_non_empty=True, domain_source=None, namespace=None, split=None,
+                 compose=False) -> RunSummary:
     """Run one scenario on the node graph; returns the :class:`RunSummary` (also in ``summary.json``).
 
     Parameters
@@ -284,6 +292,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
         through ``COMMAND`` (on another host, or in another network namespace), the others here; the
         nodes' DDS then goes over the network (:data:`SPLIT_ENV`, unless set in ``extra_env`` or the
         environment). The launcher supervises and stops them all alike.
+    compose : bool
+        Every scenario node in one process on one executor (:func:`graph_nodes`); the topics, the bag and
+        the supervision are the same (the composed process is one node process to the launcher).
 
     Returns
     -------
@@ -301,7 +312,8 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     sc = load_run_scenario(scenario_or_path, duration_s, time_mode=time_mode)
     mode = sc.time_mode
     ns = T.normalize_namespace(namespace)
-    prefixes = parse_split(split or (), [x.name for x in graph_nodes(sc, Path(out_dir), namespace=ns)])
+    prefixes = parse_split(split or (), [x.name for x in graph_nodes(sc, Path(out_dir), namespace=ns,
+                                                                     compose=compose)])
     if prefixes:
         extra_env = {**{k: v for k, v in SPLIT_ENV.items() if k not in os.environ}, **(extra_env or {})}
     note = {'command': 'fgs run', 'scenario': sc.name, 'run_dir': str(Path(out_dir))}
@@ -316,7 +328,8 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     except BaseException:
         lease.release()
         raise
-    specs = [replace(x, prefix=prefixes.get(x.name, ())) for x in graph_nodes(sc, run_dir, namespace=ns)]
+    specs = [replace(x, prefix=prefixes.get(x.name, ())) for x in graph_nodes(sc, run_dir, namespace=ns,
+                                                                              compose=compose)]
     if progress:
         print(f'{sc.name} {mode}: ROS domain {domain_id}' + (f' ({domain_source})' if domain_source else '')
               + (f', namespace {ns}' if ns != '/' else '')

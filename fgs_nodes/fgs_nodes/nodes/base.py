@@ -76,8 +76,10 @@ class FgsNode(Node):
 
     node_type = ''
 
-    def __init__(self, default_name: str):
-        super().__init__(default_name)
+    def __init__(self, default_name: str, **node_options):
+        # node_options: rclpy Node keywords, e.g. cli_args (name, namespace and params file of a node in a
+        # composed process, nodes/composed.py)
+        super().__init__(default_name, **node_options)
         self._specs: dict[str, ParamSpec] = {}
         self._running = False            # set by announce(): from then on, parameter sets are run-time changes
         self._changes: list[tuple[str, object]] = []
@@ -270,8 +272,9 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
-def spin_node(node: Node, *, until=None) -> None:
-    """Spin ``node`` on :func:`make_executor` until shutdown, or until the future ``until`` is done.
+def spin_node(node: Node | list, *, until=None) -> None:
+    """Spin ``node`` (or a list of nodes, all on one executor: a composed process) on :func:`make_executor`
+    until shutdown, or until the future ``until`` is done.
 
     Loops ``spin_once`` with a timeout: the EventsExecutor runs no callbacks from a
     timeout-less ``spin_once`` (which is what ``rclpy.spin`` calls), and the timeout
@@ -281,20 +284,24 @@ def spin_node(node: Node, *, until=None) -> None:
     handler has shut the context down: once a signal arrived (:func:`spin_main`'s
     handler) or the context is down, that is the shutdown, not a fault.
     """
+    nodes = list(node) if isinstance(node, (list, tuple)) else [node]
+    context = nodes[0].context
     ex = make_executor()
-    ex.add_node(node)
+    for n in nodes:
+        ex.add_node(n)
     try:
-        while rclpy.ok(context=node.context) and not (until is not None and until.done()):
+        while rclpy.ok(context=context) and not (until is not None and until.done()):
             try:
                 ex.spin_once(timeout_sec=0.1)
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
             except Exception:
-                if node.context.ok() and not _SIGNALLED.is_set():
+                if context.ok() and not _SIGNALLED.is_set():
                     raise
                 return
     finally:
-        ex.remove_node(node)
+        for n in nodes:
+            ex.remove_node(n)
 
 
 class _Signalled:

@@ -24,8 +24,8 @@ from .base import FgsNode, spin_main, to_time
 class Disturbance(FgsNode):
     node_type = 'disturbance'
 
-    def __init__(self):
-        super().__init__('disturbance')
+    def __init__(self, **node_options):
+        super().__init__('disturbance', **node_options)
         p = self.p
         self.dt = p['dt_s']
         self.K = n_steps(p['duration_s'], self.dt)

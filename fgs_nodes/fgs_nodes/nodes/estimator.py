@@ -53,8 +53,8 @@ REJECTED = object()        # lockstep: a frame that failed a value check still f
 class Estimator(FgsNode):
     node_type = 'estimator'
 
-    def __init__(self):
-        super().__init__('estimator')
+    def __init__(self, **node_options):
+        super().__init__('estimator', **node_options)
         # the inputs' blocks first: rigid needs their focal-plane positions
         self.cams = self.declare_cameras(list(self.p['inputs']))
         self.ep = est.EstimatorParams.from_params(self.p, self.cams)

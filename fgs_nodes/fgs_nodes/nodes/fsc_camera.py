@@ -35,8 +35,8 @@ from .stepbuffer import StepBuffer
 class FscCamera(FgsNode):
     node_type = 'fsc_camera'
 
-    def __init__(self):
-        super().__init__('fsc_camera')
+    def __init__(self, **node_options):
+        super().__init__('fsc_camera', **node_options)
         self.name = self.get_name()
         self.cp = cam.CameraParams.from_params(self.name, self.p)
         self.state = cam.initial_state(self.cp)

@@ -28,8 +28,8 @@ from .stepbuffer import StepBuffer
 class FsmController(FgsNode):
     node_type = 'fsm_controller'
 
-    def __init__(self):
-        super().__init__('fsm_controller')
+    def __init__(self, **node_options):
+        super().__init__('fsm_controller', **node_options)
         self.cp = ControllerParams.from_params(self.p)
         self.closed = self.p['loop_closed']
         self.dt = self.p['dt_s']

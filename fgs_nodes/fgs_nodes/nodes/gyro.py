@@ -41,8 +41,8 @@ DISTURBANCE_PREFIX = 'disturbance.'
 class Gyro(FgsNode):
     node_type = 'gyro'
 
-    def __init__(self):
-        super().__init__('gyro')
+    def __init__(self, **node_options):
+        super().__init__('gyro', **node_options)
         p = self.p
         self.dt = p['dt_s']
         self.K = n_steps(p['duration_s'], self.dt)

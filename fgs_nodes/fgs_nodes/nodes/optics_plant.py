@@ -31,8 +31,8 @@ from .stepbuffer import StepBuffer
 class OpticsPlant(FgsNode):
     node_type = 'optics_plant'
 
-    def __init__(self):
-        super().__init__('optics_plant')
+    def __init__(self, **node_options):
+        super().__init__('optics_plant', **node_options)
         self.names = list(self.p['cameras'])
         self.cams = list(self.declare_cameras(self.names).values())
         try:
