@@ -15,4 +15,5 @@ float64[] camera_x_mm           # [mm] guide-star displacement at each camera, f
 float64[] camera_y_mm           # [mm] guide-star displacement at each camera, focal-plane +y
 float64[] science_x_mm          # [mm] displacement of each science star, focal-plane +x
 float64[] science_y_mm          # [mm] displacement of each science star, focal-plane +y
-float64 roll_sensor_x_px        # [px] true roll star camera centroid (roll seen as translation); NaN without an RSC
+float64 roll_sensor_x_px        # [px] true roll star camera centroid (roll seen as translation); 0 without an RSC
+bool roll_sensor_valid          # false: the scenario has no roll star camera (roll_sensor_x_px is then 0, not a reading)

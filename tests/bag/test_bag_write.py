@@ -145,3 +145,19 @@ def test_write_result_refuses_to_overwrite(engine_run, tmp_path):
         B.write_result(engine_run, tmp_path / 'bag')
     B.write_result(engine_run, tmp_path / 'bag', overwrite=True)
     assert B.topic_counts(tmp_path / 'bag')[T.PLANT_TRUTH] == len(engine_run.t_s)
+
+
+@pytest.mark.parametrize('scenario,rsc', [('superbit_multi.yaml', False), ('superbit_single_rsc.yaml', True)])
+def test_plant_truth_carries_no_nan_without_a_roll_sensor(tmp_path, scenario, rsc):
+    """A topic carries no NaN: without a roll star camera the truth's roll sensor reading is 0 and flagged not
+    valid (the arrays read from the bag keep NaN there, meaning none)."""
+    r = run(load_scenario(os.path.join(REPO, 'scenarios', scenario), duration_s=1.0))
+    path = B.write_result(r, tmp_path / 'bag')
+    msgs = B.read_messages(path)[T.PLANT_TRUTH]
+    assert len(msgs) == 100
+    assert all(np.isfinite(m.roll_sensor_x_px) and bool(m.roll_sensor_valid) is rsc for m in msgs)
+    if not rsc:
+        assert all(m.roll_sensor_x_px == 0.0 for m in msgs)
+        assert np.isnan(B.read_bag(path).roll_sensor_x_px).all()
+    else:
+        assert np.isfinite(B.read_bag(path).roll_sensor_x_px).all()

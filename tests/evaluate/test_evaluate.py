@@ -143,7 +143,7 @@ def _plain_bag(result, path):
                                              camera_y_mm=result.camera_truth_mm[k, :, 1].copy(),
                                              science_x_mm=result.science_truth_mm[k, :, 0].copy(),
                                              science_y_mm=result.science_truth_mm[k, :, 1].copy(),
-                                             roll_sensor_x_px=float("nan"))
+                                             roll_sensor_x_px=0.0, roll_sensor_valid=False)
             w.write(ct, ns, ts.serialize_cdr(m, "fgs_msgs/msg/PlantTruth"))
             m = T["fgs_msgs/msg/FsmCommand"](header=hdr(t), step=k, tip_rad=float(result.command_rad[k, 0]),
                                              tilt_rad=float(result.command_rad[k, 1]), integral_x_mm_s=0.0,

@@ -7,6 +7,7 @@ engine's :class:`~fgs_nodes.core.engine.CameraRecord`.
 """
 from __future__ import annotations
 
+import math
 import os
 from collections import Counter
 from dataclasses import dataclass, field
@@ -54,6 +55,7 @@ class BagData:
     truth_fsm_rad : (K, 2) [rad]
         Tip, tilt the plant applied.
     roll_sensor_x_px : (K,) [px]
+        NaN where the truth has no roll sensor (``roll_sensor_valid`` false on the topic).
     estimate_mm : (K, 2) [mm]
     estimate_valid : (K,) bool
     estimate_mode : str or None
@@ -221,7 +223,9 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         if topic == T.ATTITUDE:
             att.append((m.step, stamp_s(m.header.stamp), m.pitch_rad, m.cross_pitch_rad, m.roll_rad))
         elif topic == T.PLANT_TRUTH:
-            tru.append((m.step, stamp_s(m.header.stamp), m.fsm_tip_rad, m.fsm_tilt_rad, m.roll_sensor_x_px,
+            rsc_ok = getattr(m, 'roll_sensor_valid', math.isfinite(m.roll_sensor_x_px))   # older bags: NaN = none
+            tru.append((m.step, stamp_s(m.header.stamp), m.fsm_tip_rad, m.fsm_tilt_rad,
+                        m.roll_sensor_x_px if rsc_ok else math.nan,
                         _xy(m.camera_x_mm, m.camera_y_mm), _xy(m.science_x_mm, m.science_y_mm),
                         tuple(m.camera_names)))
         elif topic == T.ESTIMATE:

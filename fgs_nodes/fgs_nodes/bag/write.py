@@ -250,14 +250,16 @@ class FgsMessages:
             cross_pitch_rad=float(cross_pitch_rad), roll_rad=float(roll_rad))
 
     def plant_truth(self, ns: int, step: int, fsm_tip_rad: float, fsm_tilt_rad: float, camera_names,
-                    camera_mm, science_mm, roll_sensor_x_px: float):
-        """``fgs_msgs/PlantTruth``; ``camera_mm`` (C, 2) and ``science_mm`` (S, 2) [mm]."""
+                    camera_mm, science_mm, roll_sensor_x_px: float | None):
+        """``fgs_msgs/PlantTruth``; ``camera_mm`` (C, 2) and ``science_mm`` (S, 2) [mm]; ``roll_sensor_x_px``
+        None without a roll star camera (0 and ``roll_sensor_valid`` false on the topic)."""
         return self.M['fgs_msgs/msg/PlantTruth'](
             header=self.header(ns, FRAME_IDS[T.PLANT_TRUTH]), step=step, fsm_tip_rad=float(fsm_tip_rad),
             fsm_tilt_rad=float(fsm_tilt_rad), camera_names=camera_names,
             camera_x_mm=_f64(camera_mm[:, 0]), camera_y_mm=_f64(camera_mm[:, 1]),
             science_x_mm=_f64(science_mm[:, 0]), science_y_mm=_f64(science_mm[:, 1]),
-            roll_sensor_x_px=float(roll_sensor_x_px))
+            roll_sensor_x_px=0.0 if roll_sensor_x_px is None else float(roll_sensor_x_px),
+            roll_sensor_valid=roll_sensor_x_px is not None)
 
     def centroid(self, ns: int, camera: str, camera_id: int, role: int, frame_seq: int, valid: bool,
                  x_px: float, y_px: float, x_mm: float, y_mm: float, exposure_start_ns: int, exposure_s: float,
@@ -374,7 +376,7 @@ def write_result(result, path, *, overwrite: bool = False, include_scenario: boo
             ct = result.camera_truth_mm[k]
             w.write_msg(T.PLANT_TRUTH, ns, fm.plant_truth(
                 ns, k, result.fsm_rad[k, 0], result.fsm_rad[k, 1], names, ct, result.science_truth_mm[k],
-                ct[rsc[0], 0] / rsc_pixel_mm if rsc else float('nan')))
+                ct[rsc[0], 0] / rsc_pixel_mm if rsc else None))
             for ci, fi in due.get(k, ()):
                 r = recs[ci]
                 sns = ns_from_s(r.stamp_s[fi])

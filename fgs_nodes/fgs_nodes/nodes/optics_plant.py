@@ -95,11 +95,10 @@ class OpticsPlant(FgsNode):
         m.camera_y_mm = [float(c[1]) for c in cam]
         m.science_x_mm = sci[:, 0].tolist()
         m.science_y_mm = sci[:, 1].tolist()
-        if self.rsc_index:
+        if self.rsc_index:   # without an RSC: 0 and not valid (a topic carries no NaN)
             i = self.rsc_index[0]
             m.roll_sensor_x_px = float(cam[i][0]) / self.cams[i].pixel_mm
-        else:
-            m.roll_sensor_x_px = math.nan
+            m.roll_sensor_valid = True
         self.pub.publish(m)
         self.checks.step_done(a.step, a.header.stamp)
 
