@@ -12,7 +12,7 @@ from fgs_nodes import bag as B
 from fgs_nodes import topics as T
 from fgs_nodes.graph.run import run_scenario
 
-DURATION_S = 20.0   # covers superbit_multi_star_loss's losses (4-7 s, 10-12 s)
+DURATION_S = 13.0   # covers superbit_multi_star_loss's losses (4-7 s, 10-12 s) and the return after them
 STEPS = int(DURATION_S * 100)
 TOL = 1e-12
 NAMES = ('superbit_single', 'superbit_multi', 'superbit_multi_star_loss', 'gigabit_asym_rigid')
