@@ -78,14 +78,15 @@ def test_realtime_split_across_two_hosts(tmp_path, ros_domain, netns_link):
                      domain_id=ros_domain, progress=False, timeout_s=180, split=_split(netns_link))
     assert s.ok, f'{s.message}\n{s.data.get("exit_status")}'
     gm, em, t = _report('two network namespaces, 0 ms added', s)
-    # the loop's rate across the link: commands per second of receive time over the middle 80 % of the run. A
-    # flight side whose data starts flowing late under load (once 2.5 s into 8 s in CI) catches up in a burst,
-    # which a first-to-last rate counts as > 100 Hz; it must still have commanded most of the run's steps.
+    # the flight side commands (nearly) every step from the start: once in CI its data started 2.5 s late under
+    # load (616 of 800 commands), which the first-to-last rate had shown as a 111 Hz loop; and the loop's rate,
+    # commands per second of receive time over the middle 80 % of the run, is 100 Hz
     stamps = np.array([x[0] for x in B.raw_messages(s.bag_path)[T.FSM_COMMAND]], float) * 1e-9
     n = len(stamps)
-    assert n >= 0.6 * REALTIME_S * 100, n
+    assert n >= 0.97 * REALTIME_S * 100, f'{n} of {REALTIME_S * 100:.0f} steps commanded across the link'
     lo, hi = int(0.1 * n), int(0.9 * n)
     assert (hi - lo) / (stamps[hi] - stamps[lo]) == pytest.approx(100.0, rel=0.03)
+    assert t['rates'][T.FSM_COMMAND]['rate_hz'] == pytest.approx(100.0, rel=0.03)
     assert gm['sigma_sci_arcsec'] == pytest.approx(em['sigma_sci_arcsec'], rel=0.25)
     assert t['centroid_to_command']['p50_ms'] < 15.0
 
