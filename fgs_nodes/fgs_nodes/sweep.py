@@ -614,8 +614,8 @@ def latency_figures(c, dt_s: float) -> dict[str, float]:
     processing, :attr:`~fgs_nodes.core.camera.CameraParams.latency_s`), ``delay_s`` (the whole steps of
     ``dt_s`` that takes: a frame is published at the first step at or after stamp + latency) and
     ``age_at_publication_s`` (the exposure's middle to publication: ``exposure_s / 2 + delay_s``) [s]."""
-    from .core.camera import TIME_EPS_S
-    delay = math.ceil(max(c.latency_s - TIME_EPS_S, 0.0) / dt_s) * dt_s
+    from .core.camera import delay_steps
+    delay = delay_steps(c, dt_s) * dt_s
     return {"latency_s": c.latency_s, "delay_s": delay, "age_at_publication_s": 0.5 * c.exposure_s + delay}
 
 

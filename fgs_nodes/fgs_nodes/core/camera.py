@@ -14,6 +14,7 @@ the frames of a fixed one with ``noise_px`` equal to its computed noise.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -196,6 +197,12 @@ def flux_factor(params: CameraParams, t_s: float) -> float:
         if ev[i] - TIME_EPS_S <= t_s < ev[i + 1] - TIME_EPS_S:
             return ev[i + 2]
     return 1.0
+
+
+def delay_steps(params: CameraParams, dt_s: float) -> int:
+    """Steps of ``dt_s`` [s] from a frame's readout step to the step it is published at (:func:`published`:
+    the first step at or after stamp + :attr:`CameraParams.latency_s`)."""
+    return math.ceil(max(params.latency_s - TIME_EPS_S, 0.0) / dt_s)
 
 
 def published(c: Centroid, t_s: float) -> bool:

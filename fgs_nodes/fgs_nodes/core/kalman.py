@@ -85,6 +85,7 @@ from typing import Mapping, NamedTuple, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from .camera import delay_steps
 from .gyro import GyroParams, sample_ns, samples_through_ns
 from .optics import OpticsParams, OpticsPlant
 from .params import check_fields, resolve, schema_fields
@@ -286,7 +287,7 @@ def kalman_model(kp: KalmanParams, inputs: Sequence[str], cameras: Mapping, corr
     r = np.array([(max(c.centroid_noise_px, MIN_NOISE_PX) * c.pixel_mm) ** 2 for c in cams], dtype=float)
     # steps a frame's exposure reaches back from its publication: the exposure, plus the latency (stamp to
     # publication, one step of slack) of a camera with one
-    max_exp = max((int(round(c.exposure_s / dt_s)) + (int(math.ceil(c.latency_s / dt_s)) + 1 if c.latency_s > 0 else 0)
+    max_exp = max((int(round(c.exposure_s / dt_s)) + (delay_steps(c, dt_s) + 1 if c.latency_s > 0 else 0)
                    for c in cams), default=0)
     horizon = ns_from_s((max_exp + 1) * dt_s)
     return KalmanModel(m_g, sky, h[:-1], fsm[:-1], h[-1], fsm[-1], r, q_c, q_gyro, p0, pos, float(dt_s), g,
