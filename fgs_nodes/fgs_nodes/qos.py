@@ -12,14 +12,15 @@ Publishers and subscribers of a topic use :func:`qos_for` (topic names in
 * ``realtime``: sensor streams (attitude, truth, centroids, estimate) are
   BEST_EFFORT, KEEP_LAST shallow, VOLATILE; commands (FSM command and applied
   state, lockstep acks, /clock) RELIABLE; configuration (/fgs/scenario) is
-  RELIABLE + TRANSIENT_LOCAL depth 1 in both modes (late joiners get it).
+  RELIABLE + TRANSIENT_LOCAL depth 1 in both modes (late joiners get it);
+  the nodes' realtime connection reports (/fgs/graph/matched) the same, deeper.
 """
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .core.gyro import MAX_SAMPLES_PER_STEP
-from .topics import CLOCK, COMMAND_TOPICS, GYRO, SCENARIO
+from .topics import CLOCK, COMMAND_TOPICS, GRAPH_MATCHED, GYRO, SCENARIO
 
 LOCKSTEP_DEPTH = 2000
 GYRO_LOCKSTEP_DEPTH = LOCKSTEP_DEPTH * MAX_SAMPLES_PER_STEP
@@ -35,6 +36,14 @@ def _lockstep(depth: int = LOCKSTEP_DEPTH) -> QoSProfile:
 def config_qos() -> QoSProfile:
     """Configuration: reliable, transient-local, depth 1."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def report_qos() -> QoSProfile:
+    """Reports of many writers read by one node (each node's matched endpoint counts, ``topics.GRAPH_MATCHED``):
+    reliable, transient-local, deep enough that no writer's latest report is pushed out of the reader's history by
+    the others' (a keyless topic keeps one history for all writers)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -58,6 +67,8 @@ def qos_for(topic: str, time_mode: str) -> QoSProfile:
     """The QoS profile of ``topic`` in ``time_mode`` (publishers and subscribers use the same)."""
     if topic == SCENARIO:
         return config_qos()
+    if topic == GRAPH_MATCHED:
+        return report_qos()
     if topic == CLOCK:
         return _lockstep()  # the start signal must reach late joiners in both modes
     if topic in COMMAND_TOPICS:

@@ -35,6 +35,9 @@ SCENARIO = '/fgs/scenario'
 DIAGNOSTICS = '/diagnostics'  # the ROS convention's topic: what each node received and rejected
 APPLIED_PARAMETERS = '/fgs/parameters/applied'  # run-time parameter changes, stamped with the step they apply from
 GYRO = '/fgs/gyro/rate'    # gondola body rates (sensor_msgs/Imu angular_velocity [rad/s]; fgs import, the gyro node)
+GRAPH_MATCHED = '/fgs/graph/matched'  # realtime: each node's matched endpoint counts (std_msgs/String, JSON) before the
+#                                       start; the coordinator starts time only once every one is connected. Not
+#                                       recorded (not in MSG_TYPES): it says how the graph connected, not what it did
 
 RUN_AHEAD_STEPS = 100      # (> CLOCK_EVERY_STEPS) disturbance / cameras may work this far ahead of /clock
 RECORDER_LAG_STEPS = 300  # /clock waits when the recorder is this far behind

@@ -247,12 +247,15 @@ def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_c
     first run's traffic and refuses naming it; the first run's bag is exactly a solo run's."""
     from fgs_nodes import bag as B
     first_dir = tmp_path / 'first'
-    # the first run: 3000 lockstep steps (~6 s), so that the second comes in while it runs
-    first = _fgs_run(procs, ros_env, SINGLE, first_dir, '--duration-s', '30')
+    # the first run: 6000 lockstep steps (~12 s alone), so that it still runs when the second is refused: that
+    # takes the second's start-up, its 3 s probe and the reading of the first's /fgs/scenario, and once in CI
+    # 3000 steps had ended by then (the refusal could name neither the run nor its pid)
+    first = _fgs_run(procs, ros_env, SINGLE, first_dir, '--duration-s', '60')
     _wait_progress(procs, first, first_dir)
     second = _fgs_run(procs, ros_env, MULTI, tmp_path / 'second', '--duration-s', '1', '--share-domain',
                       name='second')
     wait_for(lambda: second.popen.poll() is not None, 60, 'the second run to be refused\n' + procs.describe())
+    assert first.popen.poll() is None, 'the first run ended before the second was refused\n' + procs.describe()
     assert second.popen.returncode == 3, procs.describe()
     err = second.stderr()
     did = ros_env['ROS_DOMAIN_ID']
@@ -267,7 +270,7 @@ def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_c
     wait_for(lambda: first.popen.poll() is not None, 120, 'the first run to finish\n' + procs.describe())
     assert first.popen.returncode == 0, procs.describe()
     counts = B.topic_counts(first_dir / 'bag')
-    K = 3000
+    K = 6000
     assert counts[T.PLANT_TRUTH] == K and counts[T.ATTITUDE] == K and counts[T.FSM_COMMAND] == K
     assert counts[T.CLOCK] == len(T.clock_ticks(K)) and counts[T.SCENARIO] == 1
     assert counts[T.LOCKSTEP_ACK] == 2 * K

@@ -1,6 +1,7 @@
 """Shared node plumbing: parameters declared from the schema, validated, read once; stamps; spinning."""
 from __future__ import annotations
 
+import json
 import math
 import signal
 
@@ -188,7 +189,40 @@ class FgsNode(Node):
         if any(not spec.read_only for spec in self._specs.values()) and getattr(self, '_applied_pub', None) is None:
             from rcl_interfaces.msg import ParameterEvent
             self._applied_pub = self.topic_publisher(ParameterEvent, T.APPLIED_PARAMETERS)
+        if not self.lockstep and self.node_type != 'lockstep_clock':
+            self._start_matched_reports()
         self._running = True
+
+    # ------------------------------------------------------------ realtime: how connected this node is
+
+    MATCHED_REPORT_PERIOD_S = 0.1   # [s] how often a realtime node looks at its endpoints (publishing on a change)
+
+    def matched_counts(self) -> dict:
+        """This node's endpoints on FGS topics and what each is matched with, by canonical topic name:
+        ``{'pubs': {topic: matched subscriptions}, 'subs': {topic: matched publishers}}`` (ROS's own
+        /rosout and /parameter_events left out). A publisher matched with every subscriber it should have
+        delivers from its first message: what a realtime run needs before time starts, since its sensor
+        topics are volatile (a message sent before the match is lost)."""
+        ns, skip = self.get_namespace(), {'/rosout', '/parameter_events', T.GRAPH_MATCHED}
+        pubs = {T.canonical(p.topic_name, ns): p.get_subscription_count() for p in self.publishers}
+        subs = {T.canonical(s.topic_name, ns): s.get_publisher_count() for s in self.subscriptions}
+        return {'pubs': {t: n for t, n in sorted(pubs.items()) if t not in skip},
+                'subs': {t: n for t, n in sorted(subs.items()) if t not in skip}}
+
+    def _start_matched_reports(self) -> None:
+        """Realtime: publish :meth:`matched_counts` on ``topics.GRAPH_MATCHED`` (JSON, with the node's name)
+        whenever they change; the coordinator starts time once every node's endpoints are matched."""
+        from std_msgs.msg import String
+        self._matched_pub = self.topic_publisher(String, T.GRAPH_MATCHED)
+        self._matched_last = None
+
+        def report():
+            counts = self.matched_counts()
+            if counts != self._matched_last:
+                self._matched_last = counts
+                self._matched_pub.publish(String(data=json.dumps({'node': self.get_name(), **counts})))
+        report()
+        self._matched_timer = self.create_timer(self.MATCHED_REPORT_PERIOD_S, report)
 
     # ------------------------------------------------------------ run-time (tunable) parameters
 

@@ -11,7 +11,11 @@
    published nothing.
 1. Waits until the graph is connected: every FGS topic has its publishers and
    subscribers (counted in the ROS graph, and matched to this node's own
-   endpoints) — time does not start before.
+   endpoints) — time does not start before; realtime also until every node
+   reported its own endpoints matched (/fgs/graph/matched,
+   :func:`unmatched_endpoints`): its sensor topics are volatile, and under load
+   a camera's writer matched a remote estimator's reader seconds after this
+   node saw both in the graph.
 2. Publishes the resolved scenario on /fgs/scenario (transient-local).
 3. lockstep: publishes /clock = t_0, then advances /clock to t_{k+1} only when
    step k is complete (the controller's FsmState(step=k+1) arrived) and the
@@ -83,6 +87,24 @@ def scenario_endpoints(sc, *, recorder: bool = True) -> dict[str, tuple[int, int
                               kalman_gyro=kalman and gyro and est['gyro_aided'])
 
 
+def unmatched_endpoints(reports: dict, expected: dict, nodes) -> list[str]:
+    """What keeps a realtime graph from starting: each of ``nodes`` must have reported (``reports[node]``, a
+    node's :meth:`FgsNode.matched_counts`) every publisher on an FGS topic matched with at least that topic's
+    subscribers in ``expected`` (:func:`expected_endpoints`) and every subscription with at least its
+    publishers. Returns one line per shortfall (empty: connected); topics not in ``expected`` are not checked."""
+    out = []
+    for node in sorted(nodes):
+        r = reports.get(node)
+        if r is None:
+            out.append(f'{node}: no endpoint report yet')
+            continue
+        for kind, idx, what in (('pubs', 1, 'subscribers'), ('subs', 0, 'publishers')):
+            for topic, n in sorted(r.get(kind, {}).items()):
+                if topic in expected and n < expected[topic][idx]:
+                    out.append(f'{node}: {topic} matched with {n}/{expected[topic][idx]} {what}')
+    return out
+
+
 class LockstepClock(FgsNode):
     node_type = 'lockstep_clock'
 
@@ -100,6 +122,13 @@ class LockstepClock(FgsNode):
         self.scenario_pub = self.topic_publisher(String, T.SCENARIO)
         self.fsm_sub = self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm)
         self.ack_sub = self.topic_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack)
+        # realtime: the sensor topics are volatile, so time starts only once every node's endpoints are matched
+        # (each node reports its own counts; the ROS graph seen from here says only that the endpoints exist)
+        self.graph_nodes = {*sc.node_types, *(('recorder',) if self.recorder else ())}
+        self.matched = {}
+        self.t_counted = None
+        if not self.lockstep:
+            self.matched_sub = self.topic_subscription(String, T.GRAPH_MATCHED, self.on_matched)
         self.completed = 0
         self.recorded = 0 if self.recorder else self.K  # no recorder: nothing paces the clock but the loop
         self.clock_step = -1
@@ -183,6 +212,9 @@ class LockstepClock(FgsNode):
             missing.append('/clock not matched')
         if self.fsm_sub.get_publisher_count() < 1 or self.ack_sub.get_publisher_count() < self.expected[T.LOCKSTEP_ACK][0]:
             missing.append('own subscriptions not matched')
+        if not missing and not self.lockstep:
+            self.t_counted = self.t_counted or time.monotonic()
+            missing = unmatched_endpoints(self.matched, self.expected, self.reporting_nodes())
         if missing:
             if time.monotonic() - self.t_create > self.connect_timeout:
                 print('GRAPH_TIMEOUT ' + '; '.join(missing), flush=True)
@@ -191,7 +223,11 @@ class LockstepClock(FgsNode):
                 self.wait_timer.cancel()
             return
         self.wait_timer.cancel()
-        print('GRAPH_CONNECTED ' + json.dumps({'wait_s': time.monotonic() - self.t_create}), flush=True)
+        now = time.monotonic()
+        # realtime: matched_wait_s, from every endpoint seen in the ROS graph to every node's endpoints matched
+        print('GRAPH_CONNECTED ' + json.dumps({'wait_s': now - self.t_create,
+                                               **({} if self.lockstep else {'matched_wait_s': now - self.t_counted})}),
+              flush=True)
         self.scenario_pub.publish(String(data=self.scenario_text))
         self.started = time.monotonic()
         if self.lockstep:
@@ -204,6 +240,19 @@ class LockstepClock(FgsNode):
             self.clock_pub.publish(Clock(clock=to_time(self.epoch)))
             self.end_timer = self.create_timer(0.1, self._rt_check)
             self.rt_clock_timer = self.create_timer(REALTIME_CLOCK_PERIOD_S, self._rt_clock)
+
+    def reporting_nodes(self) -> set[str]:
+        """The run's nodes this coordinator sees in its namespace (on another domain, e.g. behind a bridge,
+        a node cannot report here; the endpoints standing in for it are counted by the nodes that match them)."""
+        ns = self.get_namespace()
+        return {n for n, n_ns in self.get_node_names_and_namespaces() if n_ns == ns} & self.graph_nodes
+
+    def on_matched(self, msg: String) -> None:
+        try:
+            r = json.loads(msg.data)
+            self.matched[str(r['node'])] = {k: dict(r.get(k) or {}) for k in ('pubs', 'subs')}
+        except (ValueError, KeyError, TypeError, AttributeError):
+            pass  # not a node's report: ignored (nothing else publishes here)
 
     def _rt_clock(self) -> None:
         """Realtime: /clock is a clock, the wall time (the stamps' time base) every 0.1 s from t0 on."""

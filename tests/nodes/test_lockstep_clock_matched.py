@@ -1,0 +1,53 @@
+"""The realtime start condition of the coordinator (nodes/lockstep_clock.py): every node's own endpoints matched.
+
+``unmatched_endpoints`` is the rule (ROS-free); the graph tests run it (every realtime run starts through it)."""
+import pytest
+
+from fgs_nodes import topics as T
+from fgs_nodes.nodes.lockstep_clock import expected_endpoints, unmatched_endpoints
+
+CAMS = ['fsc1', 'fsc2']
+EXPECTED = expected_endpoints(CAMS, CAMS)   # with the recorder: acks (3 publishers, 3 subscribers), ...
+
+
+def _connected():
+    """Reports of a fully matched superbit_multi graph's camera fsc1 and estimator (what their endpoints match)."""
+    return {
+        'fsc1': {'pubs': {T.centroid_topic('fsc1'): 2, T.LOCKSTEP_ACK: 3, T.DIAGNOSTICS: 1,
+                          T.APPLIED_PARAMETERS: 0},
+                 'subs': {T.PLANT_TRUTH: 1, T.CLOCK: 1}},
+        'estimator': {'pubs': {T.ESTIMATE: 2, T.DIAGNOSTICS: 1},
+                      'subs': {T.centroid_topic('fsc1'): 1, T.centroid_topic('fsc2'): 1, T.LOCKSTEP_ACK: 3,
+                               T.CLOCK: 1}},
+    }
+
+
+def test_a_fully_matched_graph_starts():
+    assert unmatched_endpoints(_connected(), EXPECTED, {'fsc1', 'estimator'}) == []
+
+
+@pytest.mark.parametrize('node,kind,topic,n,line', [
+    # the camera's ack writer matched only 2 of its 3 readers (the remote estimator's not yet): no start
+    ('fsc1', 'pubs', T.LOCKSTEP_ACK, 2, 'fsc1: /fgs/lockstep/ack matched with 2/3 subscribers'),
+    # the estimator's ack reader does not know one camera's writer yet (its data would wait for a heartbeat)
+    ('estimator', 'subs', T.LOCKSTEP_ACK, 2, 'estimator: /fgs/lockstep/ack matched with 2/3 publishers'),
+    ('estimator', 'subs', T.centroid_topic('fsc2'), 0, 'estimator: /fgs/fsc2/centroid matched with 0/1 publishers'),
+    ('fsc1', 'pubs', T.centroid_topic('fsc1'), 1, 'fsc1: /fgs/fsc1/centroid matched with 1/2 subscribers'),
+])
+def test_an_endpoint_short_of_its_matches_holds_the_start_and_is_named(node, kind, topic, n, line):
+    r = _connected()
+    r[node][kind][topic] = n
+    assert unmatched_endpoints(r, EXPECTED, {'fsc1', 'estimator'}) == [line]
+
+
+def test_a_node_that_has_not_reported_holds_the_start():
+    r = _connected()
+    del r['estimator']
+    assert unmatched_endpoints(r, EXPECTED, {'fsc1', 'estimator'}) == ['estimator: no endpoint report yet']
+
+
+def test_only_the_nodes_asked_for_are_needed_and_topics_outside_the_graph_are_not_checked():
+    r = _connected()
+    r['fsc1']['pubs']['/some/other/topic'] = 0        # e.g. a node's extra publisher: not an FGS graph topic
+    assert unmatched_endpoints(r, EXPECTED, {'fsc1'}) == []
+    assert unmatched_endpoints(r, EXPECTED, set()) == []
