@@ -35,6 +35,8 @@ SCENARIO = '/fgs/scenario'
 DIAGNOSTICS = '/diagnostics'  # the ROS convention's topic: what each node received and rejected
 APPLIED_PARAMETERS = '/fgs/parameters/applied'  # run-time parameter changes, stamped with the step they apply from
 GYRO = '/fgs/gyro/rate'    # gondola body rates (sensor_msgs/Imu angular_velocity [rad/s]; fgs import, the gyro node)
+RECORDER_PROGRESS = '/fgs/recorder/progress'  # the recorder's progress (fgs_msgs/StepAck, step = steps recorded) every
+#                                              RECORDER_ACK_EVERY steps: what paces the lockstep /clock. Not recorded
 GRAPH_MATCHED = '/fgs/graph/matched'  # realtime: each node's matched endpoint counts (std_msgs/String, JSON) before the
 #                                       start; the coordinator starts time only once every one is connected. Not
 #                                       recorded (not in MSG_TYPES): it says how the graph connected, not what it did
@@ -141,7 +143,7 @@ MSG_TYPES = {
 CENTROID_TYPE = 'fgs_msgs/msg/Centroid'
 
 SENSOR_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, GYRO)  # + centroid topics
-COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS, APPLIED_PARAMETERS)
+COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS, APPLIED_PARAMETERS, RECORDER_PROGRESS)
 
 
 def all_topics(cameras) -> dict[str, str]:

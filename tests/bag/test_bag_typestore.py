@@ -102,3 +102,20 @@ def test_a_bag_recorded_with_an_older_fgs_definition_decodes_with_its_own(tmp_pa
     from fgs_nodes.bag import read_bag
     rec = read_bag(path).cameras['fsc1']
     assert list(rec.x_px) == [0.0, 0.5, 1.0] and (rec.mode == 0).all() and (rec.snr == 0).all()
+
+
+@pytest.mark.parametrize('frame_id,node_name,step,frames', [
+    ('', 'fsc1', 0, 0), ('', 'fsc2', 2999, 57), ('x', 'rsc', 2 ** 40 + 3, 2 ** 32 - 1),
+    ('fsc1', 'a_camera_with_a_long_name', 12345, 7), ('abc', 'ab', 1, 1), ('abcdefg', 'abcdefgh', 99, 3),
+])
+def test_step_ack_fields_read_in_place_equal_the_decoded_message(frame_id, node_name, step, frames):
+    """Every alignment of the two strings before the uint64 step; rosbags' serializer is the reference."""
+    ts = B.typestore()
+    StepAck, Header, Time = (ts.types[t] for t in ('fgs_msgs/msg/StepAck', 'std_msgs/msg/Header',
+                                                   'builtin_interfaces/msg/Time'))
+    msg = StepAck(header=Header(stamp=Time(sec=3, nanosec=5), frame_id=frame_id), node_name=node_name, step=step,
+                  frames_published=frames)
+    raw = bytes(ts.serialize_cdr(msg, 'fgs_msgs/msg/StepAck'))
+    assert B.step_ack_fields(raw) == (step, frames)
+    with pytest.raises(ValueError, match='StepAck of'):
+        B.step_ack_fields(raw[:-4])

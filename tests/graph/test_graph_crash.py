@@ -66,8 +66,8 @@ class Observer:
                     self.acks.append((time.time(), int(a.step)))
         self.subs = [self.node.create_subscription(message_class(T.MSG_TYPES[t]), t, counter(t), Q.qos_for(t, mode),
                                                    raw=True) for t in topics]
-        self.subs.append(self.node.create_subscription(StepAck, T.LOCKSTEP_ACK, on_ack,
-                                                       Q.qos_for(T.LOCKSTEP_ACK, mode), raw=True))
+        self.subs.append(self.node.create_subscription(StepAck, T.RECORDER_PROGRESS, on_ack,
+                                                       Q.qos_for(T.RECORDER_PROGRESS, mode), raw=True))
         import faulthandler
         enable, faulthandler.enable = faulthandler.enable, lambda *a, **k: None   # pytest's stderr has no fileno
         try:

@@ -7,17 +7,17 @@ from fgs_nodes import topics as T
 from fgs_nodes.nodes.lockstep_clock import expected_endpoints, unmatched_endpoints
 
 CAMS = ['fsc1', 'fsc2']
-EXPECTED = expected_endpoints(CAMS, CAMS)   # with the recorder: acks (3 publishers, 3 subscribers), ...
+EXPECTED = expected_endpoints(CAMS, CAMS, lockstep=False)   # realtime, with the recorder: acks 2 writers, 2 readers
 
 
 def _connected():
     """Reports of a fully matched superbit_multi graph's camera fsc1 and estimator (what their endpoints match)."""
     return {
-        'fsc1': {'pubs': {T.centroid_topic('fsc1'): 2, T.LOCKSTEP_ACK: 3, T.DIAGNOSTICS: 1,
+        'fsc1': {'pubs': {T.centroid_topic('fsc1'): 2, T.LOCKSTEP_ACK: 2, T.DIAGNOSTICS: 1,
                           T.APPLIED_PARAMETERS: 0},
                  'subs': {T.PLANT_TRUTH: 1, T.CLOCK: 1}},
         'estimator': {'pubs': {T.ESTIMATE: 2, T.DIAGNOSTICS: 1},
-                      'subs': {T.centroid_topic('fsc1'): 1, T.centroid_topic('fsc2'): 1, T.LOCKSTEP_ACK: 3,
+                      'subs': {T.centroid_topic('fsc1'): 1, T.centroid_topic('fsc2'): 1, T.LOCKSTEP_ACK: 2,
                                T.CLOCK: 1}},
     }
 
@@ -27,10 +27,10 @@ def test_a_fully_matched_graph_starts():
 
 
 @pytest.mark.parametrize('node,kind,topic,n,line', [
-    # the camera's ack writer matched only 2 of its 3 readers (the remote estimator's not yet): no start
-    ('fsc1', 'pubs', T.LOCKSTEP_ACK, 2, 'fsc1: /fgs/lockstep/ack matched with 2/3 subscribers'),
+    # the camera's ack writer matched only 1 of its 2 readers (the remote estimator's not yet): no start
+    ('fsc1', 'pubs', T.LOCKSTEP_ACK, 1, 'fsc1: /fgs/lockstep/ack matched with 1/2 subscribers'),
     # the estimator's ack reader does not know one camera's writer yet (its data would wait for a heartbeat)
-    ('estimator', 'subs', T.LOCKSTEP_ACK, 2, 'estimator: /fgs/lockstep/ack matched with 2/3 publishers'),
+    ('estimator', 'subs', T.LOCKSTEP_ACK, 1, 'estimator: /fgs/lockstep/ack matched with 1/2 publishers'),
     ('estimator', 'subs', T.centroid_topic('fsc2'), 0, 'estimator: /fgs/fsc2/centroid matched with 0/1 publishers'),
     ('fsc1', 'pubs', T.centroid_topic('fsc1'), 1, 'fsc1: /fgs/fsc1/centroid matched with 1/2 subscribers'),
 ])
@@ -51,3 +51,15 @@ def test_only_the_nodes_asked_for_are_needed_and_topics_outside_the_graph_are_no
     r['fsc1']['pubs']['/some/other/topic'] = 0        # e.g. a node's extra publisher: not an FGS graph topic
     assert unmatched_endpoints(r, EXPECTED, {'fsc1'}) == []
     assert unmatched_endpoints(r, EXPECTED, set()) == []
+
+
+@pytest.mark.parametrize('lockstep,recorder,progress_subs,fsm_subs', [
+    (True, True, 1, 2),      # lockstep, recorded: plant + recorder; the coordinator takes the recorder's progress
+    (True, False, None, 2),  # no recorder: the FsmState paces the clock (plant + coordinator)
+    (False, True, None, 3),  # realtime: plant + recorder + the coordinator (the loop made its steps)
+])
+def test_what_the_coordinator_subscribes_to_is_in_the_expected_graph(lockstep, recorder, progress_subs, fsm_subs):
+    e = expected_endpoints(CAMS, CAMS, lockstep=lockstep, recorder=recorder)
+    assert e.get(T.RECORDER_PROGRESS, (None, None))[1] == progress_subs
+    assert e[T.FSM_STATE][1] == fsm_subs
+    assert e[T.LOCKSTEP_ACK] == (2, 1 + int(recorder))   # the cameras' acks: the estimator (and the recorder) take them

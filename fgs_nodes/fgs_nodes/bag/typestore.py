@@ -128,3 +128,32 @@ def stamp_ns(raw: bytes) -> int:
     endian = '<' if raw[1] == 1 else '>'
     sec, nsec = struct.unpack_from(endian + 'iI', raw, 4)
     return sec * NS_PER_S + nsec
+
+
+def step_ack_fields(raw: bytes) -> tuple[int, int]:
+    """``(step, frames_published)`` of a raw CDR ``fgs_msgs/StepAck``, read in place (a lockstep recorder sees
+    C of them per step; a full deserialisation cost it a fifth of its CPU).
+
+    Parameters
+    ----------
+    raw : bytes
+        CDR bytes: 4-byte encapsulation header, then ``header`` (stamp, ``frame_id``), ``node_name``, ``step``
+        (uint64) and ``frames_published`` (uint32), aligned as CDR aligns them from the end of the header.
+
+    Raises
+    ------
+    ValueError
+        If ``raw`` is too short for its own string lengths.
+    """
+    endian = '<' if raw[1] == 1 else '>'
+    o = 4 + 8                                         # past the encapsulation and the stamp
+    for _string in range(2):                          # header.frame_id, node_name
+        o = 4 + ((o - 4 + 3) & ~3)
+        (n,) = struct.unpack_from(endian + 'I', raw, o)
+        o += 4 + n
+    o = 4 + ((o - 4 + 7) & ~7)
+    if o + 12 > len(raw):
+        raise ValueError(f'a StepAck of {len(raw)} bytes: expected at least {o + 12}')
+    step, frames = struct.unpack_from(endian + 'QI', raw, o)
+    return step, frames
+

@@ -313,6 +313,9 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+OK_CHECK_S = 0.02   # [s] spin_node asks whether the context is still up at most this often (and after every idle wait)
+
+
 def spin_node(node: Node | list, *, until=None) -> None:
     """Spin ``node`` (or a list of nodes, all on one executor: a composed process) on :func:`make_executor`
     until shutdown, or until the future ``until`` is done.
@@ -332,8 +335,16 @@ def spin_node(node: Node | list, *, until=None) -> None:
         ex.add_node(n)
     profiler = _profiler()
     cpu0 = _cpu_now() if profiler is not None else None
+    import time
+    monotonic = time.monotonic
+    next_ok = 0.0
     try:
-        while rclpy.ok(context=context) and not (until is not None and until.done()):
+        while not (until is not None and until.done()):
+            now = monotonic()
+            if now >= next_ok:   # rclpy.ok takes the context's lock: 5 % of a busy recorder's CPU when asked per message
+                if not rclpy.ok(context=context):
+                    break
+                next_ok = now + OK_CHECK_S
             try:
                 ex.spin_once(timeout_sec=0.1)
             except (KeyboardInterrupt, ExternalShutdownException):

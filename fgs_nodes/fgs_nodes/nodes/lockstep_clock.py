@@ -18,8 +18,10 @@
    node saw both in the graph.
 2. Publishes the resolved scenario on /fgs/scenario (transient-local).
 3. lockstep: publishes /clock = t_0, then advances /clock to t_{k+1} only when
-   step k is complete (the controller's FsmState(step=k+1) arrived) and the
-   recorder is not more than RECORDER_LAG_STEPS behind; it ticks every
+   step k is complete and recorded: with a recorder, by its progress alone
+   (/fgs/recorder/progress, every RECORDER_ACK_EVERY steps; the nodes work up to
+   RUN_AHEAD_STEPS past the last tick meanwhile), without one by the
+   controller's FsmState(step=k+1); it ticks every
    CLOCK_EVERY_STEPS steps (topics.clock_ticks), t_K marks the end.
    realtime: publishes one /clock message carrying the wall-clock start time
    t0 (the start signal; nodes run on the wall clock), then waits for the
@@ -57,20 +59,31 @@ NAME_WAIT_S = 10.0           # [s] how long a conflict waits for the other run's
 #                              only a refused run waits
 
 
+def paced_by_recorder(*, lockstep: bool, recorder: bool) -> bool:
+    """Whether the coordinator paces /clock by the recorder's progress alone (lockstep with a recorder: the
+    recorder has every step's messages only after the step is complete) rather than by the controller's
+    FsmState (no recorder, or realtime, where a run ends when the loop has made its steps)."""
+    return bool(lockstep and recorder)
+
+
 def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = False, kalman: bool = False,
-                       kalman_gyro: bool = False) -> dict[str, tuple[int, int]]:
+                       kalman_gyro: bool = False, lockstep: bool = True) -> dict[str, tuple[int, int]]:
     """``{topic: (min publishers, min subscribers)}`` of the connected graph (the recorder, which
-    subscribes to every topic and publishes acks, included unless ``recorder`` is false).
+    subscribes to every recorded topic and publishes its progress, included unless ``recorder`` is false).
 
     ``gyro``: the graph has a gyro node (it publishes /fgs/gyro/rate and takes /clock); ``kalman``: the
     estimator is a Kalman filter (it also takes /fgs/fsm/state) and ``kalman_gyro`` a gyro-aided one (it
-    takes /fgs/gyro/rate)."""
+    takes /fgs/gyro/rate); ``lockstep``: the time mode (the coordinator takes the recorder's progress or the
+    FsmState, :func:`paced_by_recorder`)."""
     C, r, g, kf = len(cameras), int(bool(recorder)), int(bool(gyro)), int(bool(kalman))
+    by_rec = int(paced_by_recorder(lockstep=lockstep, recorder=recorder))
     e = {
         T.ATTITUDE: (1, 1 + r), T.PLANT_TRUTH: (1, C + r), T.ESTIMATE: (1, 1 + r), T.FSM_COMMAND: (1, r),
-        T.FSM_STATE: (1, 2 + kf + r), T.LOCKSTEP_ACK: (C + r, 2 + r), T.CLOCK: (1, C + 2 + g + r),
+        T.FSM_STATE: (1, 1 + (1 - by_rec) + kf + r), T.LOCKSTEP_ACK: (C, 1 + r), T.CLOCK: (1, C + 2 + g + r),
         T.SCENARIO: (1, r), T.DIAGNOSTICS: (len(T.diagnostic_nodes(cameras)), r),
     }
+    if by_rec:
+        e[T.RECORDER_PROGRESS] = (1, 1)
     for c in cameras:
         e[T.centroid_topic(c)] = (1, r + (1 if c in inputs else 0))
     if gyro:
@@ -84,7 +97,7 @@ def scenario_endpoints(sc, *, recorder: bool = True) -> dict[str, tuple[int, int
     kalman = est['mode'] == 'kalman'
     gyro = 'gyro' in sc.nodes
     return expected_endpoints(sc.cameras, est['inputs'], recorder=recorder, gyro=gyro, kalman=kalman,
-                              kalman_gyro=kalman and gyro and est['gyro_aided'])
+                              kalman_gyro=kalman and gyro and est['gyro_aided'], lockstep=sc.time_mode == 'lockstep')
 
 
 def unmatched_endpoints(reports: dict, expected: dict, nodes) -> list[str]:
@@ -120,8 +133,13 @@ class LockstepClock(FgsNode):
         q = self.time_mode
         self.clock_pub = self.topic_publisher(Clock, T.CLOCK)
         self.scenario_pub = self.topic_publisher(String, T.SCENARIO)
-        self.fsm_sub = self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm)
-        self.ack_sub = self.topic_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack)
+        # what says a step is done: lockstep with a recorder, its progress alone (it has a step's every message
+        # only once the step is complete; one message per RECORDER_ACK_EVERY steps instead of C acks and an
+        # FsmState per step); otherwise the controller's FsmState
+        if paced_by_recorder(lockstep=self.lockstep, recorder=self.recorder):
+            self.own_sub = (T.RECORDER_PROGRESS, self.topic_subscription(StepAck, T.RECORDER_PROGRESS, self.on_progress))
+        else:
+            self.own_sub = (T.FSM_STATE, self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm))
         # realtime: the sensor topics are volatile, so time starts only once every node's endpoints are matched
         # (each node reports its own counts; the ROS graph seen from here says only that the endpoints exist)
         self.graph_nodes = {*sc.node_types, *(('recorder',) if self.recorder else ())}
@@ -210,8 +228,9 @@ class LockstepClock(FgsNode):
                 missing.append(f'{topic} pubs {p}/{npub} subs {s}/{nsub}')
         if self.clock_pub.get_subscription_count() < self.expected[T.CLOCK][1]:
             missing.append('/clock not matched')
-        if self.fsm_sub.get_publisher_count() < 1 or self.ack_sub.get_publisher_count() < self.expected[T.LOCKSTEP_ACK][0]:
-            missing.append('own subscriptions not matched')
+        own_topic, own_sub = self.own_sub
+        if own_sub.get_publisher_count() < self.expected[own_topic][0]:
+            missing.append(f'own subscription {own_topic} not matched')
         if not missing and not self.lockstep:
             self.t_counted = self.t_counted or time.monotonic()
             missing = unmatched_endpoints(self.matched, self.expected, self.reporting_nodes())
@@ -318,11 +337,12 @@ class LockstepClock(FgsNode):
         if self.lockstep and self.started is not None:
             self._tick()
 
-    def on_ack(self, msg: StepAck) -> None:
-        if msg.node_name == 'recorder':
-            self.recorded = max(self.recorded, msg.step)
-            if self.lockstep and self.started is not None:
-                self._tick()
+    def on_progress(self, msg: StepAck) -> None:
+        """The recorder's progress (lockstep): every step it recorded is also complete."""
+        self.recorded = max(self.recorded, msg.step)
+        self.completed = max(self.completed, self.recorded)
+        if self.started is not None:
+            self._tick()
 
 
 def main(args=None):

@@ -4,8 +4,9 @@ Subscribes with ``raw=True`` and writes the CDR bytes as received. Log time is
 the message's header stamp in lockstep (deterministic bags), receive wall time
 in realtime. The resolved scenario and seed go into the bag's custom metadata
 (and the /fgs/scenario topic is recorded). It reports its progress on
-/fgs/lockstep/ack (node_name "recorder", not recorded) so the lockstep
-coordinator never lets it fall further behind than the QoS depth covers.
+/fgs/recorder/progress (a StepAck, node_name "recorder", not recorded): the
+lockstep coordinator paces /clock by it, so the recorder never falls further
+behind than the QoS depth covers.
 
 lockstep: once every message of the run is in (K per-step messages per topic,
 the /clock ticks (topics.clock_ticks), C acks per step, as many centroids per camera as its
@@ -70,7 +71,7 @@ class Recorder(FgsNode):
         self.last_clock_ns = -1
         self.acked = 0
         self.done = Future()
-        self.ack_pub = self.topic_publisher(StepAck, T.LOCKSTEP_ACK)
+        self.ack_pub = self.topic_publisher(StepAck, T.RECORDER_PROGRESS)
         self.subs = [self.topic_subscription(message_class(ty), topic, self._cb(topic), raw=True)
                      for topic, ty in self.topics.items()]
         self.flush_timer = self.create_timer(FLUSH_CHECK_S, self._flush_tick,
@@ -102,12 +103,10 @@ class Recorder(FgsNode):
         def cb(raw: bytes) -> None:
             if not self.writer.is_open:
                 return
-            if is_ack:
-                a = deserialize_message(raw, StepAck)
-                if a.node_name == 'recorder':
-                    return
-                if a.step == self.K - 1:
-                    self.last_frames[a.node_name] = a.frames_published
+            if is_ack:   # the cameras' acks: the last step's says how many centroids the camera published
+                step, frames = B.step_ack_fields(raw)
+                if step == self.K - 1:
+                    self.last_frames[deserialize_message(raw, StepAck).node_name] = frames
             if is_clock:
                 stamp = B.stamp_ns(raw)
                 if stamp <= self.last_clock_ns:
