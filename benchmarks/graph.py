@@ -97,10 +97,12 @@ class CpuSampler(threading.Thread):
                 for n in self.cpu}
 
 
-def _lockstep_run(sc, run_dir, *, compose):
+def lockstep_run(sc, run_dir, *, compose, extra_env=None):
+    """One lockstep run of ``sc``: its rate, wall times and graph CPU per simulated second (benchmarks/graph_ab.py
+    too; ``extra_env`` goes to the node processes)."""
     sampler = CpuSampler(run_dir)
     sampler.start()
-    s = run_scenario(sc, out_dir=run_dir, time_mode='lockstep', progress=False, compose=compose)
+    s = run_scenario(sc, out_dir=run_dir, time_mode='lockstep', progress=False, compose=compose, extra_env=extra_env)
     sampler.stop = True
     sampler.join()
     if not s.ok:
@@ -116,8 +118,8 @@ def bench_lockstep(duration_s, tmp):
     sc = load_scenario(SCENARIO, duration_s=duration_s)
     ref = run(sc)
     eng = duration_s / ref.wall_s
-    sep = _lockstep_run(sc, tmp / 'lockstep', compose=False)
-    comp = _lockstep_run(sc, tmp / 'lockstep_composed', compose=True)
+    sep = lockstep_run(sc, tmp / 'lockstep', compose=False)
+    comp = lockstep_run(sc, tmp / 'lockstep_composed', compose=True)
     return {'duration_s': duration_s, 'graph_sim_s_per_wall_s': sep['sim_s_per_wall_s'],
             'graph_run_wall_s': sep['run_wall_s'], 'graph_total_wall_s_incl_startup': sep['total_wall_s_incl_startup'],
             'graph_cpu_s_per_sim_s': sep['cpu_s_per_sim_s'], 'composed': comp,

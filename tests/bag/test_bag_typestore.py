@@ -108,7 +108,7 @@ def test_a_bag_recorded_with_an_older_fgs_definition_decodes_with_its_own(tmp_pa
     ('', 'fsc1', 0, 0), ('', 'fsc2', 2999, 57), ('x', 'rsc', 2 ** 40 + 3, 2 ** 32 - 1),
     ('fsc1', 'a_camera_with_a_long_name', 12345, 7), ('abc', 'ab', 1, 1), ('abcdefg', 'abcdefgh', 99, 3),
 ])
-def test_step_ack_fields_read_in_place_equal_the_decoded_message(frame_id, node_name, step, frames):
+def test_step_ack_fields_read_in_place_and_restamped_equal_the_serialized_message(frame_id, node_name, step, frames):
     """Every alignment of the two strings before the uint64 step; rosbags' serializer is the reference."""
     ts = B.typestore()
     StepAck, Header, Time = (ts.types[t] for t in ('fgs_msgs/msg/StepAck', 'std_msgs/msg/Header',
@@ -116,6 +116,12 @@ def test_step_ack_fields_read_in_place_equal_the_decoded_message(frame_id, node_
     msg = StepAck(header=Header(stamp=Time(sec=3, nanosec=5), frame_id=frame_id), node_name=node_name, step=step,
                   frames_published=frames)
     raw = bytes(ts.serialize_cdr(msg, 'fgs_msgs/msg/StepAck'))
-    assert B.step_ack_fields(raw) == (step, frames)
+    v = B.step_ack_fields(raw)
+    assert (v.node_name, v.step, v.frames_published) == (node_name, step, frames)
     with pytest.raises(ValueError, match='StepAck of'):
         B.step_ack_fields(raw[:-4])
+    # re-stamped for another step: the bytes the serializer gives that ack
+    other = StepAck(header=Header(stamp=Time(sec=17, nanosec=990_000_000), frame_id=frame_id), node_name=node_name,
+                    step=step + 12, frames_published=frames)
+    assert B.step_ack_restamped(raw, v, step + 12, 17_990_000_000) == bytes(ts.serialize_cdr(other,
+                                                                                           'fgs_msgs/msg/StepAck'))

@@ -161,3 +161,28 @@ def test_plant_truth_carries_no_nan_without_a_roll_sensor(tmp_path, scenario, rs
         assert np.isnan(B.read_bag(path).roll_sensor_x_px).all()
     else:
         assert np.isfinite(B.read_bag(path).roll_sensor_x_px).all()
+
+
+@pytest.mark.parametrize('flush_every', [None, 250])
+def test_the_inlined_message_write_gives_rosbags_own_bytes(tmp_path, flush_every):
+    """BagWriter writes each message record itself (``_append``); the MCAP file must be byte for byte what rosbags'
+    own ``Writer.write`` makes of the same messages: 6000 messages of every FGS topic (past rosbags' 1 MiB chunk),
+    with and without explicit flushes (chunks closed early, as the recorder's crash safety does)."""
+    ts = B.typestore()
+    topics = T.all_topics(CAMERAS)
+    raws = {topic: [bytes(ts.serialize_cdr(sample(ts, ty, seed=s), ty)) for s in range(3)]
+            for topic, ty in topics.items()}
+    files = {}
+    for fast in (True, False):
+        w = B.BagWriter(tmp_path / str(fast) / 'bag', topics, seed=3, time_mode='lockstep')   # same name: same metadata
+        assert w._fast                     # rosbags 0.11's MCAP writer: the inlined path is taken
+        w._fast = fast
+        for i in range(6000):
+            topic = list(topics)[i % len(topics)]
+            w.write(topic, 1_000_000 * (i // 3) + (7 if i % 5 == 0 else 0), raws[topic][i % 3])
+            if flush_every and i % flush_every == 0:
+                w.flush()
+        w.close()
+        files[fast] = (tmp_path / str(fast) / 'bag' / 'bag.mcap').read_bytes()
+    assert len(files[True]) > 2 ** 20
+    assert files[True] == files[False]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO_ROOT, allocate_domain_id
-from engine_compare import assert_bag_equals_engine, graph_run
+from engine_compare import assert_bag_equals_engine, assert_one_ack_per_step, graph_run
 
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
@@ -55,6 +55,7 @@ def test_no_message_lost(runs, name):
     assert len(msgs[T.SCENARIO]) == 1 and sc.name in msgs[T.SCENARIO][0].data
     acks = msgs[T.LOCKSTEP_ACK]
     assert len(acks) == K * len(sc.cameras)
+    assert_one_ack_per_step(s.bag_path)
     for cam in sc.cameras:
         mine = [a for a in acks if a.node_name == cam]
         assert sorted(a.step for a in mine) == list(range(K))

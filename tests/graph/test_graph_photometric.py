@@ -6,7 +6,7 @@ budget gives. One short run that covers acquisition, a trail, a loss under the c
 import numpy as np
 
 from conftest import REPO_ROOT
-from engine_compare import assert_bag_equals_engine, graph_run
+from engine_compare import assert_bag_equals_engine, assert_one_ack_per_step, graph_run
 
 from fgs_nodes import bag as B
 from fgs_nodes.core import camera as cam
@@ -22,6 +22,7 @@ def test_lockstep_photometric_with_guiding_modes_equals_reference_engine(tmp_pat
     sc = B.bag_scenario(s.bag_path)
     assert sc.duration_s == DURATION_S and all(sc.nodes[c]['noise_model'] == 'photometric' for c in sc.cameras)
     a, ref = assert_bag_equals_engine(s.bag_path, tol=1e-12, steps=1000)
+    assert_one_ack_per_step(s.bag_path)   # with a latency, counts change at steps without truth, inside runs
     for name, rec in a.cameras.items():
         assert len(rec.valid) > 50 and set(rec.mode) == set(G.MODE_CODES.values()), name   # all three modes
         assert np.isfinite(rec.snr).all() and (rec.snr != 0).all()

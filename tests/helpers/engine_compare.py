@@ -68,3 +68,31 @@ def graph_run(path, out_dir, *, duration_s, timeout_s=150):
         lease.release()
     assert s.ok, f'{path}: {s.message}\n{s.data.get("exit_status")}'
     return s
+
+
+def assert_one_ack_per_step(bag_path):
+    """A lockstep bag's /fgs/lockstep/ack holds, per camera, one StepAck per step, in step order: stamp t_k (its log
+    time too), frame_id '', step k, and the frames published by step k, i.e. the count of that camera's recorded
+    centroids whose publication step (readout step + ``core.camera.delay_steps``) is at most k. The cameras send
+    one ack per run of steps with the same count and the recorder fills the steps in (nodes/recorder.py); this is
+    what the bag must hold whatever they send. (Fields, not bytes: CDR padding bytes are unspecified.)"""
+    from fgs_nodes import topics as T
+    from fgs_nodes.core.camera import delay_steps
+    from fgs_nodes.core.model import camera_params
+    from fgs_nodes.core.timebase import ns_from_s, stamp_ns, step_of_stamp
+    sc = B.bag_scenario(bag_path)
+    msgs = B.read_messages(bag_path)
+    raw = B.raw_messages(bag_path)[T.LOCKSTEP_ACK]
+    by_cam = {}
+    for (ts, _r), m in zip(raw, msgs[T.LOCKSTEP_ACK]):
+        by_cam.setdefault(m.node_name, []).append((ts, m))
+    assert set(by_cam) == set(sc.cameras)
+    for cp in camera_params(sc):
+        mine = by_cam[cp.name]
+        assert [m.step for _, m in mine] == list(range(len(mine))), f'{cp.name}: one ack per step, in step order'
+        pub = sorted(step_of_stamp(c.header.stamp, sc.dt_s) + delay_steps(cp, sc.dt_s)
+                     for c in msgs[T.centroid_topic(cp.name)])
+        for ts, m in mine:
+            k = m.step
+            want = (ns_from_s(k * sc.dt_s), ns_from_s(k * sc.dt_s), '', int(np.searchsorted(pub, k, side='right')))
+            assert (ts, stamp_ns(m.header.stamp), m.header.frame_id, m.frames_published) == want, (cp.name, k)

@@ -27,13 +27,14 @@ from .metadata import (SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, BagMetad
 from .recover import Recovery, repair
 from .read import (BagContents, TopicInfo, bag_scenario, decoder, messages, open_bag, parse_remaps, raw_messages,
                    read_messages, select, topic_counts, topic_infos)
-from .typestore import MSG_NAMES, msg_dir, stamp_ns, step_ack_fields, typestore, with_definitions
+from .typestore import (MSG_NAMES, StepAckView, msg_dir, stamp_ns, step_ack_fields, step_ack_restamped, typestore,
+                        with_definitions)
 from .write import BagWriter, FgsMessages, record, write_result
 
 __all__ = [
     'BagContents', 'BagData', 'BagError', 'BagMetadata', 'BagWriter', 'FgsMessages', 'MSG_NAMES', 'Recovery', 'SCENARIO_KEY',
     'SEED_KEY', 'TIME_MODE_KEY', 'TopicInfo', 'atomic_write_text', 'bag_folder', 'bag_scenario', 'custom_data',
     'decoder', 'messages', 'msg_dir', 'open_bag', 'parse_remaps', 'parse_scenario', 'raw_messages', 'read_bag',
-    'read_messages', 'read_metadata', 'read_rejections', 'record', 'repair', 'select', 'stamp_ns', 'step_ack_fields', 'topic_counts',
+    'read_messages', 'read_metadata', 'read_rejections', 'record', 'repair', 'select', 'stamp_ns', 'step_ack_fields', 'step_ack_restamped', 'StepAckView', 'topic_counts',
     'topic_infos', 'typestore', 'with_definitions', 'write_result',
 ]

@@ -12,6 +12,7 @@ import os
 import struct
 from functools import lru_cache
 from pathlib import Path
+from typing import NamedTuple
 
 from ..core.timebase import NS_PER_S
 
@@ -130,8 +131,16 @@ def stamp_ns(raw: bytes) -> int:
     return sec * NS_PER_S + nsec
 
 
-def step_ack_fields(raw: bytes) -> tuple[int, int]:
-    """``(step, frames_published)`` of a raw CDR ``fgs_msgs/StepAck``, read in place (a lockstep recorder sees
+class StepAckView(NamedTuple):
+    """A raw ``fgs_msgs/StepAck`` read in place (:func:`step_ack_fields`)."""
+    node_name: str
+    step: int
+    frames_published: int
+    step_offset: int     # [bytes] where ``step`` (uint64) sits in the raw bytes (``frames_published`` follows)
+
+
+def step_ack_fields(raw: bytes) -> StepAckView:
+    """The fields of a raw CDR ``fgs_msgs/StepAck`` a recorder needs, read in place (a lockstep recorder sees
     C of them per step; a full deserialisation cost it a fifth of its CPU).
 
     Parameters
@@ -147,13 +156,26 @@ def step_ack_fields(raw: bytes) -> tuple[int, int]:
     """
     endian = '<' if raw[1] == 1 else '>'
     o = 4 + 8                                         # past the encapsulation and the stamp
+    name = ''
     for _string in range(2):                          # header.frame_id, node_name
         o = 4 + ((o - 4 + 3) & ~3)
+        if o + 4 > len(raw):
+            break
         (n,) = struct.unpack_from(endian + 'I', raw, o)
+        name = raw[o + 4:o + 4 + max(n - 1, 0)].decode('utf-8', 'replace')
         o += 4 + n
     o = 4 + ((o - 4 + 7) & ~7)
     if o + 12 > len(raw):
         raise ValueError(f'a StepAck of {len(raw)} bytes: expected at least {o + 12}')
     step, frames = struct.unpack_from(endian + 'QI', raw, o)
-    return step, frames
+    return StepAckView(name, step, frames, o)
 
+
+def step_ack_restamped(raw: bytes, view: StepAckView, step: int, stamp_ns: int) -> bytes:
+    """``raw`` (a StepAck, ``view`` = :func:`step_ack_fields` of it) with ``step`` and ``header.stamp`` replaced:
+    the bytes the same node would have published acking ``step`` at ``stamp_ns`` [ns] with the same count."""
+    endian = '<' if raw[1] == 1 else '>'
+    out = bytearray(raw)
+    struct.pack_into(endian + 'iI', out, 4, *divmod(int(stamp_ns), NS_PER_S))
+    struct.pack_into(endian + 'Q', out, view.step_offset, int(step))
+    return bytes(out)

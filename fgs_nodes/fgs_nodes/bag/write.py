@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import struct
 import time
 from pathlib import Path
 
@@ -21,6 +22,20 @@ from ..core.estimator import MODE_CODES
 from ..core.timebase import ns_from_s, stamp_from_ns
 from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY
 from .typestore import typestore
+
+
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')   # MCAP Message record: opcode, length; channel, sequence, log and publish time
+_CHUNK_BYTES = 2 ** 20                      # rosbags closes a chunk past 1 MiB
+
+
+def _inline_write_ok(w) -> bool:
+    """Whether :meth:`BagWriter._append` may stand in for ``w.write``: rosbags 0.11's MCAP storage writer, no
+    per-message compression."""
+    from rosbags.rosbag2.enums import CompressionMode
+    from rosbags.rosbag2.storage_mcap import McapWriter
+    return (type(w.storage) is McapWriter and w.compression_mode != CompressionMode.MESSAGE
+            and all(hasattr(w.storage, a) for a in ('message_start_time', 'message_end_time', 'channel_stats', 'chunk'))
+            and all(hasattr(w, a) for a in ('counts', 'min_timestamp', 'max_timestamp')))
 
 
 class BagWriter:
@@ -85,6 +100,7 @@ class BagWriter:
         self.types = dict(topics)
         self._conns = {t: self._w.add_connection(t, ty, typestore=self.typestore) for t, ty in topics.items()}
         self.counts = {t: 0 for t in topics}
+        self._fast = _inline_write_ok(self._w)
         self._open = True
         self.failed: OSError | None = None
         self.flushes = 0
@@ -101,7 +117,7 @@ class BagWriter:
         """Append raw CDR bytes to ``topic`` with log time ``timestamp_ns`` [ns] (flushes when due)."""
         t = int(timestamp_ns)
         try:
-            self._w.write(self._conns[topic], t, raw)
+            self._append(self._conns[topic], t, raw)
         except OSError as exc:
             self._fail(exc)
             raise
@@ -112,6 +128,39 @@ class BagWriter:
             first = self._first.setdefault(topic, t)
             if abs(t - first) >= self._flush_ns or time.monotonic() - self._pending_wall >= self._flush_s:
                 self.flush()
+
+    def _append(self, conn, t: int, raw) -> None:
+        """rosbags' ``Writer.write`` + ``McapWriter.write`` for uncompressed-per-message MCAP, inlined: the same
+        bytes (tests/bag/test_bag_write.py compares the files), a fifth of the CPU (a lockstep recorder writes about
+        ten messages per step; rosbags checks the connection against a list of dataclasses and builds each record
+        in a BytesIO of its own). Anything else goes through rosbags."""
+        w = self._w
+        st = w.storage
+        if not self._fast:
+            w.write(conn, t, raw)
+            return
+        if t < st.message_start_time:
+            st.message_start_time = t
+        if t > st.message_end_time:
+            st.message_end_time = t
+        cid = conn.id
+        st.channel_stats[cid] += 1
+        ch = st.chunk
+        if t < ch.message_start_time:
+            ch.message_start_time = t
+        if t > ch.message_end_time:
+            ch.message_end_time = t
+        bio = ch.bio
+        ch.msgs[cid].append((t, bio.tell()))
+        bio.write(_MESSAGE_HEAD.pack(0x05, 22 + len(raw), cid, 0, t, t))
+        bio.write(raw)
+        w.counts[cid] += 1
+        if t < w.min_timestamp:
+            w.min_timestamp = t
+        if t > w.max_timestamp:
+            w.max_timestamp = t
+        if bio.tell() > _CHUNK_BYTES:
+            st.close_chunk()
 
     def flush_if_due(self) -> bool:
         """Flush if the oldest unflushed message was written ``flush_s`` ago (for a periodic timer)."""

@@ -1,7 +1,8 @@
 """estimator: single-star, multi-star, rigid-body or Kalman fine-guidance estimate, one Estimate(k) per control step.
 
-Step k is estimated once every input camera has acked step k and every
-centroid it announced (frames_published) has arrived; those centroids are held
+Step k is estimated once every input camera has acked step k (lockstep: a
+camera's StepAck(k) acks every step since its previous one, with the same
+frame count) and every centroid it announced (frames_published) has arrived; those centroids are held
 (zero-order hold, frame_seq order) before the estimate — the reference
 engine's order, whatever order the topics deliver in.
 realtime: a step is estimated when every input camera acked it (or some camera
@@ -194,8 +195,13 @@ class Estimator(FgsNode):
 
     def on_ack(self, msg: StepAck) -> None:
         c = msg.node_name
-        if c not in self.slot or not self.acks.put(msg.step, (msg.frames_published, msg.header.stamp),
-                                                   slot=self.slot[c]):
+        if c not in self.slot:
+            return
+        if self.lockstep:   # StepAck(k) acks every step since the camera's last ack, with the same frame count
+            slot, n = self.slot[c], msg.frames_published
+            for j in range(self.last_ack[c] + 1, msg.step):
+                self.acks.put(j, (n, None), slot=slot)   # stamp None: the step's own time (as the camera stamps it)
+        if not self.acks.put(msg.step, (msg.frames_published, msg.header.stamp), slot=self.slot[c]):
             return
         self.last_ack[c] = max(self.last_ack[c], msg.step)
         self._advance()
@@ -227,7 +233,7 @@ class Estimator(FgsNode):
             if self.kalman:
                 self._kalman_inputs(k, t)
             for c, a in zip(self.inputs, self.acks.take_row(k)):  # releases step k (and, realtime, below)
-                if a is not None:
+                if a is not None and a[1] is not None:
                     stamp = a[1]
                 upto = a[0] if (self.lockstep and a is not None) else None
                 buf = self.centroids[c]

@@ -4,7 +4,11 @@ Samples the plant's truth at its own asynchronous frame times (core.camera
 schedule, jittered rate), publishes a Centroid for each readout once the
 camera's latency has passed (core.camera.published), and acks every
 step on /fgs/lockstep/ack with the number of frames published so far, so the
-estimator knows whether a centroid is still to come for that step.
+estimator knows whether a centroid is still to come for that step. lockstep:
+one StepAck(k) acks every step since the camera's previous ack (they published
+the same number of frames: a count that changes is acked before it changes),
+so a run of steps processed at once costs one message (``flush_ack``); the
+estimator and the recorder fill the steps in (the bag holds one ack per step).
 
 lockstep: a step whose time is outside the exposure needs no truth, so it is
 acked as soon as /clock allows (up to RUN_AHEAD_STEPS ahead); a step inside
@@ -43,6 +47,7 @@ class FscCamera(FgsNode):
         self.rng = stream(self.p['seed'], f'camera/{self.name}')
         self.guide_rng = stream(self.p['seed'], cam.guide_stream(self.name)) if self.cp.guiding.guiding_modes else None
         self.pending = []   # read out, not yet published (the camera's latency): (centroid, stamp)
+        self.ack_due = None  # (step, stamp, frames published by it): processed, not yet acked (flush_ack)
         self.dt = self.p['dt_s']
         self.K = n_steps(self.p['duration_s'], self.dt)
         self.role_code = cam.ROLE_CODES[self.cp.role]
@@ -88,6 +93,7 @@ class FscCamera(FgsNode):
                 return
             self.truth.take(msg.step)
             self.step(msg.step, msg)
+            self.flush_ack()
 
     def _advance(self) -> None:
         limit = min(self.K - 1, self.clock_step + T.RUN_AHEAD_STEPS)
@@ -96,9 +102,10 @@ class FscCamera(FgsNode):
             # a step outside the exposure needs no truth: acked as soon as /clock allows
             exposing = cam.is_exposing(self.cp, self.state, k * self.dt)
             if exposing and not self.truth.has(k):
-                return
+                break
             msg = self.truth.take(k)
             self.step(k, msg if exposing else None)
+        self.flush_ack()   # every step this call processed, acked (one message when their counts agree)
 
     def step(self, k: int, truth) -> None:
         t = k * self.dt
@@ -120,15 +127,30 @@ class FscCamera(FgsNode):
                 c, self.state = cam.read_out(self.cp, self.state, t, self.rng, self.guide_rng)
                 if c is not None:  # None: star lost, no frame
                     self.pending.append((c, truth.header.stamp))
+        frames_before = self.frames
         while self.pending and cam.published(self.pending[0][0], t):   # readout and processing over by t_k
             self.publish_centroid(*self.pending.pop(0))
+        if self.frames != frames_before:
+            self.flush_ack()      # the steps before k announce the count before k's frames
+        stamp = truth.header.stamp if truth is not None else to_time(self.epoch + t)
+        self.ack_due = (k, stamp, self.frames)
+        self.checks.step_done(k, stamp)
+
+    def flush_ack(self) -> None:
+        """Ack the last processed step (if not yet acked). lockstep: that one StepAck covers every step since the
+        previous ack, which all published the same number of frames (a count that changes is acked first), so
+        the estimator and the recorder fill them in; a run of steps acked at once outside the exposure costs one
+        message. realtime: called after every step (an ack per step)."""
+        if self.ack_due is None:
+            return
+        k, stamp, frames = self.ack_due
+        self.ack_due = None
         a = StepAck()
-        a.header.stamp = truth.header.stamp if truth is not None else to_time(self.epoch + t)
+        a.header.stamp = stamp
         a.node_name = self.name
         a.step = k
-        a.frames_published = self.frames
+        a.frames_published = frames
         self.ack_pub.publish(a)
-        self.checks.step_done(k, a.header.stamp)
 
     def publish_centroid(self, c, stamp) -> None:
         m = Centroid()

@@ -11,7 +11,9 @@ behind than the QoS depth covers.
 lockstep: once every message of the run is in (K per-step messages per topic,
 the /clock ticks (topics.clock_ticks), C acks per step, as many centroids per camera as its
 last ack announced, the /diagnostics of every checking node at each of
-topics.diagnostics_steps, and with a gyro every sample of its fixed schedule,
+topics.diagnostics_steps, and with a gyro every sample of its fixed schedule;
+a camera's StepAck(k) acks every step since its previous one, and the steps in
+between are written as it would have acked them, so the bag holds one per step
 core.gyro.run_samples) it closes the bag and exits 0. On Ctrl-C / SIGTERM it
 closes the bag with what it has (metadata.yaml written).
 
@@ -32,13 +34,13 @@ import time
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
-from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 
 from fgs_msgs.msg import StepAck
 
 from .. import bag as B
 from .. import topics as T
+from ..core.timebase import ns_from_s
 from ..msgtypes import message_class
 from .base import FgsNode, ignore_signals, spin_node, to_time, watch_signals
 
@@ -68,6 +70,8 @@ class Recorder(FgsNode):
                                   flush_s=FLUSH_S)
         self.error = None
         self.last_frames = {}
+        self.acked_steps = {}   # lockstep: camera -> the last step its acks covered (_fill_acks)
+        self.dt = sc.dt_s
         self.last_clock_ns = -1
         self.acked = 0
         self.done = Future()
@@ -99,14 +103,17 @@ class Recorder(FgsNode):
         is_ack = topic == T.LOCKSTEP_ACK
         no_header = topic == T.SCENARIO
         is_clock = topic == T.CLOCK
+        per_step = topic in PER_STEP
 
         def cb(raw: bytes) -> None:
             if not self.writer.is_open:
                 return
             if is_ack:   # the cameras' acks: the last step's says how many centroids the camera published
-                step, frames = B.step_ack_fields(raw)
-                if step == self.K - 1:
-                    self.last_frames[deserialize_message(raw, StepAck).node_name] = frames
+                v = B.step_ack_fields(raw)
+                if v.step == self.K - 1:
+                    self.last_frames[v.node_name] = v.frames_published
+                if self.lockstep and not self._fill_acks(v, raw):
+                    return
             if is_clock:
                 stamp = B.stamp_ns(raw)
                 if stamp <= self.last_clock_ns:
@@ -118,9 +125,28 @@ class Recorder(FgsNode):
             except OSError as exc:
                 self._write_failed(exc)
                 return
-            if topic in PER_STEP or is_ack or self.acked == self.K:
+            if per_step:   # progress (the least count of PER_STEP) can only have moved when this count passed it
+                n = self.writer.counts[topic]
+                if n >= self.acked + T.RECORDER_ACK_EVERY or n == self.K:
+                    self._progress()
+            elif is_ack or self.acked == self.K:
                 self._progress()
         return cb
+
+    def _fill_acks(self, v, raw: bytes) -> bool:
+        """lockstep: a camera's StepAck(k) acks every step since its previous ack, with the same frame count; the
+        bag holds one ack per step, so the steps in between are written first, as the camera would have acked them
+        (its bytes re-stamped: ``bag.step_ack_restamped``). False if the bag could not be written."""
+        first = self.acked_steps.get(v.node_name, -1) + 1
+        self.acked_steps[v.node_name] = max(v.step, first - 1)
+        for j in range(first, v.step):
+            ns = ns_from_s(j * self.dt)
+            try:
+                self.writer.write(T.LOCKSTEP_ACK, ns, B.step_ack_restamped(raw, v, j, ns))
+            except OSError as exc:
+                self._write_failed(exc)
+                return False
+        return True
 
     def _progress(self) -> None:
         c = self.writer.counts

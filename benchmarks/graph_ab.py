@@ -1,0 +1,75 @@
+"""Lockstep node graph, this tree against a baseline revision, interleaved in one run (issue 13: before / after).
+
+The node processes of a baseline run import ``fgs_nodes`` from a ``git worktree`` of ``--baseline`` (put first on
+their ``PYTHONPATH``), everything else (launcher, messages, scenario) is this tree's; runs alternate baseline /
+current for ``--rounds`` rounds, so a noisy machine slows both alike. Each run is SuperBIT multi-star, every node its
+own process (``--compose`` for the composed mode), ``--lockstep-s`` simulated seconds; per run it prints simulated
+seconds per wall second (from the coordinator's first step to its last) and the graph's CPU seconds per simulated
+second (every node process, psutil, sampled to their exit), and at the end the medians and their ratio.
+
+The baseline must share this tree's ``fgs_msgs`` definitions and parameter schema (the launcher writes the params).
+
+Run:  . ros2_ws/env.sh && python benchmarks/graph_ab.py --baseline 612e22d [--lockstep-s 60] [--rounds 3] [--compose]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / 'fgs_nodes'))
+sys.path.insert(0, str(REPO / 'benchmarks'))
+
+from graph import SCENARIO, lockstep_run  # noqa: E402  (benchmarks/graph.py: the same run and CPU sampling)
+from fgs_nodes.core.scenario import load_scenario  # noqa: E402
+
+
+def one_run(label: str, tmp: Path, k: int, sc, *, compose: bool, pythonpath: str | None) -> dict:
+    extra = {'PYTHONPATH': pythonpath + os.pathsep + os.environ.get('PYTHONPATH', '')} if pythonpath else None
+    r = lockstep_run(sc, tmp / f'{label}_{k}', compose=compose, extra_env=extra)
+    return {'rate': r['sim_s_per_wall_s'], 'cpu_per_sim_s': r['cpu_s_per_sim_s']}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--baseline', required=True, help='git revision of the baseline fgs_nodes')
+    ap.add_argument('--lockstep-s', type=float, default=60.0)
+    ap.add_argument('--rounds', type=int, default=3)
+    ap.add_argument('--compose', action='store_true')
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix='fgs_graph_ab_') as td:
+        tmp = Path(td)
+        sc = load_scenario(SCENARIO, duration_s=a.lockstep_s)
+        base = tmp / 'baseline'
+        subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '--detach', str(base), a.baseline], check=True,
+                       capture_output=True)
+        try:
+            rev = subprocess.run(['git', '-C', str(base), 'rev-parse', '--short', 'HEAD'], check=True,
+                                 capture_output=True, text=True).stdout.strip()
+            mode = 'composed' if a.compose else 'separate processes'
+            print(f'lockstep SuperBIT multi-star {a.lockstep_s:g} s, {mode}: baseline {rev} vs this tree, '
+                  f'{a.rounds} rounds interleaved')
+            runs = {'baseline': [], 'current': []}
+            for k in range(a.rounds):
+                for label, pp in (('baseline', str(base / 'fgs_nodes')), ('current', None)):
+                    r = one_run(label, tmp, k, sc, compose=a.compose, pythonpath=pp)
+                    runs[label].append(r)
+                    print(f'  round {k + 1} {label:9s} {r["rate"]:6.2f} sim-s per wall-s   '
+                          f'CPU {r["cpu_per_sim_s"]:.3f} s per sim-s', flush=True)
+            med = {lb: {m: statistics.median(x[m] for x in rs) for m in ('rate', 'cpu_per_sim_s')}
+                   for lb, rs in runs.items()}
+            print(f'median: baseline {med["baseline"]["rate"]:.2f}, this tree {med["current"]["rate"]:.2f} sim-s '
+                  f'per wall-s ({med["current"]["rate"] / med["baseline"]["rate"]:.2f}x); CPU '
+                  f'{med["baseline"]["cpu_per_sim_s"]:.3f} -> {med["current"]["cpu_per_sim_s"]:.3f} s per sim-s '
+                  f'({med["current"]["cpu_per_sim_s"] / med["baseline"]["cpu_per_sim_s"]:.2f}x)')
+        finally:
+            subprocess.run(['git', '-C', str(REPO), 'worktree', 'remove', '--force', str(base)], capture_output=True)
+
+
+if __name__ == '__main__':
+    main()
