@@ -127,12 +127,15 @@ def bench_lockstep(duration_s, tmp):
             'engine_over_graph': eng / sep['sim_s_per_wall_s']}
 
 
-def bench_realtime(duration_s, tmp):
-    run_dir = tmp / 'realtime'
+def bench_realtime(duration_s, tmp, *, run_dir=None, extra_env=None):
+    """A realtime run of ``duration_s`` beside the bare-loop floor: rates, timing, CPU per node (benchmarks/graph_ab.py
+    too; ``extra_env`` goes to the node processes)."""
+    run_dir = run_dir or tmp / 'realtime'
     sampler = CpuSampler(run_dir)
     sampler.start()
     floor = subprocess.Popen([sys.executable, '-c', FLOOR_CODE, str(duration_s)], stdout=subprocess.PIPE, text=True)
-    s = run_scenario(SCENARIO, out_dir=run_dir, time_mode='realtime', duration_s=duration_s, progress=False)
+    s = run_scenario(SCENARIO, out_dir=run_dir, time_mode='realtime', duration_s=duration_s, progress=False,
+                     extra_env=extra_env)
     sampler.stop = True
     floor_lags = json.loads(floor.communicate()[0])
     if not s.ok:

@@ -9,7 +9,11 @@ second (every node process, psutil, sampled to their exit), and at the end the m
 
 The baseline must share this tree's ``fgs_msgs`` definitions and parameter schema (the launcher writes the params).
 
+With ``--realtime-s``, also realtime runs interleaved the same way: centroid-to-command p50/p99 (recorder receive
+times, ``evaluate.timing``) beside the bare Python 100 Hz loop's p99 measured during each run (the machine's floor).
+
 Run:  . ros2_ws/env.sh && python benchmarks/graph_ab.py --baseline 612e22d [--lockstep-s 60] [--rounds 3] [--compose]
+                                                          [--realtime-s 30]
 """
 from __future__ import annotations
 
@@ -25,14 +29,23 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'fgs_nodes'))
 sys.path.insert(0, str(REPO / 'benchmarks'))
 
-from graph import SCENARIO, lockstep_run  # noqa: E402  (benchmarks/graph.py: the same run and CPU sampling)
+from graph import SCENARIO, bench_realtime, lockstep_run  # noqa: E402  (benchmarks/graph.py: the same runs and CPU)
 from fgs_nodes.core.scenario import load_scenario  # noqa: E402
 
 
+def _env(pythonpath):
+    return {'PYTHONPATH': pythonpath + os.pathsep + os.environ.get('PYTHONPATH', '')} if pythonpath else None
+
+
 def one_run(label: str, tmp: Path, k: int, sc, *, compose: bool, pythonpath: str | None) -> dict:
-    extra = {'PYTHONPATH': pythonpath + os.pathsep + os.environ.get('PYTHONPATH', '')} if pythonpath else None
-    r = lockstep_run(sc, tmp / f'{label}_{k}', compose=compose, extra_env=extra)
+    r = lockstep_run(sc, tmp / f'{label}_{k}', compose=compose, extra_env=_env(pythonpath))
     return {'rate': r['sim_s_per_wall_s'], 'cpu_per_sim_s': r['cpu_s_per_sim_s']}
+
+
+def one_realtime_run(label: str, tmp: Path, k: int, duration_s: float, *, pythonpath: str | None) -> dict:
+    r = bench_realtime(duration_s, tmp, run_dir=tmp / f'rt_{label}_{k}', extra_env=_env(pythonpath))
+    c2c, floor = r['centroid_to_command'], r['floor_bare_loop_100hz']
+    return {'c2c_p50_ms': c2c['p50_ms'], 'c2c_p99_ms': c2c['p99_ms'], 'floor_p99_ms': floor['p99_ms']}
 
 
 def main() -> None:
@@ -41,6 +54,8 @@ def main() -> None:
     ap.add_argument('--lockstep-s', type=float, default=60.0)
     ap.add_argument('--rounds', type=int, default=3)
     ap.add_argument('--compose', action='store_true')
+    ap.add_argument('--realtime-s', type=float, default=0.0,
+                    help='also realtime runs of this many wall seconds, interleaved the same way (0: none)')
     a = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix='fgs_graph_ab_') as td:
         tmp = Path(td)
@@ -67,6 +82,21 @@ def main() -> None:
                   f'per wall-s ({med["current"]["rate"] / med["baseline"]["rate"]:.2f}x); CPU '
                   f'{med["baseline"]["cpu_per_sim_s"]:.3f} -> {med["current"]["cpu_per_sim_s"]:.3f} s per sim-s '
                   f'({med["current"]["cpu_per_sim_s"] / med["baseline"]["cpu_per_sim_s"]:.2f}x)')
+            if a.realtime_s > 0:
+                print(f'realtime SuperBIT multi-star {a.realtime_s:g} s beside the bare 100 Hz loop (the floor), '
+                      f'{a.rounds} rounds interleaved')
+                rt = {'baseline': [], 'current': []}
+                for k in range(a.rounds):
+                    for label, pp in (('baseline', str(base / 'fgs_nodes')), ('current', None)):
+                        r = one_realtime_run(label, tmp, k, a.realtime_s, pythonpath=pp)
+                        rt[label].append(r)
+                        print(f'  round {k + 1} {label:9s} centroid -> command p50 {r["c2c_p50_ms"]:.2f} ms, '
+                              f'p99 {r["c2c_p99_ms"]:.2f} ms; floor p99 {r["floor_p99_ms"]:.2f} ms', flush=True)
+                for label, rs in rt.items():
+                    print(f'median {label:9s} centroid -> command p50 '
+                          f'{statistics.median(x["c2c_p50_ms"] for x in rs):.2f} ms, p99 '
+                          f'{statistics.median(x["c2c_p99_ms"] for x in rs):.2f} ms; floor p99 '
+                          f'{statistics.median(x["floor_p99_ms"] for x in rs):.2f} ms')
         finally:
             subprocess.run(['git', '-C', str(REPO), 'worktree', 'remove', '--force', str(base)], capture_output=True)
 
