@@ -300,6 +300,8 @@ def realtime_base(tmp_path_factory):
                                                           "'lockstep'"),
     (['--graph', 'REALTIME'], "--graph: point seed 1, single: scenario.time_mode is 'realtime', expected 'lockstep'"),
     (['--workers', '0'], 'argument --workers: expected an integer > 0'),
+    (['--scheduler', 'tcp://127.0.0.1:1', '--workers', '2'], '--scheduler tcp://127.0.0.1:1 with --workers 2: expected '
+                                                             'one of them'),
 ])
 def test_bad_options_are_one_line_naming_the_option(argv, fragment, tmp_path, capsys, realtime_base):
     """Every bad option: exit 2 and one line on stderr naming it and what was expected, before anything runs."""

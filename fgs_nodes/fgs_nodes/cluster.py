@@ -123,6 +123,15 @@ def jobqueue_cluster(spec: JobQueue):
     return cls(**kw)
 
 
+def options_problem(scheduler: str | None, workers: int | None) -> str | None:
+    """Why ``--scheduler`` and ``--workers`` do not go together (the cluster behind a scheduler has its own
+    workers, and a worker count would be silently ignored), or None."""
+    if scheduler and workers is not None:
+        return (f"--scheduler {scheduler} with --workers {workers}: expected one of them (the cluster behind the "
+                "scheduler has its own workers; --workers sizes the local cluster made without --scheduler)")
+    return None
+
+
 def client(scheduler: str | None = None, workers: int | None = None, jobqueue: JobQueue | None = None,
            log: Callable[[str], None] | None = None):
     """A Dask client and the cluster it made; close both when done.
@@ -144,6 +153,9 @@ def client(scheduler: str | None = None, workers: int | None = None, jobqueue: J
     """
     import dask
     from dask.distributed import Client, LocalCluster
+    problem = options_problem(scheduler, workers)
+    if problem:
+        raise ValueError(problem)
     if scheduler:
         return Client(scheduler), None
     if jobqueue is not None:

@@ -233,3 +233,14 @@ def test_batch_histograms(tmp_path, capsys):
     here = batch.run_exposure((0, sc.to_yaml(), drawn, str(tmp_path / "here" / sc.name), False))
     assert [{k: v for k, v in r.items() if k != "bag"} for r in here] == [
         {k: v for k, v in r.items() if k != "bag"} for r in rows if r["exposure"] == 0]
+
+
+def test_batch_refuses_workers_with_a_scheduler_before_anything_runs(tmp_path, capsys):
+    """--workers sizes the local cluster; with --scheduler it would be ignored: refused in one line, nothing written."""
+    from fgs_nodes.cli import main
+    code = main(["batch", "-n", "2", "--duration-s", "5", "--out", str(tmp_path / "b"), "--scheduler",
+                 "tcp://127.0.0.1:1", "--workers", "2"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "--scheduler tcp://127.0.0.1:1 with --workers 2: expected one of them" in err
+    assert not (tmp_path / "b").exists()

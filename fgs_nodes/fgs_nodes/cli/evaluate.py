@@ -78,7 +78,12 @@ def cmd_record(args) -> int:
 
 
 def cmd_batch(args) -> int:
+    from ..cluster import options_problem
     from ..evaluate import batch
+    problem = options_problem(args.scheduler, args.workers)
+    if problem:
+        print(f"fgs batch: {problem}", file=sys.stderr)
+        return 2
     rows = batch.run_batch(scenarios=[Path(s) for s in args.scenario], n=args.n, out=Path(args.out), seed=args.seed,
                            duration_s=args.duration_s, roll_amplitude_arcsec=tuple(args.roll_amplitude_arcsec),
                            roll_frequency_hz=tuple(args.roll_frequency_hz),

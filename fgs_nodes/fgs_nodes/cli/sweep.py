@@ -19,7 +19,10 @@ JOB_OPTIONS = ("jobs", "job_cores", "job_memory", "job_walltime", "job_queue", "
 def _jobqueue(args: argparse.Namespace):
     """The :class:`~fgs_nodes.cluster.JobQueue` of the ``--jobqueue`` options, or None without ``--jobqueue``."""
     from .. import sweep as S
-    from ..cluster import JobQueue, JobQueueError
+    from ..cluster import JobQueue, JobQueueError, options_problem
+    problem = options_problem(args.scheduler, args.workers)
+    if problem:
+        raise S.SweepError(problem)
     given = [o for o in JOB_OPTIONS if getattr(args, o) not in (None, [])]
     if args.jobqueue is None:
         if given:
