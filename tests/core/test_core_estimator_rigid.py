@@ -149,3 +149,23 @@ def test_a_rigid_estimator_refuses_a_roll_sensor_input():
     p = est.EstimatorParams.from_params(from_document(doc).nodes["estimator"],
                                         {"fsc1": doc["fsc1"]["ros__parameters"], "fsc2": doc["fsc2"]["ros__parameters"]})
     assert p.positions_mm == ((0.0, 20.3), (0.0, -20.3))
+
+
+@pytest.mark.parametrize("mode,inputs,active,fragment", [
+    ("multi", ["fsc1", "fsc2", "rsc"], "fsc2", "inputs: rsc is a roll_sensor, not on the focal plane: mode multi"),
+    ("single", ["fsc1", "fsc2", "rsc"], "rsc", "active_camera: rsc is a roll_sensor"),
+])
+def test_single_and_multi_refuse_to_guide_on_a_roll_sensor(mode, inputs, active, fragment):
+    """A roll sensor reads the boresight roll, not a guide star's focal-plane displacement: multi-star would fuse
+    it with the stars, single-star would steer on it. Both are refused naming the key; as a passive input of
+    single-star it is only observed, which stays allowed."""
+    from pathlib import Path
+
+    from fgs_nodes.core.scenario import ScenarioError, from_document, load_scenario
+    doc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "superbit_single_rsc.yaml").to_document()
+    doc["estimator"]["ros__parameters"].update(mode=mode, inputs=inputs, weights=[1.0] * len(inputs),
+                                               active_camera=active)
+    with pytest.raises(ScenarioError, match=fragment):
+        from_document(doc)
+    doc["estimator"]["ros__parameters"].update(mode="single", active_camera="fsc2")
+    assert from_document(doc).nodes["estimator"]["inputs"] == inputs
