@@ -154,12 +154,15 @@ def test_derived_modes_are_the_shipped_mode_files():
 
 
 def test_a_mode_the_scenario_cannot_run_is_skipped_with_the_reason():
-    # the roll star camera as an estimator input: rigid fits focal-plane displacements, so it is refused
+    # the roll star camera as an estimator input: rigid fits focal-plane displacements and multi would fuse its
+    # roll reading with the stars, so both are refused; single-star only observes it (FSC2 is active)
     doc = load_scenario(SCEN / "superbit_single_rsc.yaml", duration_s=2.0).to_document()
     doc["estimator"]["ros__parameters"].update(inputs=["fsc1", "fsc2", "rsc"], weights=[1.0, 1.0, 1.0])
     scen, skipped = mode_scenarios(from_document(doc), "superbit_rsc")
     assert skipped["rigid"].startswith("estimator.ros__parameters.inputs: rsc is a roll_sensor"), skipped
-    assert {"single", "multi"} <= set(scen) and set(scen) | set(skipped) == set(ESTIMATOR_MODES)
+    assert skipped["multi"].startswith("estimator.ros__parameters.inputs: rsc is a roll_sensor, not on the focal "
+                                       "plane: mode multi"), skipped
+    assert "single" in scen and set(scen) | set(skipped) == set(ESTIMATOR_MODES)
     assert all(math.isfinite(run(s).metrics()["sigma_sci_arcsec"]) for s in scen.values())
 
 
