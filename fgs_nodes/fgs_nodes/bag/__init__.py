@@ -35,6 +35,6 @@ __all__ = [
     'BagContents', 'BagData', 'BagError', 'BagMetadata', 'BagWriter', 'FgsMessages', 'MSG_NAMES', 'Recovery', 'SCENARIO_KEY',
     'SEED_KEY', 'TIME_MODE_KEY', 'TopicInfo', 'atomic_write_text', 'bag_folder', 'bag_scenario', 'custom_data',
     'decoder', 'messages', 'msg_dir', 'open_bag', 'parse_remaps', 'parse_scenario', 'raw_messages', 'read_bag',
-    'read_messages', 'read_metadata', 'read_rejections', 'record', 'repair', 'select', 'stamp_ns', 'step_ack_fields', 'step_ack_restamped', 'StepAckView', 'topic_counts',
-    'topic_infos', 'typestore', 'with_definitions', 'write_result',
+    'read_messages', 'read_metadata', 'read_rejections', 'record', 'repair', 'select', 'stamp_ns', 'step_ack_fields',
+    'step_ack_restamped', 'StepAckView', 'topic_counts', 'topic_infos', 'typestore', 'with_definitions', 'write_result',
 ]

@@ -24,7 +24,7 @@ from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY
 from .typestore import typestore
 
 
-_MESSAGE_HEAD = struct.Struct('<BQHIQQ')   # MCAP Message record: opcode, length; channel, sequence, log and publish time
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')   # MCAP Message record: opcode, length; channel, sequence, log, publish time
 _CHUNK_BYTES = 2 ** 20                      # rosbags closes a chunk past 1 MiB
 
 

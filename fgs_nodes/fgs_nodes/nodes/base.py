@@ -341,7 +341,7 @@ def spin_node(node: Node | list, *, until=None) -> None:
     try:
         while not (until is not None and until.done()):
             now = monotonic()
-            if now >= next_ok:   # rclpy.ok takes the context's lock: 5 % of a busy recorder's CPU when asked per message
+            if now >= next_ok:   # rclpy.ok takes the context's lock: 5 % of a busy recorder's CPU, asked per message
                 if not rclpy.ok(context=context):
                     break
                 next_ok = now + OK_CHECK_S

@@ -13,9 +13,9 @@
    subscribers (counted in the ROS graph, and matched to this node's own
    endpoints) — time does not start before; realtime also until every node
    reported its own endpoints matched (/fgs/graph/matched,
-   :func:`unmatched_endpoints`): its sensor topics are volatile, and under load
-   a camera's writer matched a remote estimator's reader seconds after this
-   node saw both in the graph.
+   :func:`unmatched_endpoints`): seeing an endpoint in the graph is not being
+   matched with it; a volatile sample sent before that is lost, and a reliable
+   one waits for the writer's next heartbeat (Fast DDS: every 3 s).
 2. Publishes the resolved scenario on /fgs/scenario (transient-local).
 3. lockstep: publishes /clock = t_0, then advances /clock to t_{k+1} only when
    step k is complete and recorded: with a recorder, by its progress alone
@@ -137,7 +137,8 @@ class LockstepClock(FgsNode):
         # only once the step is complete; one message per RECORDER_ACK_EVERY steps instead of C acks and an
         # FsmState per step); otherwise the controller's FsmState
         if paced_by_recorder(lockstep=self.lockstep, recorder=self.recorder):
-            self.own_sub = (T.RECORDER_PROGRESS, self.topic_subscription(StepAck, T.RECORDER_PROGRESS, self.on_progress))
+            self.own_sub = (T.RECORDER_PROGRESS,
+                            self.topic_subscription(StepAck, T.RECORDER_PROGRESS, self.on_progress))
         else:
             self.own_sub = (T.FSM_STATE, self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm))
         # realtime: the sensor topics are volatile, so time starts only once every node's endpoints are matched
