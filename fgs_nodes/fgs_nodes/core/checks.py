@@ -81,16 +81,17 @@ def _estimator(p: Mapping, cameras: Mapping[str, Mapping] | None) -> list[Proble
         out.append(("active_camera", f"expected one of inputs {inputs}, got {p['active_camera']!r}"))
     for name in inputs:
         c = (cameras or {}).get(name)
-        if c is not None and p["mode"] in ("rigid", "kalman") and c.get("role") == "roll_sensor":
-            out.append(("inputs", f"{name} is a roll_sensor, not on the focal plane: mode {p['mode']} fits "
-                                  "focal-plane displacements at the inputs' positions"))
-        if c is not None and p["mode"] == "multi" and c.get("role") == "roll_sensor":
-            out.append(("inputs", f"{name} is a roll_sensor, not on the focal plane: mode multi would fuse its "
-                                  "roll reading with the guide stars' displacements (leave it out of inputs; it is "
-                                  "recorded either way)"))
-        if c is not None and p["mode"] == "single" and name == p["active_camera"] and c.get("role") == "roll_sensor":
-            out.append(("active_camera", f"{name} is a roll_sensor, not on the focal plane: single-star mode "
-                                         "would steer the FSM on its roll reading"))
+        if c is not None and c.get("role") == "roll_sensor":   # it reads the boresight roll, not a star
+            if p["mode"] in ("rigid", "kalman"):
+                out.append(("inputs", f"{name} is a roll_sensor, not on the focal plane: mode {p['mode']} fits "
+                                      "focal-plane displacements at the inputs' positions"))
+            elif p["mode"] == "multi":
+                out.append(("inputs", f"{name} is a roll_sensor, not on the focal plane: mode multi would fuse its "
+                                      "roll reading with the guide stars' displacements (leave it out of inputs; "
+                                      "it is recorded either way)"))
+            elif name == p["active_camera"]:   # single-star: a passive input is only observed
+                out.append(("active_camera", f"{name} is a roll_sensor, not on the focal plane: single-star mode "
+                                             "would steer the FSM on its roll reading"))
         if c is not None and p["max_age_s"] <= 1.0 / c["min_rate_hz"]:
             out.append(("max_age_s", f"{p['max_age_s']:g} s is not above {name}'s longest frame interval "
                                      f"1/min_rate_hz = {1.0 / c['min_rate_hz']:g} s (the input would drop out "

@@ -11,11 +11,11 @@ behind than the QoS depth covers.
 lockstep: once every message of the run is in (K per-step messages per topic,
 the /clock ticks (topics.clock_ticks), C acks per step, as many centroids per camera as its
 last ack announced, the /diagnostics of every checking node at each of
-topics.diagnostics_steps, and with a gyro every sample of its fixed schedule;
-a camera's StepAck(k) acks every step since its previous one, and the steps in
-between are written as it would have acked them, so the bag holds one per step
+topics.diagnostics_steps, and with a gyro every sample of its fixed schedule,
 core.gyro.run_samples) it closes the bag and exits 0. On Ctrl-C / SIGTERM it
-closes the bag with what it has (metadata.yaml written).
+closes the bag with what it has (metadata.yaml written). A camera's StepAck(k)
+acks every step since its previous one; the steps in between are written as it
+would have acked them (``_fill_acks``), so the bag holds one ack per step.
 
 Crash safety (issue 10): the writer closes, writes and fsyncs its MCAP chunk as
 soon as the pending messages span FLUSH_S of log time or the oldest is FLUSH_S
