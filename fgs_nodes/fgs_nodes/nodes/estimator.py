@@ -70,7 +70,8 @@ class Estimator(FgsNode):
         self.gates = {c: gate.GateParams.for_camera(self.cams[c], future_tolerance_s=self.p['future_tolerance_s'],
                                                     max_frame_gap=self.p['max_frame_gap']) for c in self.inputs}
         self.gate_state = {c: gate.GateState() for c in self.inputs}
-        self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
+        self.K = n_steps(self.p['duration_s'], self.dt)
+        self.checks = InputChecks(self, n_steps=self.K)
         self.kalman = self.ep.mode == 'kalman'
         self.kf, self.gp = None, None
         self.epoch_ns = 0
@@ -197,8 +198,8 @@ class Estimator(FgsNode):
         c = msg.node_name
         if c not in self.slot:
             return
-        if self.lockstep:   # StepAck(k) acks every step since the camera's last ack, with the same frame count
-            slot, n = self.slot[c], msg.frames_published
+        if self.lockstep and msg.step < self.K:   # StepAck(k) acks every step since the camera's last ack, with
+            slot, n = self.slot[c], msg.frames_published   # the same frame count (a stray step past the run: no fill)
             for j in range(self.last_ack[c] + 1, msg.step):
                 self.acks.put(j, (n, None), slot=slot)   # stamp None: the step's own time (as the camera stamps it)
         if not self.acks.put(msg.step, (msg.frames_published, msg.header.stamp), slot=self.slot[c]):

@@ -112,7 +112,9 @@ class Recorder(FgsNode):
                 v = B.step_ack_fields(raw)
                 if v.step == self.K - 1:
                     self.last_frames[v.node_name] = v.frames_published
-                if self.lockstep and not self._fill_acks(v, raw):
+                # only a run camera's ack of a run step covers steps (a stray one is recorded as it came, so a
+                # bad step number cannot make the recorder write an unbounded run of acks)
+                if self.lockstep and v.node_name in self.cameras and v.step < self.K and not self._fill_acks(v, raw):
                     return
             if is_clock:
                 stamp = B.stamp_ns(raw)
