@@ -1,7 +1,8 @@
 """fgs_nodes.sweep and ``fgs sweep``: SPEC parsing, the plan (product, zip, links, modes, validation before
 anything runs), Dask runs equal to the points run one by one (bit-equal), resumption, the CLI with the
 focal-plane-size preset, ``--graph`` (node-graph points equal to the engine's, bit for bit), the Parquet table,
-the dask-jobqueue SLURM/PBS cluster built from the CLI options, and one-line errors for bad options."""
+the dask-jobqueue SLURM/PBS cluster built from the CLI options, every worker's frozen start-up heap, and
+one-line errors for bad options."""
 import csv
 import json
 import math
@@ -276,6 +277,38 @@ def test_a_jobqueue_sweep_runs_on_the_job_scripts_workers(small, tmp_path, monke
     for p, r in zip(small, rows):
         alone = S.run_point(p.scenario_yaml)
         assert r['sigma_sci_arcsec'] == alone['sigma_sci_arcsec'] and r['fsc_rms_arcsec'] == alone['fsc_rms_arcsec']
+
+
+@pytest.mark.timeout(120)
+def test_every_worker_runs_with_its_start_up_heap_frozen_on_a_local_cluster_and_behind_a_scheduler():
+    """fgs_nodes.cluster.freeze_heap_plugin reaches each worker (benchmarks/sweep.py measures what it saves):
+    on the LocalCluster it makes, and on a cluster made elsewhere whose scheduler it is given, once (a second
+    client of the same scheduler does not register it again)."""
+    import gc
+    from dask.distributed import Client, LocalCluster
+    from fgs_nodes import cluster as C
+    c, cluster = C.client(workers=2)
+    try:
+        counts = c.run(gc.get_freeze_count)
+    finally:
+        c.close()
+        cluster.close()
+    assert len(counts) == 2 and all(n > 10_000 for n in counts.values()), counts
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as plain, \
+            Client(plain) as theirs:
+        assert list(theirs.run(gc.get_freeze_count).values()) == [0]
+        ours, none = C.client(scheduler=plain.scheduler_address)
+        try:
+            assert none is None
+            frozen = list(ours.run(gc.get_freeze_count).values())
+            assert frozen[0] > 10_000, frozen
+        finally:
+            ours.close()
+        again, _ = C.client(scheduler=plain.scheduler_address)
+        try:
+            assert list(again.run(gc.get_freeze_count).values()) == frozen
+        finally:
+            again.close()
 
 
 @pytest.fixture(scope='module')

@@ -26,6 +26,31 @@ WORKER_CONFIG = {
 }
 
 
+FREEZE_PLUGIN = "fgs-freeze-worker-heap"
+"""Name of the worker plugin of :func:`freeze_heap_plugin` on a cluster's scheduler."""
+
+
+def freeze_heap_plugin():
+    """A Dask ``WorkerPlugin`` that, as each worker starts (or when it is registered), collects the worker's
+    garbage and moves every object it then holds into the garbage collector's permanent generation
+    (``gc.freeze``): Dask's own heap (about 40 000 objects more than a plain process) is then no longer
+    walked by the full collections a point's run triggers. Measured with benchmarks/sweep.py: without it a
+    point took 10-15 % longer in a worker than in a plain loop. Freezing only what is alive at start-up
+    leaks nothing a point makes."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class FreezeWorkerHeap(WorkerPlugin):
+        name = FREEZE_PLUGIN
+        idempotent = True   # once per cluster: another client of the same scheduler does not register it again
+
+        def setup(self, worker):
+            import gc
+            gc.collect()
+            gc.freeze()
+
+    return FreezeWorkerHeap()
+
+
 JOBQUEUES = {"slurm": "SLURMCluster", "pbs": "PBSCluster"}
 """Batch systems of :class:`JobQueue` and their dask-jobqueue cluster classes."""
 
@@ -157,7 +182,7 @@ def client(scheduler: str | None = None, workers: int | None = None, jobqueue: J
     if problem:
         raise ValueError(problem)
     if scheduler:
-        return Client(scheduler), None
+        return _with_plugin(Client(scheduler)), None
     if jobqueue is not None:
         cluster = jobqueue_cluster(jobqueue)
         try:
@@ -165,14 +190,28 @@ def client(scheduler: str | None = None, workers: int | None = None, jobqueue: J
             if log:
                 log(f"{jobqueue.system}: {jobqueue.jobs} job(s) of {jobqueue.cores} worker(s) submitted, scheduler "
                     f"{cluster.scheduler_address}; points start as the jobs do")
-            return Client(cluster), cluster
+            return _with_plugin(Client(cluster)), cluster
         except BaseException:
             cluster.close()
             raise
     with dask.config.set(WORKER_CONFIG):
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                                dashboard_address=None)
-    return Client(cluster), cluster
+    try:
+        return _with_plugin(Client(cluster)), cluster
+    except BaseException:
+        cluster.close()
+        raise
+
+
+def _with_plugin(c):
+    """``c`` once its cluster's workers, present and to come, run :func:`freeze_heap_plugin` (closed on failure)."""
+    try:
+        c.register_plugin(freeze_heap_plugin())
+    except BaseException:
+        c.close()
+        raise
+    return c
 
 
 def map_as_completed(func: Callable, items: Iterable, *, keys: Iterable[str], scheduler: str | None = None,
