@@ -2,7 +2,9 @@
 past-stamped, sequence-jumping and wrong-id centroids, and estimates with a jumping step, into a running
 realtime graph. Every estimate and FSM command stays finite, the loop keeps running, and the counts the
 nodes report (their last /diagnostics in the bag, ``summary.json``, the evaluation report) are exactly
-what was sent, by reason."""
+what was sent, by reason. In lockstep, StepAcks that are not the run's (steps past it, a node that is no
+camera) are dropped and counted by the estimator, recorded as they came, and change nothing else: the bag
+still holds one ack per step per camera and equals the engine's run."""
 import json
 import sys
 
@@ -10,6 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import HELPERS_DIR, REPO_ROOT, ProcessGroup, wait_for
+from engine_compare import assert_bag_equals_engine, assert_one_ack_per_step
 
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
@@ -93,3 +96,36 @@ def test_evaluation_excludes_the_recorded_bad_frames_and_reports_the_counts(inje
     text = report.markdown_report(m, {}, tmp_path)
     assert f'Input checks: {8 * N_EACH} received messages rejected' in text
     assert f'| estimator | {T.centroid_topic("fsc2")} | future_stamp | {N_EACH} |' in text
+
+
+LOCKSTEP_S = 60.0   # [s] simulated: several wall seconds, so the stray acks land while the run is on
+
+
+@pytest.mark.timeout(240)
+def test_stray_step_acks_in_lockstep_are_dropped_counted_and_change_nothing(tmp_path):
+    from fgs_nodes.graph import lease_domain, ros_env
+    K = round(LOCKSTEP_S / 0.01)
+    lease = lease_domain()
+    group = ProcessGroup(tmp_path)
+    try:
+        env = ros_env(lease.domain_id)
+        run_dir = tmp_path / 'run'
+        p = group.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', SCENARIO, '--out', run_dir, '--duration-s',
+                         str(LOCKSTEP_S), '--time-mode', 'lockstep', '--domain-id', str(lease.domain_id),
+                         '--share-domain', '--quiet'], env=env, name='fgs_run')
+        stray = group.start([sys.executable, f'{HELPERS_DIR}/stray_acks.py', str(K)], env=env, name='stray_acks')
+        wait_for(lambda: stray.popen.poll() is not None, 120, 'the stray acks to be sent\n' + group.describe())
+        wait_for(lambda: p.popen.poll() is not None, 120, 'fgs run to end\n' + group.describe())
+        assert p.popen.returncode == 0, group.describe()
+        out = [json.loads(line) for line in stray.stdout_lines() if line.startswith('{')]
+        assert out and out[-1].get('acked') is True, group.describe()
+    finally:
+        group.kill_all()
+        lease.release()
+    sent = [tuple(x) for x in out[-1]['sent']]
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    rej = summary['input_rejections']
+    assert rej['estimator'] == {T.LOCKSTEP_ACK: {'seq_jump': 2}}, 'the two steps past the run, before its end'
+    assert all(rej[n] == {} for n in ('optics_plant', 'fsc1', 'fsc2', 'fsm_controller'))
+    assert_one_ack_per_step(run_dir / 'bag', strays=sent)
+    assert_bag_equals_engine(run_dir / 'bag', steps=K)

@@ -70,12 +70,15 @@ def graph_run(path, out_dir, *, duration_s, timeout_s=150):
     return s
 
 
-def assert_one_ack_per_step(bag_path):
+def assert_one_ack_per_step(bag_path, *, strays=()):
     """A lockstep bag's /fgs/lockstep/ack holds, per camera, one StepAck per step, in step order: stamp t_k (its log
     time too), frame_id '', step k, and the frames published by step k, i.e. the count of that camera's recorded
     centroids whose publication step (readout step + ``core.camera.delay_steps``) is at most k. The cameras send
     one ack per run of steps with the same count and the recorder fills the steps in (nodes/recorder.py); this is
-    what the bag must hold whatever they send. (Fields, not bytes: CDR padding bytes are unspecified.)"""
+    what the bag must hold whatever they send. (Fields, not bytes: CDR padding bytes are unspecified.)
+
+    ``strays``: ``(node_name, step)`` of acks another publisher sent; each must be in the bag once, as it came
+    (recorded, not filled in), and is left out of the rest."""
     from fgs_nodes import topics as T
     from fgs_nodes.core.camera import delay_steps
     from fgs_nodes.core.model import camera_params
@@ -83,9 +86,13 @@ def assert_one_ack_per_step(bag_path):
     sc = B.bag_scenario(bag_path)
     msgs = B.read_messages(bag_path)
     raw = B.raw_messages(bag_path)[T.LOCKSTEP_ACK]
-    by_cam = {}
+    by_cam, found = {}, []
     for (ts, _r), m in zip(raw, msgs[T.LOCKSTEP_ACK]):
-        by_cam.setdefault(m.node_name, []).append((ts, m))
+        if (m.node_name, m.step) in strays:
+            found.append((m.node_name, m.step))
+        else:
+            by_cam.setdefault(m.node_name, []).append((ts, m))
+    assert sorted(found) == sorted(strays), 'each stray ack recorded once, as it came'
     assert set(by_cam) == set(sc.cameras)
     for cp in camera_params(sc):
         mine = by_cam[cp.name]

@@ -198,8 +198,12 @@ class Estimator(FgsNode):
         c = msg.node_name
         if c not in self.slot:
             return
-        if self.lockstep and msg.step < self.K:   # StepAck(k) acks every step since the camera's last ack, with
-            slot, n = self.slot[c], msg.frames_published   # the same frame count (a stray step past the run: no fill)
+        if self.lockstep:   # StepAck(k) acks every step since the camera's last ack, with the same frame count
+            if msg.step >= self.K:   # not a step of the run (another tool on the topic): dropped and counted, so it
+                self.checks.reject(T.LOCKSTEP_ACK, 'seq_jump',   # neither fills steps nor hides the real acks
+                                   f'{c}: step {msg.step}, the run has steps 0 to {self.K - 1}')
+                return
+            slot, n = self.slot[c], msg.frames_published
             for j in range(self.last_ack[c] + 1, msg.step):
                 self.acks.put(j, (n, None), slot=slot)   # stamp None: the step's own time (as the camera stamps it)
         if not self.acks.put(msg.step, (msg.frames_published, msg.header.stamp), slot=self.slot[c]):

@@ -166,8 +166,10 @@ class Recorder(FgsNode):
 
     def _complete(self) -> bool:
         c = self.writer.counts
-        if c[T.CLOCK] < len(T.clock_ticks(self.K)) or c[T.LOCKSTEP_ACK] < self.K * len(self.cameras):
+        if c[T.CLOCK] < len(T.clock_ticks(self.K)):
             return False
+        if any(self.acked_steps.get(n, -1) < self.K - 1 for n in self.cameras):   # every run camera's every step
+            return False   # (not the topic's count: a stray ack recorded as it came must not end the bag early)
         if len(self.last_frames) < len(self.cameras) or c[T.DIAGNOSTICS] < self.n_diagnostics:
             return False
         if self.n_gyro and c.get(T.GYRO, 0) < self.n_gyro:
