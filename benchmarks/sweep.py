@@ -4,9 +4,10 @@ The same points (SuperBIT multi/single, science extent swept, several seeds; --d
 on this machine by: a plain Python loop over ``fgs_nodes.sweep.run_point`` in a fresh process (the
 baseline), and ``fgs_nodes.sweep.run_sweep`` on an in-process LocalCluster of 1 and of 2 worker processes
 (cluster start-up included, as a user sees it), and of 2 workers without
-``fgs_nodes.cluster.freeze_heap_plugin`` (its A/B). The runners take turns, --rounds times, so that the
-machine's drift falls on all of them.
-Prints each round's ratios to that round's loop and their medians (also the steady rate after start-up:
+``fgs_nodes.cluster.freeze_heap_plugin`` (its A/B); and, as what a second process gives without Dask, two
+plain loops at once, each over half the points (split in advance) in its own new interpreter. The runners take turns,
+--rounds times, so that the machine's drift falls on all of them. Prints each round's ratios to that
+round's loop and their medians (also the steady rate after start-up:
 each worker's from its first finished point to its last), and each worker's RSS after its first and after
 its last point (memory flat over a sweep). Stops with an error if any runner's metrics differ from the
 loop's, bit for bit.
@@ -55,7 +56,7 @@ def steady_rate(rows: list[dict]) -> float:
     return sum((len(t) - 1) / (max(t) - min(t)) for t in by_pid.values() if len(t) > 1)
 
 
-RUNNERS = ('loop', '1 worker', '2 workers', '2 workers, heap not frozen')
+RUNNERS = ('loop', '1 worker', '2 workers', '2 workers, heap not frozen', '2 loops in parallel, no Dask')
 
 
 def run_one(name: str, points: list, loop_rows: list | None) -> tuple[float, list | None, float]:
@@ -63,6 +64,8 @@ def run_one(name: str, points: list, loop_rows: list | None) -> tuple[float, lis
     call to the first point's start (the cluster's start and the task's hand-over; 0 for the loop)."""
     if name == 'loop':
         return _timed_loop(points, loop_rows), None, 0.0
+    if name.startswith('2 loops'):
+        return _two_loops(points, loop_rows), None, 0.0
     workers = int(name[0])
     saved = C._with_plugin
     if 'not frozen' in name:   # the A/B of fgs_nodes.cluster.freeze_heap_plugin: the same cluster without it
@@ -95,6 +98,24 @@ def _timed_loop(points: list, loop_rows: list | None) -> float:
         wall, sigmas = ex.submit(_loop, [p.scenario_yaml for p in points]).result()
     if loop_rows is not None and sigmas != [r['sigma_sci_arcsec'] for r in loop_rows]:
         raise SystemExit("loop: metrics differ from this process's")
+    return wall
+
+
+def _two_loops(points: list, loop_rows: list | None) -> float:
+    """What the machine gives two independent processes: the points split in two plain loops, each in its own
+    new interpreter, run at once (wall time [s] from starting the processes to both loops done)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    texts = [p.scenario_yaml for p in points]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('spawn')) as ex:
+        halves = [ex.submit(_loop, texts[0::2]), ex.submit(_loop, texts[1::2])]
+        (_, even), (_, odd) = (f.result() for f in halves)
+    wall = time.perf_counter() - t0
+    sigmas = [None] * len(texts)
+    sigmas[0::2], sigmas[1::2] = even, odd
+    if loop_rows is not None and sigmas != [r['sigma_sci_arcsec'] for r in loop_rows]:
+        raise SystemExit("2 loops: metrics differ from this process's")
     return wall
 
 
@@ -144,6 +165,9 @@ def main(argv=None) -> int:
         st = f'{statistics.median(steady[name]):21.2f}x' if steady[name] else f'{"":22}'
         print(f'  {name:<28} {statistics.median(r):10.2f}x ({min(r):.2f}-{max(r):.2f})       {st}   '
               f'{statistics.median(startup[name]):20.2f}')
+    ceiling = [a / b for a, b in zip(ratios['2 workers'], ratios[RUNNERS[-1]])]
+    print(f'\n  2 workers against 2 loops in parallel (a second process without Dask), median: '
+          f'{statistics.median(ceiling):.2f} ({min(ceiling):.2f}-{max(ceiling):.2f})')
     by_pid: dict = {}
     for r in sorted(last_rows['2 workers'], key=lambda r: r['t_done']):   # in the order each worker finished them
         by_pid.setdefault(r['pid'], []).append(r['rss_mb'])
