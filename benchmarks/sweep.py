@@ -28,6 +28,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'fgs_nodes'))
 
 from fgs_nodes import cluster as C  # noqa: E402
+from fgs_nodes.cli.args import positive_float, positive_int  # noqa: E402
 from fgs_nodes import sweep as S  # noqa: E402
 from fgs_nodes.core.scenario import from_document, parse_yaml  # noqa: E402
 
@@ -121,12 +122,12 @@ def _two_loops(points: list, loop_rows: list | None) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--points', type=int, default=24, help='points (a multiple of 4: 2 modes x extents x seeds)')
-    ap.add_argument('--duration-s', type=float, default=None,
+    ap.add_argument('--points', type=positive_int, default=24, help='points (a multiple of 4: 2 modes x extents x seeds)')
+    ap.add_argument('--duration-s', type=positive_float, default=None,
                     help='simulated seconds per point (default: 60, or the base scenario\'s with --preset)')
     ap.add_argument('--preset', choices=('focal-plane-size',),
                     help='instead of --points: the points of `fgs sweep --preset focal-plane-size` (8 x 3 seeds x 2)')
-    ap.add_argument('--rounds', type=int, default=3,
+    ap.add_argument('--rounds', type=positive_int, default=3,
                     help='rounds of every runner, interleaved (this machine drifts by 10-20 %% over minutes)')
     args = ap.parse_args(argv)
     if args.preset:   # the study's sweep, as `fgs sweep --preset focal-plane-size` plans it
