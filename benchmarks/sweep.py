@@ -122,7 +122,8 @@ def _two_loops(points: list, loop_rows: list | None) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--points', type=positive_int, default=24, help='points (a multiple of 4: 2 modes x extents x seeds)')
+    ap.add_argument('--points', type=positive_int, default=24,
+                    help='points (a multiple of 4: 2 modes x extents x seeds)')
     ap.add_argument('--duration-s', type=positive_float, default=None,
                     help='simulated seconds per point (default: 60, or the base scenario\'s with --preset)')
     ap.add_argument('--preset', choices=('focal-plane-size',),
