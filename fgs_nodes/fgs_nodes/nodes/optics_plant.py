@@ -83,7 +83,7 @@ class OpticsPlant(FgsNode):
             att = list(self.last_att)
         self.last_att = tuple(att)
         cam = self.model.camera_truth_fast_mm(att, tip, tilt)
-        sci = self.model.science_truth_mm(att, tip, tilt)
+        sci = self.model.science_truth_fast_mm(att, tip, tilt)
         m = PlantTruth()
         m.header.stamp = a.header.stamp
         m.header.frame_id = 'focal_plane'
@@ -93,8 +93,8 @@ class OpticsPlant(FgsNode):
         m.camera_names = self.names
         m.camera_x_mm = [float(c[0]) for c in cam]
         m.camera_y_mm = [float(c[1]) for c in cam]
-        m.science_x_mm = sci[:, 0].tolist()
-        m.science_y_mm = sci[:, 1].tolist()
+        m.science_x_mm = [xy[0] for xy in sci]
+        m.science_y_mm = [xy[1] for xy in sci]
         if self.rsc_index:   # without an RSC: 0 and not valid (a topic carries no NaN)
             i = self.rsc_index[0]
             m.roll_sensor_x_px = float(cam[i][0]) / self.cams[i].pixel_mm
