@@ -28,7 +28,7 @@ def _run(args, cwd, env=None):
     return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
 
 
-ROS_FREE = ['fgs_nodes.core', 'fgs_nodes.topics', 'fgs_nodes.bag', 'fgs_nodes.evaluate', 'fgs_nodes.study',
+ROS_FREE = ['fgs_nodes.core', 'fgs_nodes.topics', 'fgs_nodes.bag', 'fgs_nodes.cdr', 'fgs_nodes.evaluate', 'fgs_nodes.study',
             'fgs_nodes.graph', 'fgs_nodes.sweep', 'fgs_nodes.cluster']
 
 

@@ -63,6 +63,11 @@ def to_time(t_s: float) -> Time:
     return stamp_from_s(t_s, Time)
 
 
+def view_stamp(view) -> Time:
+    """The ``header.stamp`` of a raw message read in place (an ``fgs_nodes.cdr`` view: ``sec``, ``nanosec``)."""
+    return Time(sec=view.sec, nanosec=view.nanosec)
+
+
 class FgsNode(Node):
     """A node whose parameters are ``SCHEMA[node_type]`` (:mod:`fgs_nodes.core.params`).
 

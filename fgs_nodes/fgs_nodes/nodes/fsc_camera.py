@@ -14,6 +14,8 @@ lockstep: a step whose time is outside the exposure needs no truth, so it is
 acked as soon as /clock allows (up to RUN_AHEAD_STEPS ahead); a step inside
 the exposure waits for PlantTruth(k).
 realtime: every PlantTruth(k) that arrives is processed as step k.
+PlantTruth is taken raw and read in place up to the cameras' arrays
+(``fgs_nodes.cdr.plant_truth``: no Python message, no science-star arrays).
 
 A truth that is not finite at this camera is replaced by the last good one and
 counted; realtime: a PlantTruth whose step repeats or jumps more than
@@ -27,11 +29,12 @@ from rosgraph_msgs.msg import Clock
 
 from fgs_msgs.msg import Centroid, PlantTruth, StepAck
 
+from .. import cdr
 from .. import topics as T
 from ..core import camera as cam
 from ..core.rng import stream
 from ..core.timebase import n_steps, stamp_s, step_of_stamp
-from .base import FgsNode, spin_main, to_time
+from .base import FgsNode, spin_main, to_time, view_stamp
 from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
@@ -61,7 +64,7 @@ class FscCamera(FgsNode):
         q = self.time_mode
         self.pub = self.topic_publisher(Centroid, T.centroid_topic(self.name))
         self.ack_pub = self.topic_publisher(StepAck, T.LOCKSTEP_ACK)
-        self.sub = self.topic_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth)
+        self.sub = self.topic_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, raw=True)
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
 
     def describe(self) -> str:
@@ -78,7 +81,8 @@ class FscCamera(FgsNode):
         elif not self.epoch:  # realtime: the first /clock (t0) is the start; later ticks are the wall clock
             self.epoch = stamp_s(msg.clock)
 
-    def on_truth(self, msg: PlantTruth) -> None:
+    def on_truth(self, raw: bytes) -> None:
+        msg = cdr.plant_truth(raw)
         if self.index is None:
             names = list(msg.camera_names)
             if self.name not in names:
@@ -107,12 +111,13 @@ class FscCamera(FgsNode):
             self.step(k, msg if exposing else None)
         self.flush_ack()   # every step this call processed, acked (one message when their counts agree)
 
-    def step(self, k: int, truth) -> None:
+    def step(self, k: int, truth: cdr.PlantTruthView | None) -> None:
         t = k * self.dt
+        stamp = view_stamp(truth) if truth is not None else to_time(self.epoch + t)
         changes = self.take_changes()   # noise set at run time: from this step's readout on
         if changes:
             self.cp = cam.CameraParams.from_params(self.name, self.p)
-            self.publish_applied(changes, truth.header.stamp if truth is not None else to_time(self.epoch + t))
+            self.publish_applied(changes, stamp)
         if truth is not None:
             try:
                 xy = (truth.camera_x_mm[self.index], truth.camera_y_mm[self.index])
@@ -126,13 +131,12 @@ class FscCamera(FgsNode):
             if cam.readout_due(self.state, t):
                 c, self.state = cam.read_out(self.cp, self.state, t, self.rng, self.guide_rng)
                 if c is not None:  # None: star lost, no frame
-                    self.pending.append((c, truth.header.stamp))
+                    self.pending.append((c, stamp))
         frames_before = self.frames
         while self.pending and cam.published(self.pending[0][0], t):   # readout and processing over by t_k
             self.publish_centroid(*self.pending.pop(0))
         if self.frames != frames_before:
             self.flush_ack()      # the steps before k announce the count before k's frames
-        stamp = truth.header.stamp if truth is not None else to_time(self.epoch + t)
         self.ack_due = (k, stamp, self.frames)
         self.checks.step_done(k, stamp)
 

@@ -4,6 +4,8 @@ On Estimate(k) (in step order in lockstep): pi_update + fsm_update, publishes
 FsmCommand(k) and the applied FsmState(step=k+1), which the plant uses for
 step k+1 (and the lockstep coordinator takes as "step k complete").
 
+The Estimate is taken raw and read in place up to ``y_mm``
+(``fgs_nodes.cdr.estimate``: no Python message, no input arrays).
 A valid estimate that is not finite holds the command (``core.control``) and
 is counted; realtime: an estimate whose step repeats or jumps more than
 MAX_STEP_GAP ahead is dropped (a stray publisher cannot make the loop skip
@@ -17,10 +19,11 @@ import math
 from fgs_msgs.msg import Estimate, FsmCommand
 from fgs_msgs.msg import FsmState as FsmStateMsg
 
+from .. import cdr
 from .. import topics as T
 from ..core.control import ControllerParams, FsmState, PiState, fsm_update, pi_update
 from ..core.timebase import n_steps, stamp_s
-from .base import FgsNode, spin_main, to_time
+from .base import FgsNode, spin_main, to_time, view_stamp
 from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
@@ -40,14 +43,15 @@ class FsmController(FgsNode):
         self.cmd_pub = self.topic_publisher(FsmCommand, T.FSM_COMMAND)
         self.state_pub = self.topic_publisher(FsmStateMsg, T.FSM_STATE)
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
-        self.sub = self.topic_subscription(Estimate, T.ESTIMATE, self.on_estimate)
+        self.sub = self.topic_subscription(Estimate, T.ESTIMATE, self.on_estimate, raw=True)
 
     def describe(self) -> str:
         c = self.cp
         return (f'PI at {1 / self.dt:g} Hz ({"closed" if self.closed else "open"} loop), FSM tau {c.tau_s:g} s, '
                 f'limit {c.limit_rad:g} rad')
 
-    def on_estimate(self, msg: Estimate) -> None:
+    def on_estimate(self, raw: bytes) -> None:
+        msg = cdr.estimate(raw)
         if not self.lockstep:  # realtime: the newest estimate, skipping any that arrive late
             if not self.checks.in_sequence(T.ESTIMATE, msg.step):
                 return
@@ -60,12 +64,13 @@ class FsmController(FgsNode):
         for _k, (e,) in self.estimates.pop_ready():
             self.control(e)
 
-    def control(self, e: Estimate) -> None:
+    def control(self, e: cdr.EstimateView) -> None:
         k = e.step
+        stamp = view_stamp(e)
         changes = self.take_changes()   # gains set at run time: from this step on
         if changes:
             self.cp = ControllerParams.from_params(self.p)
-            self.publish_applied(changes, e.header.stamp)
+            self.publish_applied(changes, stamp)
         if e.valid and not (math.isfinite(e.x_mm) and math.isfinite(e.y_mm)):
             self.checks.reject(T.ESTIMATE, 'non_finite', f'step {k}: x {e.x_mm!r} mm, y {e.y_mm!r} mm; command held',
                                held=True)
@@ -73,7 +78,7 @@ class FsmController(FgsNode):
             self.pi = pi_update(self.cp, self.pi, bool(e.valid), e.x_mm, e.y_mm, self.dt)
             self.fsm = fsm_update(self.cp, self.fsm, self.pi.tip_rad, self.pi.tilt_rad, self.dt)
         c = FsmCommand()
-        c.header.stamp = e.header.stamp
+        c.header.stamp = stamp
         c.header.frame_id = 'fsm'
         c.step = k
         c.tip_rad = float(self.pi.tip_rad)
@@ -82,7 +87,7 @@ class FsmController(FgsNode):
         c.integral_y_mm_s = float(self.pi.integral_y_mm_s)
         self.cmd_pub.publish(c)
         s = FsmStateMsg()
-        s.header.stamp = to_time(stamp_s(e.header.stamp) + self.dt) if not self.lockstep else to_time((k + 1) * self.dt)
+        s.header.stamp = to_time(stamp_s(stamp) + self.dt) if not self.lockstep else to_time((k + 1) * self.dt)
         s.header.frame_id = 'fsm'
         s.step = k + 1
         s.tip_rad = float(self.fsm.tip_rad)

@@ -9,8 +9,9 @@ lockstep: step k is traced only when both Attitude(k) and FsmState(k) are in
 (buffered by step, so cross-topic delivery order does not matter).
 realtime: each Attitude(k) is traced with the latest applied FSM state.
 
-A non-finite attitude or FSM state is replaced by the last good one and
-counted; realtime: an Attitude whose step repeats or jumps more than
+Both inputs are taken raw and read in place (``fgs_nodes.cdr``: the fields
+used, no Python message built). A non-finite attitude or FSM state is replaced
+by the last good one and counted; realtime: an Attitude whose step repeats or jumps more than
 MAX_STEP_GAP ahead is dropped (``InputChecks``).
 """
 from __future__ import annotations
@@ -19,10 +20,11 @@ import math
 
 from fgs_msgs.msg import Attitude, FsmState, PlantTruth
 
+from .. import cdr
 from .. import topics as T
 from ..core.model import plant_model
 from ..core.timebase import n_steps
-from .base import FgsNode, spin_main
+from .base import FgsNode, spin_main, view_stamp
 from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
@@ -46,14 +48,15 @@ class OpticsPlant(FgsNode):
         self.last_att = (0.0, 0.0, 0.0)
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.p['dt_s']))
         self.pub = self.topic_publisher(PlantTruth, T.PLANT_TRUTH)
-        self.sub_att = self.topic_subscription(Attitude, T.ATTITUDE, self.on_attitude)
-        self.sub_fsm = self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm)
+        self.sub_att = self.topic_subscription(Attitude, T.ATTITUDE, self.on_attitude, raw=True)
+        self.sub_fsm = self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm, raw=True)
 
     def describe(self) -> str:
         return (f'{self.p["projection"]} projection, d = {self.p["fsm_to_focal_plane_mm"]:g} mm, cameras '
                 f'{", ".join(self.names)}, {len(self.model.science_mm)} science stars')
 
-    def on_attitude(self, msg: Attitude) -> None:
+    def on_attitude(self, raw: bytes) -> None:
+        msg = cdr.attitude(raw)
         if self.lockstep:
             if not self.steps.put(msg.step, msg, slot=0):
                 self.checks.reject(T.ATTITUDE, 'seq_repeat', f'step {msg.step} already traced')
@@ -64,7 +67,8 @@ class OpticsPlant(FgsNode):
                 return
             self.trace(msg, *self.latest_fsm)
 
-    def on_fsm(self, msg: FsmState) -> None:
+    def on_fsm(self, raw: bytes) -> None:
+        msg = cdr.fsm_state(raw)
         fsm = self.latest_fsm = self.checks.fsm_angles(msg, self.latest_fsm)
         if self.lockstep:
             if not self.steps.put(msg.step, fsm, slot=1):
@@ -76,7 +80,7 @@ class OpticsPlant(FgsNode):
         for _k, (att, fsm) in self.steps.pop_ready():
             self.trace(att, *fsm)
 
-    def trace(self, a: Attitude, tip: float, tilt: float) -> None:
+    def trace(self, a: cdr.AttitudeView, tip: float, tilt: float) -> None:
         att = [a.pitch_rad, a.cross_pitch_rad, a.roll_rad]
         if not all(map(math.isfinite, att)):
             self.checks.reject(T.ATTITUDE, 'non_finite', f'step {a.step}: {att} rad', held=True)
@@ -85,7 +89,7 @@ class OpticsPlant(FgsNode):
         cam = self.model.camera_truth_fast_mm(att, tip, tilt)
         sci = self.model.science_truth_fast_mm(att, tip, tilt)
         m = PlantTruth()
-        m.header.stamp = a.header.stamp
+        m.header.stamp = stamp = view_stamp(a)
         m.header.frame_id = 'focal_plane'
         m.step = a.step
         m.fsm_tip_rad = tip
@@ -100,7 +104,7 @@ class OpticsPlant(FgsNode):
             m.roll_sensor_x_px = float(cam[i][0]) / self.cams[i].pixel_mm
             m.roll_sensor_valid = True
         self.pub.publish(m)
-        self.checks.step_done(a.step, a.header.stamp)
+        self.checks.step_done(a.step, stamp)
 
 
 def main(args=None):

@@ -1,0 +1,161 @@
+"""The hot inputs of the node graph read in place from their raw CDR bytes (ROS-free: :mod:`struct` only).
+
+A node's subscription with ``raw=True`` gets the serialised message; rclpy's typed subscription would instead
+build the whole Python message (every field, every array, the header's ``Time``) before the callback runs. Each
+lockstep step the cameras take a PlantTruth, the plant an Attitude and an FsmState and the controller an Estimate;
+these readers take only the fields those nodes use (:class:`PlantTruthView` stops before the science-star arrays,
+:class:`EstimateView` before the input arrays).
+
+Layout: XCDR1 as rmw_fastrtps writes it, a 4-byte encapsulation header (byte 1: 1 = little endian, 0 = big), then
+the fields in ``.msg`` order, each aligned to its own size (at most 8) from the end of that header; a string is a
+uint32 length counting its terminating NUL, then the bytes; a sequence a uint32 count, then the elements. Every
+message here starts with ``std_msgs/Header`` (stamp: int32 sec, uint32 nanosec; ``frame_id``).
+
+``tests/test_cdr.py`` holds every reader to rclpy's own serialisation (and rosbags' big-endian one) of random
+messages, odd string lengths included.
+"""
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple
+
+
+class CdrError(ValueError):
+    """Raw bytes too short for the message they claim to be."""
+
+
+_U32 = {'<': struct.Struct('<I'), '>': struct.Struct('>I')}
+_STAMP = {'<': struct.Struct('<iI'), '>': struct.Struct('>iI')}
+_STEP_2D = {'<': struct.Struct('<Q2d'), '>': struct.Struct('>Q2d')}           # step, two float64
+_STEP_3D = {'<': struct.Struct('<Q3d'), '>': struct.Struct('>Q3d')}           # step, three float64
+_STEP_MODE_VALID_2D = {'<': struct.Struct('<QBB6x2d'), '>': struct.Struct('>QBB6x2d')}
+
+
+def _endian(raw: bytes) -> str:
+    if len(raw) < 16:   # encapsulation, stamp, the frame_id's length
+        raise CdrError(f'{len(raw)} bytes: not a message with a std_msgs/Header (at least 16 expected)')
+    return '<' if raw[1] == 1 else '>'
+
+
+def _align(o: int, n: int) -> int:
+    """``o`` moved up to a multiple of ``n`` counted from the end of the encapsulation header."""
+    return 4 + ((o - 4 + n - 1) & -n)
+
+
+def _u32(raw: bytes, o: int, e: str) -> tuple[int, int]:
+    """A uint32 (a string's length, a sequence's count) at ``o`` aligned: ``(value, offset after it)``."""
+    o = _align(o, 4)
+    if o + 4 > len(raw):
+        raise CdrError(f'a length at offset {o} runs past the {len(raw)} bytes of the message')
+    return _U32[e].unpack_from(raw, o)[0], o + 4
+
+
+def _string(raw: bytes, o: int, e: str) -> tuple[str, int]:
+    n, o = _u32(raw, o, e)
+    end = o + n
+    if end > len(raw):
+        raise CdrError(f'a string of {n} bytes at offset {o} runs past the {len(raw)} bytes of the message')
+    return raw[o:end - 1].decode('utf-8', 'replace') if n else '', end
+
+
+def _after_header(raw: bytes) -> tuple[str, int, int, int]:
+    """``(endian, sec, nanosec, offset after header.frame_id)``."""
+    e = _endian(raw)
+    sec, nanosec = _STAMP[e].unpack_from(raw, 4)
+    _frame_id, o = _string(raw, 12, e)
+    return e, sec, nanosec, o
+
+
+def _fixed(st: dict, raw: bytes, o: int, e: str, what: str) -> tuple:
+    o = _align(o, 8)
+    s = st[e]
+    if o + s.size > len(raw):
+        raise CdrError(f'a {what} of {len(raw)} bytes: expected at least {o + s.size}')
+    return s.unpack_from(raw, o), o + s.size
+
+
+class AttitudeView(NamedTuple):
+    """The fields of a raw ``fgs_msgs/Attitude`` (all of them but ``header.frame_id``)."""
+    sec: int
+    nanosec: int
+    step: int
+    pitch_rad: float
+    cross_pitch_rad: float
+    roll_rad: float
+
+
+class FsmStateView(NamedTuple):
+    """The fields of a raw ``fgs_msgs/FsmState`` (all of them but ``header.frame_id``)."""
+    sec: int
+    nanosec: int
+    step: int
+    tip_rad: float
+    tilt_rad: float
+
+
+class EstimateView(NamedTuple):
+    """The fields of a raw ``fgs_msgs/Estimate`` the controller uses (the input arrays and roll are not read)."""
+    sec: int
+    nanosec: int
+    step: int
+    mode: int
+    valid: bool
+    x_mm: float
+    y_mm: float
+
+
+class PlantTruthView(NamedTuple):
+    """The fields of a raw ``fgs_msgs/PlantTruth`` a camera uses (the science stars and roll sensor are not read)."""
+    sec: int
+    nanosec: int
+    step: int
+    fsm_tip_rad: float
+    fsm_tilt_rad: float
+    camera_names: tuple[str, ...]
+    camera_x_mm: tuple[float, ...]
+    camera_y_mm: tuple[float, ...]
+
+
+def attitude(raw: bytes) -> AttitudeView:
+    """A raw ``fgs_msgs/Attitude`` (raises :class:`CdrError` when too short)."""
+    e, sec, ns, o = _after_header(raw)
+    v, _ = _fixed(_STEP_3D, raw, o, e, 'Attitude')
+    return AttitudeView(sec, ns, *v)
+
+
+def fsm_state(raw: bytes) -> FsmStateView:
+    """A raw ``fgs_msgs/FsmState`` (raises :class:`CdrError` when too short)."""
+    e, sec, ns, o = _after_header(raw)
+    v, _ = _fixed(_STEP_2D, raw, o, e, 'FsmState')
+    return FsmStateView(sec, ns, *v)
+
+
+def estimate(raw: bytes) -> EstimateView:
+    """A raw ``fgs_msgs/Estimate``, up to ``y_mm`` (raises :class:`CdrError` when too short)."""
+    e, sec, ns, o = _after_header(raw)
+    (step, mode, valid, x, y), _ = _fixed(_STEP_MODE_VALID_2D, raw, o, e, 'Estimate')
+    return EstimateView(sec, ns, step, mode, bool(valid), x, y)
+
+
+def _f64_sequence(raw: bytes, o: int, e: str) -> tuple[tuple[float, ...], int]:
+    n, o = _u32(raw, o, e)
+    if not n:
+        return (), o
+    o = _align(o, 8)
+    if o + 8 * n > len(raw):
+        raise CdrError(f'a float64 sequence of {n} at offset {o} runs past the {len(raw)} bytes of the message')
+    return struct.unpack_from(f'{e}{n}d', raw, o), o + 8 * n
+
+
+def plant_truth(raw: bytes) -> PlantTruthView:
+    """A raw ``fgs_msgs/PlantTruth``, up to ``camera_y_mm`` (raises :class:`CdrError` when too short)."""
+    e, sec, ns, o = _after_header(raw)
+    (step, tip, tilt), o = _fixed(_STEP_2D, raw, o, e, 'PlantTruth')
+    n, o = _u32(raw, o, e)
+    names = []
+    for _ in range(n):
+        name, o = _string(raw, o, e)
+        names.append(name)
+    x, o = _f64_sequence(raw, o, e)
+    y, o = _f64_sequence(raw, o, e)
+    return PlantTruthView(sec, ns, step, tip, tilt, tuple(names), x, y)

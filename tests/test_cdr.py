@@ -1,0 +1,117 @@
+"""fgs_nodes.cdr: the nodes' in-place readers of raw CDR against rclpy's serialisation (and rosbags' big-endian)."""
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from rclpy.serialization import serialize_message
+
+from fgs_msgs import msg as M
+from fgs_nodes import cdr
+from fgs_nodes.bag.typestore import typestore
+
+# frame_id lengths 0..9 move every later field across each alignment; names of 1..6 characters likewise
+CASES = [(fid, names) for fid in ('', 'a', 'fs', 'fsm', 'fsc1', 'focal_plane', 'x' * 9)
+         for names in ((), ('fsc1',), ('a', 'bb', 'ccc'), ('fsc1', 'fsc2', 'rsc', 'sixsix'))]
+
+
+def _floats(rng, n):
+    v = list(rng.normal(0, 1e-3, n))
+    if n:
+        v[0] = math.nan if rng.random() < 0.3 else v[0]     # a topic can carry a NaN: the nodes check it
+    return v
+
+
+def _header(m, rng, frame_id):
+    m.header.stamp = Time(sec=int(rng.integers(0, 2**31 - 1)), nanosec=int(rng.integers(0, 10**9)))
+    m.header.frame_id = frame_id
+
+
+def _same(a, b):
+    return a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b))
+
+
+def _assert_view(view, expected: dict):
+    for k, v in expected.items():
+        got = getattr(view, k)
+        if isinstance(v, (list, tuple)):
+            assert len(got) == len(v) and all(map(_same, got, v)), (k, got, v)
+        else:
+            assert _same(got, v), (k, got, v)
+
+
+@pytest.mark.parametrize('frame_id,names', CASES)
+def test_every_reader_gives_the_fields_rclpy_serialised(frame_id, names):
+    rng = np.random.default_rng(len(frame_id) * 10 + len(names))
+    a = M.Attitude()
+    _header(a, rng, frame_id)
+    a.step = int(rng.integers(0, 2**63))
+    a.pitch_rad, a.cross_pitch_rad, a.roll_rad = _floats(rng, 3)
+    _assert_view(cdr.attitude(serialize_message(a)),
+                 dict(sec=a.header.stamp.sec, nanosec=a.header.stamp.nanosec, step=a.step, pitch_rad=a.pitch_rad,
+                      cross_pitch_rad=a.cross_pitch_rad, roll_rad=a.roll_rad))
+    s = M.FsmState()
+    _header(s, rng, frame_id)
+    s.step = int(rng.integers(0, 2**40))
+    s.tip_rad, s.tilt_rad = _floats(rng, 2)
+    _assert_view(cdr.fsm_state(serialize_message(s)),
+                 dict(sec=s.header.stamp.sec, nanosec=s.header.stamp.nanosec, step=s.step, tip_rad=s.tip_rad,
+                      tilt_rad=s.tilt_rad))
+    e = M.Estimate()
+    _header(e, rng, frame_id)
+    e.step, e.mode, e.valid = int(rng.integers(0, 2**40)), int(rng.integers(0, 4)), bool(rng.random() < 0.5)
+    e.x_mm, e.y_mm = _floats(rng, 2)
+    e.camera_names = list(names)
+    e.weights = _floats(rng, len(names))
+    e.ages_s = _floats(rng, len(names))
+    e.roll_rad, e.roll_valid = 1e-4, True
+    _assert_view(cdr.estimate(serialize_message(e)),
+                 dict(sec=e.header.stamp.sec, nanosec=e.header.stamp.nanosec, step=e.step, mode=e.mode,
+                      valid=e.valid, x_mm=e.x_mm, y_mm=e.y_mm))
+    t = M.PlantTruth()
+    _header(t, rng, frame_id)
+    t.step = int(rng.integers(0, 2**40))
+    t.fsm_tip_rad, t.fsm_tilt_rad = _floats(rng, 2)
+    t.camera_names = list(names)
+    t.camera_x_mm, t.camera_y_mm = _floats(rng, len(names)), _floats(rng, len(names))
+    t.science_x_mm, t.science_y_mm = _floats(rng, 16), _floats(rng, 16)
+    _assert_view(cdr.plant_truth(serialize_message(t)),
+                 dict(sec=t.header.stamp.sec, nanosec=t.header.stamp.nanosec, step=t.step,
+                      fsm_tip_rad=t.fsm_tip_rad, fsm_tilt_rad=t.fsm_tilt_rad, camera_names=tuple(names),
+                      camera_x_mm=t.camera_x_mm.tolist(), camera_y_mm=t.camera_y_mm.tolist()))
+
+
+@pytest.mark.parametrize('frame_id', ['', 'fsm', 'focal_plane'])
+def test_big_endian_cdr_is_read_as_well(frame_id):
+    """rmw_fastrtps writes the host's order; a big-endian writer's bytes (rosbags' serialiser) read the same."""
+    ts = typestore()
+    Header, Stamp = ts.types['std_msgs/msg/Header'], ts.types['builtin_interfaces/msg/Time']
+    PT = ts.types['fgs_msgs/msg/PlantTruth']
+    m = PT(header=Header(stamp=Stamp(sec=7, nanosec=8), frame_id=frame_id), step=123, fsm_tip_rad=1e-5,
+           fsm_tilt_rad=-2e-5, camera_names=['fsc1', 'fsc2'], camera_x_mm=np.array([0.1, 0.2]),
+           camera_y_mm=np.array([0.3, 0.4]), science_x_mm=np.zeros(3), science_y_mm=np.ones(3),
+           roll_sensor_x_px=0.0, roll_sensor_valid=False)
+    raw = bytes(ts.serialize_cdr(m, 'fgs_msgs/msg/PlantTruth', little_endian=False))
+    assert raw[1] == 0
+    assert cdr.plant_truth(raw) == (7, 8, 123, 1e-5, -2e-5, ('fsc1', 'fsc2'), (0.1, 0.2), (0.3, 0.4))
+    A = ts.types['fgs_msgs/msg/Attitude']
+    a = A(header=Header(stamp=Stamp(sec=1, nanosec=2), frame_id=frame_id), step=9, pitch_rad=1.0,
+          cross_pitch_rad=2.0, roll_rad=3.0)
+    assert cdr.attitude(bytes(ts.serialize_cdr(a, 'fgs_msgs/msg/Attitude', little_endian=False))) == (1, 2, 9, 1.0, 2.0,
+                                                                                                     3.0)
+
+
+@pytest.mark.parametrize('reader', [cdr.attitude, cdr.fsm_state, cdr.estimate, cdr.plant_truth])
+def test_truncated_bytes_are_a_cdr_error_not_a_wrong_value(reader):
+    t = M.PlantTruth()
+    t.header.frame_id = 'focal_plane'
+    t.camera_names = ['fsc1', 'fsc2']
+    t.camera_x_mm, t.camera_y_mm = [0.1, 0.2], [0.3, 0.4]
+    full = {cdr.attitude: M.Attitude(), cdr.fsm_state: M.FsmState(), cdr.estimate: M.Estimate(),
+            cdr.plant_truth: t}[reader]
+    full.header.frame_id = 'focal_plane'
+    raw = serialize_message(full)
+    reader(raw)
+    for n in (0, 3, 15, 20, len(raw) // 2):
+        with pytest.raises(cdr.CdrError):
+            reader(raw[:n])
