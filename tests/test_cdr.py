@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from fgs_msgs import msg as M
 from fgs_nodes import cdr
@@ -115,3 +115,54 @@ def test_truncated_bytes_are_a_cdr_error_not_a_wrong_value(reader):
     for n in (0, 3, 15, 20, len(raw) // 2):
         with pytest.raises(cdr.CdrError):
             reader(raw[:n])
+
+
+@pytest.mark.parametrize('frame_id,names', CASES)
+def test_every_encoder_gives_bytes_rclpy_reads_back_as_the_fields(frame_id, names):
+    """The nodes publish these bytes as they are: rclpy (the typed subscribers) must read exactly the fields."""
+    rng = np.random.default_rng(100 + len(frame_id) * 10 + len(names))
+    sec, ns = int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 10**9))
+
+    def check(raw, cls, fields):
+        m = deserialize_message(raw, cls)
+        assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (sec, ns, frame_id)
+        for k, v in fields.items():
+            got = getattr(m, k)
+            got = got.tolist() if hasattr(got, 'tolist') else got
+            if isinstance(v, (list, tuple)):
+                assert len(got) == len(v) and all(map(_same, got, v)), (k, got, v)
+            else:
+                assert _same(got, v), (k, got, v)
+
+    step = int(rng.integers(0, 2**63))
+    f = _floats(rng, 4)
+    check(cdr.FixedEncoder(frame_id, 'Q3d').pack(sec, ns, step, *f[:3]), M.Attitude,
+          dict(step=step, pitch_rad=f[0], cross_pitch_rad=f[1], roll_rad=f[2]))
+    check(cdr.FixedEncoder(frame_id, 'Q2d').pack(sec, ns, step, *f[:2]), M.FsmState,
+          dict(step=step, tip_rad=f[0], tilt_rad=f[1]))
+    check(cdr.FixedEncoder(frame_id, 'Q4d').pack(sec, ns, step, *f), M.FsmCommand,
+          dict(step=step, tip_rad=f[0], tilt_rad=f[1], integral_x_mm_s=f[2], integral_y_mm_s=f[3]))
+    w, a = _floats(rng, len(names)), _floats(rng, len(names))
+    raw = cdr.EstimateEncoder(frame_id, names).pack(sec, ns, step, 2, True, f[0], f[1], w, a, f[2], True)
+    check(raw, M.Estimate, dict(step=step, mode=2, valid=True, x_mm=f[0], y_mm=f[1], camera_names=list(names),
+                                weights=w, ages_s=a, roll_rad=f[2], roll_valid=True))
+    assert cdr.estimate(raw) == (sec, ns, step, 2, True, f[0], f[1]) or math.isnan(f[0])
+    for n_sci in (0, 1, 16):
+        x, y, sx, sy = (_floats(rng, k) for k in (len(names), len(names), n_sci, n_sci))
+        raw = cdr.PlantTruthEncoder(frame_id, names, n_sci).pack(sec, ns, step, f[0], f[1], x, y, sx, sy, f[3],
+                                                                  bool(n_sci))
+        check(raw, M.PlantTruth, dict(step=step, fsm_tip_rad=f[0], fsm_tilt_rad=f[1], camera_names=list(names),
+                                      camera_x_mm=x, camera_y_mm=y, science_x_mm=sx, science_y_mm=sy,
+                                      roll_sensor_x_px=f[3], roll_sensor_valid=bool(n_sci)))
+        v = cdr.plant_truth(raw)
+        assert v.camera_names == tuple(names) and v.step == step
+
+
+def test_an_encoder_refuses_arrays_of_another_length():
+    e = cdr.PlantTruthEncoder('focal_plane', ('fsc1', 'fsc2'), 3)
+    e.pack(1, 2, 3, 0.0, 0.0, [1.0, 2.0], [1.0, 2.0], [0.0] * 3, [0.0] * 3, 0.0, False)
+    with pytest.raises(ValueError, match='3 values for a sequence of 2'):
+        e.pack(1, 2, 3, 0.0, 0.0, [1.0, 2.0, 3.0], [1.0, 2.0], [0.0] * 3, [0.0] * 3, 0.0, False)
+    with pytest.raises(ValueError, match='1 weights and 2 ages for 2 inputs'):
+        cdr.EstimateEncoder('focal_plane', ('fsc1', 'fsc2')).pack(1, 2, 3, 1, True, 0.0, 0.0, [1.0], [0.1, 0.2],
+                                                                  0.0, False)

@@ -159,3 +159,116 @@ def plant_truth(raw: bytes) -> PlantTruthView:
     x, o = _f64_sequence(raw, o, e)
     y, o = _f64_sequence(raw, o, e)
     return PlantTruthView(sec, ns, step, tip, tilt, tuple(names), x, y)
+
+
+# -- writing: each message serialised once, from plain values (no Python message, no rclpy conversion) ---------------
+
+_ENCAP_LE = b'\x00\x01\x00\x00'      # XCDR1, little endian, no options
+_STAMP_LE = _STAMP['<']
+
+
+class _Piece:
+    """Offset bookkeeping while a layout is laid out once: padding bytes and constant strings as bytes."""
+
+    def __init__(self, frame_id: str):
+        self.o = 12                                    # past the encapsulation and the stamp
+        self.head = self.string(frame_id)              # header.frame_id
+
+    def pad(self, n: int) -> bytes:
+        p = (-(self.o - 4)) % n
+        self.o += p
+        return b'\0' * p
+
+    def string(self, s: str) -> bytes:
+        b = s.encode('utf-8') + b'\0'
+        out = self.pad(4) + struct.pack('<I', len(b)) + b
+        self.o += 4 + len(b)
+        return out
+
+    def fixed(self, code: str, align: int = 8) -> tuple[bytes, struct.Struct]:
+        """Padding to ``align`` and the Struct of the fields ``code`` that follow (packed without gaps)."""
+        p = self.pad(align)
+        st = struct.Struct('<' + code)
+        self.o += st.size
+        return p, st
+
+    def f64_sequence(self, n: int) -> tuple[bytes, struct.Struct]:
+        """Padding, then the Struct of the count and the ``n`` float64 (with the padding between them)."""
+        p = self.pad(4)
+        inner = (-(self.o + 4 - 4)) % 8 if n else 0
+        st = struct.Struct(f'<I{inner}x{n}d' if n else '<I')
+        self.o += st.size
+        return p, st
+
+
+class FixedEncoder:
+    """A message that is ``std_msgs/Header`` then fixed-size fields: Attitude ``('Q3d')``, FsmState ``('Q2d')``,
+    FsmCommand ``('Q4d')``; ``frame_id`` is the node's, the same every message.
+
+    ``pack(sec, nanosec, *fields)`` gives the CDR bytes to publish (``Publisher.publish`` takes bytes as they are).
+    """
+
+    def __init__(self, frame_id: str, code: str):
+        p = _Piece(frame_id)
+        pad, self._tail = p.fixed(code)
+        self._head = p.head + pad
+
+    def pack(self, sec: int, nanosec: int, *fields) -> bytes:
+        return _ENCAP_LE + _STAMP_LE.pack(sec, nanosec) + self._head + self._tail.pack(*fields)
+
+
+class EstimateEncoder:
+    """``fgs_msgs/Estimate`` for fixed ``frame_id`` and input names (the estimator's, every step)."""
+
+    def __init__(self, frame_id: str, camera_names):
+        p = _Piece(frame_id)
+        pad, self._fixed = p.fixed('QBB6x2d')
+        self._head = p.head + pad
+        n = len(camera_names)
+        self._names = p.pad(4) + struct.pack('<I', n)
+        p.o += 4
+        self._names += b''.join(p.string(s) for s in camera_names)
+        self._wpad, self._w = p.f64_sequence(n)
+        self._apad, self._a = p.f64_sequence(n)
+        self._rpad, self._roll = p.fixed('dB')
+        self._n = n
+
+    def pack(self, sec: int, nanosec: int, step: int, mode: int, valid: bool, x_mm: float, y_mm: float, weights,
+             ages_s, roll_rad: float, roll_valid: bool) -> bytes:
+        n = self._n
+        if len(weights) != n or len(ages_s) != n:
+            raise ValueError(f'{len(weights)} weights and {len(ages_s)} ages for {n} inputs')
+        return b''.join((_ENCAP_LE, _STAMP_LE.pack(sec, nanosec), self._head,
+                         self._fixed.pack(step, mode, valid, x_mm, y_mm), self._names,
+                         self._wpad, self._w.pack(n, *weights), self._apad, self._a.pack(n, *ages_s),
+                         self._rpad, self._roll.pack(roll_rad, roll_valid)))
+
+
+class PlantTruthEncoder:
+    """``fgs_msgs/PlantTruth`` for a fixed ``frame_id``, camera names and number of science stars (the plant's)."""
+
+    def __init__(self, frame_id: str, camera_names, n_science: int):
+        p = _Piece(frame_id)
+        pad, self._fixed = p.fixed('Q2d')
+        self._head = p.head + pad
+        c = len(camera_names)
+        self._names = p.pad(4) + struct.pack('<I', c)
+        p.o += 4
+        self._names += b''.join(p.string(s) for s in camera_names)
+        self._seq = [p.f64_sequence(k) for k in (c, c, n_science, n_science)]
+        self._rpad, self._roll = p.fixed('dB')
+        self._c, self._s = c, n_science
+
+    def pack(self, sec: int, nanosec: int, step: int, fsm_tip_rad: float, fsm_tilt_rad: float, camera_x_mm,
+             camera_y_mm, science_x_mm, science_y_mm, roll_sensor_x_px: float, roll_sensor_valid: bool) -> bytes:
+        parts = [_ENCAP_LE, _STAMP_LE.pack(sec, nanosec), self._head,
+                 self._fixed.pack(step, fsm_tip_rad, fsm_tilt_rad), self._names]
+        for (pad, st), values, n in zip(self._seq, (camera_x_mm, camera_y_mm, science_x_mm, science_y_mm),
+                                        (self._c, self._c, self._s, self._s)):
+            if len(values) != n:
+                raise ValueError(f'{len(values)} values for a sequence of {n}')
+            parts.append(pad)
+            parts.append(st.pack(n, *values))
+        parts.append(self._rpad)
+        parts.append(self._roll.pack(roll_sensor_x_px, roll_sensor_valid))
+        return b''.join(parts)

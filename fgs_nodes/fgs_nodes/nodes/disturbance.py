@@ -4,6 +4,7 @@ lockstep: Attitude(k) for every k up to /clock step + RUN_AHEAD_STEPS (it
 depends on nothing else, so it may run a little ahead of the loop).
 realtime: a thread steps from absolute wall-clock deadlines t0 + k dt (t0 from
 the coordinator's start message on /clock) and catches up when late.
+Each Attitude is serialised once, from the values (``fgs_nodes.cdr``).
 """
 from __future__ import annotations
 
@@ -15,10 +16,11 @@ from rosgraph_msgs.msg import Clock
 
 from fgs_msgs.msg import Attitude
 
+from .. import cdr
 from .. import topics as T
 from ..core.model import disturbance_modes
-from ..core.timebase import n_steps, stamp_s, step_of_stamp
-from .base import FgsNode, spin_main, to_time
+from ..core.timebase import n_steps, ns_from_s, sec_nanosec, stamp_s, step_of_stamp
+from .base import FgsNode, spin_main
 
 
 class Disturbance(FgsNode):
@@ -35,15 +37,11 @@ class Disturbance(FgsNode):
         self.next = 0
         self.epoch = None
         self.pub = self.topic_publisher(Attitude, T.ATTITUDE)
+        self.encoder = cdr.FixedEncoder('gondola', 'Q3d')   # step, pitch, cross-pitch, roll
         self.sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
 
     def publish_step(self, k: int, stamp_s: float) -> None:
-        m = Attitude()
-        m.header.stamp = to_time(stamp_s)
-        m.header.frame_id = 'gondola'
-        m.step = k
-        m.pitch_rad, m.cross_pitch_rad, m.roll_rad = self.att[k]
-        self.pub.publish(m)
+        self.pub.publish(self.encoder.pack(*sec_nanosec(ns_from_s(stamp_s)), k, *self.att[k]))
 
     def describe(self) -> str:
         src = f'attitude from {self.p["attitude_csv"]}' if self.p['attitude_csv'] else 'synthetic modes'

@@ -24,6 +24,8 @@ step k also waits for FsmState(k) and every gyro sample taken by t_k, and feeds
 the filter as the engine does: the samples in order, u_k, then the step's frames.
 A gyro sample that is not finite is replaced by the last good one (counted);
 realtime: whatever has arrived is used (missing samples held).
+
+Each Estimate is serialised once, from the values (``fgs_nodes.cdr``).
 """
 from __future__ import annotations
 
@@ -36,6 +38,7 @@ from sensor_msgs.msg import Imu
 
 from fgs_msgs.msg import Centroid, Estimate, FsmState, StepAck
 
+from .. import cdr
 from .. import topics as T
 from ..core import estimator as est
 from ..core import gate
@@ -79,6 +82,7 @@ class Estimator(FgsNode):
             self._init_kalman()
         q = self.time_mode
         self.pub = self.topic_publisher(Estimate, T.ESTIMATE)
+        self.encoder = cdr.EstimateEncoder('focal_plane', self.inputs)
         self.subs = [self.topic_subscription(Centroid, T.centroid_topic(c), self._centroid_cb(c)) for c in self.inputs]
         self.epoch = 0.0
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
@@ -265,21 +269,10 @@ class Estimator(FgsNode):
                 e = est.estimate(self.ep, est.KalmanState(self.zoh, self.kf), t)
             else:
                 e = est.estimate(self.ep, self.zoh, t)
-            out = Estimate()
-            out.header.stamp = stamp
-            out.header.frame_id = 'focal_plane'
-            out.step = k
-            out.mode = self.mode_code
-            out.valid = bool(e.valid)
-            out.x_mm = float(e.x_mm)
-            out.y_mm = float(e.y_mm)
-            out.camera_names = self.inputs
-            out.weights = [float(w) for w in e.weights]
-            out.ages_s = [float(a) for a in e.ages_s]
-            out.roll_rad = float(e.roll_rad)
-            out.roll_valid = bool(e.roll_valid)
-            self.pub.publish(out)
-            self.checks.step_done(k, out.header.stamp)
+            self.pub.publish(self.encoder.pack(
+                stamp.sec, stamp.nanosec, k, self.mode_code, bool(e.valid), float(e.x_mm), float(e.y_mm),
+                [float(w) for w in e.weights], [float(a) for a in e.ages_s], float(e.roll_rad), bool(e.roll_valid)))
+            self.checks.step_done(k, stamp)
 
     def on_clock(self, msg: Clock) -> None:
         if not self.lockstep and not self.epoch:

@@ -4,8 +4,9 @@ On Estimate(k) (in step order in lockstep): pi_update + fsm_update, publishes
 FsmCommand(k) and the applied FsmState(step=k+1), which the plant uses for
 step k+1 (and the lockstep coordinator takes as "step k complete").
 
-The Estimate is taken raw and read in place up to ``y_mm``
-(``fgs_nodes.cdr.estimate``: no Python message, no input arrays).
+The Estimate is taken raw and read in place up to ``y_mm``, and the command
+and state are serialised once from the values (``fgs_nodes.cdr``: no Python
+message).
 A valid estimate that is not finite holds the command (``core.control``) and
 is counted; realtime: an estimate whose step repeats or jumps more than
 MAX_STEP_GAP ahead is dropped (a stray publisher cannot make the loop skip
@@ -22,8 +23,8 @@ from fgs_msgs.msg import FsmState as FsmStateMsg
 from .. import cdr
 from .. import topics as T
 from ..core.control import ControllerParams, FsmState, PiState, fsm_update, pi_update
-from ..core.timebase import n_steps, stamp_s
-from .base import FgsNode, spin_main, to_time, view_stamp
+from ..core.timebase import n_steps, ns_from_s, sec_nanosec, stamp_s
+from .base import FgsNode, spin_main, view_stamp
 from .inputs import InputChecks
 from .stepbuffer import StepBuffer
 
@@ -42,6 +43,8 @@ class FsmController(FgsNode):
         q = self.time_mode
         self.cmd_pub = self.topic_publisher(FsmCommand, T.FSM_COMMAND)
         self.state_pub = self.topic_publisher(FsmStateMsg, T.FSM_STATE)
+        self.cmd_encoder = cdr.FixedEncoder('fsm', 'Q4d')     # step, tip, tilt, integral x, integral y
+        self.state_encoder = cdr.FixedEncoder('fsm', 'Q2d')   # step, tip, tilt
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
         self.sub = self.topic_subscription(Estimate, T.ESTIMATE, self.on_estimate, raw=True)
 
@@ -77,23 +80,13 @@ class FsmController(FgsNode):
         if self.closed:
             self.pi = pi_update(self.cp, self.pi, bool(e.valid), e.x_mm, e.y_mm, self.dt)
             self.fsm = fsm_update(self.cp, self.fsm, self.pi.tip_rad, self.pi.tilt_rad, self.dt)
-        c = FsmCommand()
-        c.header.stamp = stamp
-        c.header.frame_id = 'fsm'
-        c.step = k
-        c.tip_rad = float(self.pi.tip_rad)
-        c.tilt_rad = float(self.pi.tilt_rad)
-        c.integral_x_mm_s = float(self.pi.integral_x_mm_s)
-        c.integral_y_mm_s = float(self.pi.integral_y_mm_s)
-        self.cmd_pub.publish(c)
-        s = FsmStateMsg()
-        s.header.stamp = to_time(stamp_s(stamp) + self.dt) if not self.lockstep else to_time((k + 1) * self.dt)
-        s.header.frame_id = 'fsm'
-        s.step = k + 1
-        s.tip_rad = float(self.fsm.tip_rad)
-        s.tilt_rad = float(self.fsm.tilt_rad)
-        self.state_pub.publish(s)
-        self.checks.step_done(k, c.header.stamp)
+        pi = self.pi
+        self.cmd_pub.publish(self.cmd_encoder.pack(e.sec, e.nanosec, k, float(pi.tip_rad), float(pi.tilt_rad),
+                                                   float(pi.integral_x_mm_s), float(pi.integral_y_mm_s)))
+        t_next = stamp_s(stamp) + self.dt if not self.lockstep else (k + 1) * self.dt
+        self.state_pub.publish(self.state_encoder.pack(*sec_nanosec(ns_from_s(t_next)), k + 1,
+                                                       float(self.fsm.tip_rad), float(self.fsm.tilt_rad)))
+        self.checks.step_done(k, stamp)
 
 
 def main(args=None):

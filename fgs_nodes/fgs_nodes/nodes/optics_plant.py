@@ -9,8 +9,8 @@ lockstep: step k is traced only when both Attitude(k) and FsmState(k) are in
 (buffered by step, so cross-topic delivery order does not matter).
 realtime: each Attitude(k) is traced with the latest applied FSM state.
 
-Both inputs are taken raw and read in place (``fgs_nodes.cdr``: the fields
-used, no Python message built). A non-finite attitude or FSM state is replaced
+Both inputs are taken raw and read in place, and each PlantTruth is
+serialised once from the values (``fgs_nodes.cdr``: no Python message). A non-finite attitude or FSM state is replaced
 by the last good one and counted; realtime: an Attitude whose step repeats or jumps more than
 MAX_STEP_GAP ahead is dropped (``InputChecks``).
 """
@@ -48,6 +48,7 @@ class OpticsPlant(FgsNode):
         self.last_att = (0.0, 0.0, 0.0)
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.p['dt_s']))
         self.pub = self.topic_publisher(PlantTruth, T.PLANT_TRUTH)
+        self.encoder = cdr.PlantTruthEncoder('focal_plane', self.names, len(self.model.science_mm))
         self.sub_att = self.topic_subscription(Attitude, T.ATTITUDE, self.on_attitude, raw=True)
         self.sub_fsm = self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm, raw=True)
 
@@ -88,23 +89,14 @@ class OpticsPlant(FgsNode):
         self.last_att = tuple(att)
         cam = self.model.camera_truth_fast_mm(att, tip, tilt)
         sci = self.model.science_truth_fast_mm(att, tip, tilt)
-        m = PlantTruth()
-        m.header.stamp = stamp = view_stamp(a)
-        m.header.frame_id = 'focal_plane'
-        m.step = a.step
-        m.fsm_tip_rad = tip
-        m.fsm_tilt_rad = tilt
-        m.camera_names = self.names
-        m.camera_x_mm = [float(c[0]) for c in cam]
-        m.camera_y_mm = [float(c[1]) for c in cam]
-        m.science_x_mm = [xy[0] for xy in sci]
-        m.science_y_mm = [xy[1] for xy in sci]
-        if self.rsc_index:   # without an RSC: 0 and not valid (a topic carries no NaN)
+        rsc_px, rsc_valid = 0.0, False   # without an RSC: 0 and not valid (a topic carries no NaN)
+        if self.rsc_index:
             i = self.rsc_index[0]
-            m.roll_sensor_x_px = float(cam[i][0]) / self.cams[i].pixel_mm
-            m.roll_sensor_valid = True
-        self.pub.publish(m)
-        self.checks.step_done(a.step, stamp)
+            rsc_px, rsc_valid = float(cam[i][0]) / self.cams[i].pixel_mm, True
+        self.pub.publish(self.encoder.pack(
+            a.sec, a.nanosec, a.step, tip, tilt, [float(c[0]) for c in cam], [float(c[1]) for c in cam],
+            [xy[0] for xy in sci], [xy[1] for xy in sci], rsc_px, rsc_valid))
+        self.checks.step_done(a.step, view_stamp(a))
 
 
 def main(args=None):
