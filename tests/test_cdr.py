@@ -158,6 +158,18 @@ def test_every_encoder_gives_bytes_rclpy_reads_back_as_the_fields(frame_id, name
         assert v.camera_names == tuple(names) and v.step == step
 
 
+@pytest.mark.parametrize('frame_id', ['', 'x', 'focal_plane'])
+@pytest.mark.parametrize('node_name', ['', 'a', 'fsc1', 'camera_seven'])
+def test_a_step_ack_encoding_reads_back_in_rclpy_and_in_the_recorders_reader(frame_id, node_name):
+    from fgs_nodes import bag as B
+    raw = cdr.StepAckEncoder(node_name, frame_id).pack(12, 34, 2**40 + 5, 77)
+    m = deserialize_message(raw, M.StepAck)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id, m.node_name, m.step,
+            m.frames_published) == (12, 34, frame_id, node_name, 2**40 + 5, 77)
+    v = B.step_ack_fields(raw)
+    assert (v.node_name, v.step, v.frames_published, B.stamp_ns(raw)) == (node_name, 2**40 + 5, 77, 12 * 10**9 + 34)
+
+
 def test_an_encoder_refuses_arrays_of_another_length():
     e = cdr.PlantTruthEncoder('focal_plane', ('fsc1', 'fsc2'), 3)
     e.pack(1, 2, 3, 0.0, 0.0, [1.0, 2.0], [1.0, 2.0], [0.0] * 3, [0.0] * 3, 0.0, False)

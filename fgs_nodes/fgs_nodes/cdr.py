@@ -272,3 +272,16 @@ class PlantTruthEncoder:
         parts.append(self._rpad)
         parts.append(self._roll.pack(roll_sensor_x_px, roll_sensor_valid))
         return b''.join(parts)
+
+
+class StepAckEncoder:
+    """``fgs_msgs/StepAck`` of one node (``node_name`` fixed; ``header.frame_id`` empty, as the cameras send it)."""
+
+    def __init__(self, node_name: str, frame_id: str = ''):
+        p = _Piece(frame_id)
+        name = p.string(node_name)
+        pad, self._tail = p.fixed('QI')
+        self._head = p.head + name + pad
+
+    def pack(self, sec: int, nanosec: int, step: int, frames_published: int) -> bytes:
+        return _ENCAP_LE + _STAMP_LE.pack(sec, nanosec) + self._head + self._tail.pack(step, frames_published)

@@ -25,7 +25,9 @@ the filter as the engine does: the samples in order, u_k, then the step's frames
 A gyro sample that is not finite is replaced by the last good one (counted);
 realtime: whatever has arrived is used (missing samples held).
 
-Each Estimate is serialised once, from the values (``fgs_nodes.cdr``).
+Each Estimate is serialised once, from the values (``fgs_nodes.cdr``); the
+cameras' StepAcks (about one per camera per step) are taken raw and read in
+place (``bag.step_ack_fields``, the recorder's reader).
 """
 from __future__ import annotations
 
@@ -33,11 +35,13 @@ import math
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from fgs_msgs.msg import Centroid, Estimate, FsmState, StepAck
 
+from .. import bag as B
 from .. import cdr
 from .. import topics as T
 from ..core import estimator as est
@@ -45,7 +49,7 @@ from ..core import gate
 from ..core import gyro as G
 from ..core.kalman import Frame, filter_from_blocks
 from ..core.params import OWN
-from ..core.timebase import n_steps, stamp_ns, stamp_s, step_of_stamp
+from ..core.timebase import n_steps, stamp_from_ns, stamp_ns, stamp_s, step_of_stamp
 from .base import FgsNode, spin_main, to_time
 from .inputs import InputChecks
 from .stepbuffer import StepBuffer
@@ -86,7 +90,7 @@ class Estimator(FgsNode):
         self.subs = [self.topic_subscription(Centroid, T.centroid_topic(c), self._centroid_cb(c)) for c in self.inputs]
         self.epoch = 0.0
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
-        self.ack_sub = self.topic_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack)
+        self.ack_sub = self.topic_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, raw=True)
 
     def _init_kalman(self) -> None:
         """mode kalman: the filter (from the same blocks as the engine's), the FSM-state buffer and the gyro."""
@@ -198,7 +202,8 @@ class Estimator(FgsNode):
             self._advance()
         return cb
 
-    def on_ack(self, msg: StepAck) -> None:
+    def on_ack(self, raw: bytes) -> None:
+        msg = B.step_ack_fields(raw)
         c = msg.node_name
         if c not in self.slot:
             return
@@ -210,7 +215,8 @@ class Estimator(FgsNode):
             slot, n = self.slot[c], msg.frames_published
             for j in range(self.last_ack[c] + 1, msg.step):
                 self.acks.put(j, (n, None), slot=slot)   # stamp None: the step's own time (as the camera stamps it)
-        if not self.acks.put(msg.step, (msg.frames_published, msg.header.stamp), slot=self.slot[c]):
+        stamp = stamp_from_ns(B.stamp_ns(raw), Time)
+        if not self.acks.put(msg.step, (msg.frames_published, stamp), slot=self.slot[c]):
             return
         self.last_ack[c] = max(self.last_ack[c], msg.step)
         self._advance()

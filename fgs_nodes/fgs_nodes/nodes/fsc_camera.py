@@ -64,6 +64,7 @@ class FscCamera(FgsNode):
         q = self.time_mode
         self.pub = self.topic_publisher(Centroid, T.centroid_topic(self.name))
         self.ack_pub = self.topic_publisher(StepAck, T.LOCKSTEP_ACK)
+        self.ack_encoder = cdr.StepAckEncoder(self.name)   # serialised once, from the values
         self.sub = self.topic_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, raw=True)
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
 
@@ -149,12 +150,7 @@ class FscCamera(FgsNode):
             return
         k, stamp, frames = self.ack_due
         self.ack_due = None
-        a = StepAck()
-        a.header.stamp = stamp
-        a.node_name = self.name
-        a.step = k
-        a.frames_published = frames
-        self.ack_pub.publish(a)
+        self.ack_pub.publish(self.ack_encoder.pack(stamp.sec, stamp.nanosec, k, frames))
 
     def publish_centroid(self, c, stamp) -> None:
         m = Centroid()
