@@ -5,10 +5,12 @@ EventsExecutor, as the nodes spin), with the lockstep QoS (reliable, transient-l
 than ``--window`` are unacknowledged; each side measures its own CPU (user + system, every thread: DDS's included)
 over the messages, divided by their number:
 
-* publish [us]: building the message in Python and ``Publisher.publish`` (serialisation, the DDS write);
+* publish [us]: typed, building the message in Python and ``Publisher.publish`` (rclpy's conversion and
+  serialisation, the DDS write); raw, the CDR bytes from ``fgs_nodes.cdr``'s encoder (serialised once from the
+  values, as the nodes publish their per-step messages) and ``Publisher.publish`` of those bytes (the DDS write);
 * receive [us]: the executor taking the message and the callback getting it, typed (rclpy deserialises it into its
-  Python class, as the nodes' subscriptions do) or raw (``raw=True``, the recorder's way), the callback doing
-  nothing else.
+  Python class) or raw (``raw=True``: the recorder's way, and the nodes' for their per-step inputs, which they read
+  in place with ``fgs_nodes.cdr``), the callback doing nothing else.
 
 Then it prices a lockstep step of SuperBIT multi-star with the message counts of ``benchmarks/profile_graph.py``
 (passed with ``--per-step PUBLISHED RECEIVED``): CPU per step >= published x publish + received x receive, so on
@@ -84,6 +86,20 @@ def _message(kind: str, M, Time):
     return m
 
 
+def _encoded(kind: str):
+    """The bytes of :func:`_message`'s message from ``fgs_nodes.cdr``'s encoder, per step (the nodes' way)."""
+    from fgs_nodes import cdr
+    if kind == 'StepAck':
+        e = cdr.StepAckEncoder('')
+        return lambda i: e.pack(1, 2, i, 0)
+    if kind == 'Estimate':
+        e = cdr.EstimateEncoder('', ['fsc1', 'fsc2'])
+        return lambda i: e.pack(1, 2, i, 0, False, 0.0, 0.0, [0.5, 0.5], [0.01, 0.02], 0.0, False)
+    e = cdr.PlantTruthEncoder('', ['fsc1', 'fsc2'], 16)
+    sx, sy = [0.01 * i for i in range(16)], [0.02 * i for i in range(16)]
+    return lambda i: e.pack(1, 2, i, 0.0, 0.0, [0.1, 0.2], [0.3, 0.4], sx, sy, 0.0, False)
+
+
 def measure(kind: str, count: int, raw: bool, window: int) -> dict:
     import rclpy
     from builtin_interfaces.msg import Time
@@ -106,12 +122,16 @@ def measure(kind: str, count: int, raw: bool, window: int) -> dict:
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
     r0 = resource.getrusage(resource.RUSAGE_SELF)
+    encode = _encoded(kind) if raw else None
     for i in range(count):
         while i - acked['n'] > window:   # waiting blocks (no CPU); the progress acks are 1 per 100 messages
             ex.spin_once(timeout_sec=0.01)
-        m = _message(kind, M, Time)
-        m.step = i
-        pub.publish(m)
+        if raw:
+            pub.publish(encode(i))
+        else:
+            m = _message(kind, M, Time)
+            m.step = i
+            pub.publish(m)
     r1 = resource.getrusage(resource.RUSAGE_SELF)
     cpu_pub = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)   # every thread: DDS's sending too
     line = ''
@@ -146,17 +166,19 @@ def main() -> None:
                       f'receive {r["receive_us"]:6.1f} us', flush=True)
     finally:
         rclpy.try_shutdown()
-    pub_us = sum(out[f'{k} typed']['publish_us'] for k in KINDS) / len(KINDS)
-    recv_us = sum(out[f'{k} typed']['receive_us'] for k in KINDS) / len(KINDS)
     n_pub, n_recv = a.per_step
-    step_us = n_pub * pub_us + n_recv * recv_us
-    ceiling = a.cores * 1e6 / (100.0 * step_us)
-    print(f'a lockstep step: {n_pub:g} published x {pub_us:.1f} us + {n_recv:g} received x {recv_us:.1f} us '
-          f'(typed, mean of the kinds) = {step_us:.0f} us of CPU in messages alone; on {a.cores} cores at most '
-          f'{ceiling:.1f}x real time (100 steps per simulated second), before any work of the nodes')
+    summary = {}
+    for way in ('typed', 'raw'):
+        pub_us = sum(out[f'{k} {way}']['publish_us'] for k in KINDS) / len(KINDS)
+        recv_us = sum(out[f'{k} {way}']['receive_us'] for k in KINDS) / len(KINDS)
+        step_us = n_pub * pub_us + n_recv * recv_us
+        ceiling = a.cores * 1e6 / (100.0 * step_us)
+        summary[way] = {'step_us': step_us, 'ceiling_x_real_time': ceiling}
+        print(f'a lockstep step, {way}: {n_pub:g} published x {pub_us:.1f} us + {n_recv:g} received x '
+              f'{recv_us:.1f} us (mean of the kinds) = {step_us:.0f} us of CPU in messages alone; on {a.cores} '
+              f'cores at most {ceiling:.1f}x real time (100 steps per simulated second), before any work of the nodes')
     if a.json:
-        a.json.write_text(json.dumps({'messages': out, 'per_step': a.per_step, 'step_us': step_us,
-                                      'ceiling_x_real_time': ceiling}, indent=2))
+        a.json.write_text(json.dumps({'messages': out, 'per_step': a.per_step, **summary}, indent=2))
 
 
 if __name__ == '__main__':
