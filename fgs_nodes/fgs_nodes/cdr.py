@@ -185,6 +185,11 @@ class _Piece:
         self.o += 4 + len(b)
         return out
 
+    def string_sequence(self, names) -> bytes:
+        out = self.pad(4) + struct.pack('<I', len(names))
+        self.o += 4
+        return out + b''.join(self.string(s) for s in names)
+
     def fixed(self, code: str, align: int = 8) -> tuple[bytes, struct.Struct]:
         """Padding to ``align`` and the Struct of the fields ``code`` that follow (packed without gaps)."""
         p = self.pad(align)
@@ -225,9 +230,7 @@ class EstimateEncoder:
         pad, self._fixed = p.fixed('QBB6x2d')
         self._head = p.head + pad
         n = len(camera_names)
-        self._names = p.pad(4) + struct.pack('<I', n)
-        p.o += 4
-        self._names += b''.join(p.string(s) for s in camera_names)
+        self._names = p.string_sequence(camera_names)
         self._wpad, self._w = p.f64_sequence(n)
         self._apad, self._a = p.f64_sequence(n)
         self._rpad, self._roll = p.fixed('dB')
@@ -252,9 +255,7 @@ class PlantTruthEncoder:
         pad, self._fixed = p.fixed('Q2d')
         self._head = p.head + pad
         c = len(camera_names)
-        self._names = p.pad(4) + struct.pack('<I', c)
-        p.o += 4
-        self._names += b''.join(p.string(s) for s in camera_names)
+        self._names = p.string_sequence(camera_names)
         self._seq = [p.f64_sequence(k) for k in (c, c, n_science, n_science)]
         self._rpad, self._roll = p.fixed('dB')
         self._c, self._s = c, n_science
