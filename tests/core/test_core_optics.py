@@ -6,7 +6,6 @@ from numpy.testing import assert_allclose
 from fgs_nodes.core.optics import OpticsParams, OpticsPlant, mirror_normal_m, mount_matrix, reflect
 from fgs_nodes.core.model import scenario_plant_model
 from fgs_nodes.core.scenario import load_scenario
-from fgs_nodes.study import with_projection
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -97,23 +96,6 @@ def test_scalar_fast_path_equals_the_vectorised_trace(projection):
         # 1e-10 mm = 1e-13 m: rounding of ~1000 mm ray origins times the gain
         assert_allclose(np.array(p.displacement_fast_mm(att, tip, tilt)), p.displacement_mm(att, tip, tilt),
                         rtol=0, atol=1e-10)
-
-
-@pytest.mark.parametrize("name", ["superbit_multi", "gigabit_single", "superbit_single_rsc"])
-@pytest.mark.parametrize("projection", ["exact", "uniform"])
-def test_plant_model_plain_float_science_equals_the_vectorised_science(name, projection):
-    """The graph plant traces the science stars each step in plain floats (science_truth_fast_mm); the engine
-    traces the whole series at once (science_truth_mm). They agree to rounding, as the cameras' paths do."""
-    s = with_projection(load_scenario(f"{REPO_ROOT}/scenarios/{name}.yaml"), projection)
-    m = scenario_plant_model(s)
-    rng = np.random.default_rng(3)
-    for _ in range(20):
-        att = rng.normal(0, 3e-5, 3)
-        tip, tilt = rng.normal(0, 1e-4, 2)
-        fast = np.array(m.science_truth_fast_mm(list(att), float(tip), float(tilt))).reshape(-1, 2)
-        assert fast.shape == m.science_mm.shape
-        # 1e-10 mm: rounding of ~1000 mm ray origins times the gain (as the cameras' fast path)
-        assert_allclose(fast, m.science_truth_mm(att, tip, tilt), rtol=0, atol=1e-10)
 
 
 def test_time_series_trace_equals_step_by_step():

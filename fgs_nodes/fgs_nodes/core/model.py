@@ -111,12 +111,6 @@ class PlantModel:
         """True displacement of every science star, shape (S, 2) or (T, S, 2) [mm]."""
         return _trace(self.optics, np.asarray(attitude_rad, float), tip_rad, tilt_rad)[..., len(self.traced):, :]
 
-    def science_truth_fast_mm(self, attitude_rad, tip_rad: float, tilt_rad: float) -> list[tuple[float, float]]:
-        """:meth:`science_truth_mm` for one step in plain floats (the graph plant's per-step path): S pairs (x, y)
-        [mm], equal to the vectorised trace to rounding (1e-10 mm, ``OpticsPlant.displacement_fast_mm``); about a
-        fifth of its CPU for one step of SuperBIT's 16 stars."""
-        return self.optics.displacement_fast_mm(attitude_rad, tip_rad, tilt_rad)[len(self.traced):]
-
 
 def _trace(optics: OpticsPlant, att: NDArray[np.float64], tip, tilt) -> NDArray[np.float64]:
     """One step (att (3,)) or a time series (att (T, 3)), chunked for the latter."""

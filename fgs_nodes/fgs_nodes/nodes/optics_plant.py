@@ -88,14 +88,16 @@ class OpticsPlant(FgsNode):
             att = list(self.last_att)
         self.last_att = tuple(att)
         cam = self.model.camera_truth_fast_mm(att, tip, tilt)
-        sci = self.model.science_truth_fast_mm(att, tip, tilt)
+        # the vectorised trace, as the engine's (the bag's science stars bit-equal to its; the plain-float path
+        # agrees only to 1e-10 mm, which moves metrics fitted to the science stars by more than their tests allow)
+        sci = self.model.science_truth_mm(att, tip, tilt)
         rsc_px, rsc_valid = 0.0, False   # without an RSC: 0 and not valid (a topic carries no NaN)
         if self.rsc_index:
             i = self.rsc_index[0]
             rsc_px, rsc_valid = float(cam[i][0]) / self.cams[i].pixel_mm, True
         self.pub.publish(self.encoder.pack(
             a.sec, a.nanosec, a.step, tip, tilt, [float(c[0]) for c in cam], [float(c[1]) for c in cam],
-            [xy[0] for xy in sci], [xy[1] for xy in sci], rsc_px, rsc_valid))
+            sci[:, 0].tolist(), sci[:, 1].tolist(), rsc_px, rsc_valid))
         self.checks.step_done(a.step, view_stamp(a))
 
 
