@@ -154,6 +154,8 @@ def step_ack_fields(raw: bytes) -> StepAckView:
     ValueError
         If ``raw`` is too short for its own string lengths.
     """
+    if len(raw) < 16:                                 # encapsulation, stamp, frame_id's length
+        raise ValueError(f'a StepAck of {len(raw)} bytes: expected at least 16')
     endian = '<' if raw[1] == 1 else '>'
     o = 4 + 8                                         # past the encapsulation and the stamp
     name = ''

@@ -63,6 +63,21 @@ def to_time(t_s: float) -> Time:
     return stamp_from_s(t_s, Time)
 
 
+def reading(read, callback, reject):
+    """A raw subscription's callback that reads each message in place with ``read`` (an ``fgs_nodes.cdr`` reader:
+    bytes -> view) and gives ``callback`` the view; bytes ``read`` refuses (``ValueError``: shorter than the
+    fields they claim, a publisher of raw bytes on the topic) go to ``reject(reason, detail)`` instead, as
+    ``'malformed'`` (counted and reported like every other bad input, :class:`~.inputs.InputChecks`)."""
+    def cb(raw: bytes) -> None:
+        try:
+            view = read(raw)
+        except ValueError as exc:   # fgs_nodes.cdr.CdrError, bag.step_ack_fields
+            reject('malformed', f'{len(raw)} bytes: {exc}')
+            return
+        callback(view)
+    return cb
+
+
 def view_stamp(view) -> Time:
     """The ``header.stamp`` of a raw message read in place (an ``fgs_nodes.cdr`` view: ``sec``, ``nanosec``)."""
     return Time(sec=view.sec, nanosec=view.nanosec)
@@ -102,9 +117,16 @@ class FgsNode(Node):
         relative name (so the node's namespace moves it) and with the topic's QoS in this time mode."""
         return self.create_publisher(msg_type, T.wire(topic), Q.qos_for(topic, self.time_mode))
 
-    def topic_subscription(self, msg_type, topic: str, callback, *, raw: bool = False):
+    def topic_subscription(self, msg_type, topic: str, callback, *, raw: bool = False, read=None, checks=None):
         """A subscription to the canonical FGS ``topic``, relative name and QoS as :meth:`topic_publisher`
-        (profiling, ``$FGS_PROFILE_DIR``: the messages it receives are counted, :data:`RECEIVED`)."""
+        (profiling, ``$FGS_PROFILE_DIR``: the messages it receives are counted, :data:`RECEIVED`).
+
+        ``read`` (with ``checks``, the node's :class:`~.inputs.InputChecks`): the messages are taken raw and
+        read in place, ``callback`` gets ``read``'s view and bytes it refuses are counted as malformed
+        (:func:`reading`)."""
+        if read is not None:
+            raw = True
+            callback = reading(read, callback, lambda reason, detail: checks.reject(topic, reason, detail))
         if _profiling():
             inner = callback
 

@@ -27,7 +27,8 @@ realtime: whatever has arrived is used (missing samples held).
 
 Each Estimate is serialised once, from the values (``fgs_nodes.cdr``); the
 cameras' StepAcks (about one per camera per step) are taken raw and read in
-place (``bag.step_ack_fields``, the recorder's reader).
+place (``bag.step_ack_fields``, the recorder's reader; bytes too short for a
+StepAck are dropped and counted, malformed).
 """
 from __future__ import annotations
 
@@ -90,7 +91,8 @@ class Estimator(FgsNode):
         self.subs = [self.topic_subscription(Centroid, T.centroid_topic(c), self._centroid_cb(c)) for c in self.inputs]
         self.epoch = 0.0
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
-        self.ack_sub = self.topic_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, raw=True)
+        self.ack_sub = self.topic_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, checks=self.checks,
+                                               read=lambda raw: (B.step_ack_fields(raw), B.stamp_ns(raw)))
 
     def _init_kalman(self) -> None:
         """mode kalman: the filter (from the same blocks as the engine's), the FSM-state buffer and the gyro."""
@@ -202,8 +204,8 @@ class Estimator(FgsNode):
             self._advance()
         return cb
 
-    def on_ack(self, raw: bytes) -> None:
-        msg = B.step_ack_fields(raw)
+    def on_ack(self, ack: tuple[B.StepAckView, int]) -> None:
+        msg, ack_stamp_ns = ack
         c = msg.node_name
         if c not in self.slot:
             return
@@ -215,7 +217,7 @@ class Estimator(FgsNode):
             slot, n = self.slot[c], msg.frames_published
             for j in range(self.last_ack[c] + 1, msg.step):
                 self.acks.put(j, (n, None), slot=slot)   # stamp None: the step's own time (as the camera stamps it)
-        stamp = stamp_from_ns(B.stamp_ns(raw), Time)
+        stamp = stamp_from_ns(ack_stamp_ns, Time)
         if not self.acks.put(msg.step, (msg.frames_published, stamp), slot=self.slot[c]):
             return
         self.last_ack[c] = max(self.last_ack[c], msg.step)

@@ -15,7 +15,8 @@ acked as soon as /clock allows (up to RUN_AHEAD_STEPS ahead); a step inside
 the exposure waits for PlantTruth(k).
 realtime: every PlantTruth(k) that arrives is processed as step k.
 PlantTruth is taken raw and read in place up to the cameras' arrays
-(``fgs_nodes.cdr.plant_truth``: no Python message, no science-star arrays).
+(``fgs_nodes.cdr.plant_truth``: no Python message, no science-star arrays);
+bytes too short for a PlantTruth are dropped and counted (malformed).
 
 A truth that is not finite at this camera is replaced by the last good one and
 counted; realtime: a PlantTruth whose step repeats or jumps more than
@@ -65,7 +66,8 @@ class FscCamera(FgsNode):
         self.pub = self.topic_publisher(Centroid, T.centroid_topic(self.name))
         self.ack_pub = self.topic_publisher(StepAck, T.LOCKSTEP_ACK)
         self.ack_encoder = cdr.StepAckEncoder(self.name)   # serialised once, from the values
-        self.sub = self.topic_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, raw=True)
+        self.sub = self.topic_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, read=cdr.plant_truth,
+                                           checks=self.checks)
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
 
     def describe(self) -> str:
@@ -82,8 +84,7 @@ class FscCamera(FgsNode):
         elif not self.epoch:  # realtime: the first /clock (t0) is the start; later ticks are the wall clock
             self.epoch = stamp_s(msg.clock)
 
-    def on_truth(self, raw: bytes) -> None:
-        msg = cdr.plant_truth(raw)
+    def on_truth(self, msg: cdr.PlantTruthView) -> None:
         if self.index is None:
             names = list(msg.camera_names)
             if self.name not in names:

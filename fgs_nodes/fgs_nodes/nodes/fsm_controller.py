@@ -6,7 +6,7 @@ step k+1 (and the lockstep coordinator takes as "step k complete").
 
 The Estimate is taken raw and read in place up to ``y_mm``, and the command
 and state are serialised once from the values (``fgs_nodes.cdr``: no Python
-message).
+message); bytes too short for an Estimate are dropped and counted (malformed).
 A valid estimate that is not finite holds the command (``core.control``) and
 is counted; realtime: an estimate whose step repeats or jumps more than
 MAX_STEP_GAP ahead is dropped (a stray publisher cannot make the loop skip
@@ -46,15 +46,15 @@ class FsmController(FgsNode):
         self.cmd_encoder = cdr.FixedEncoder('fsm', 'Q4d')     # step, tip, tilt, integral x, integral y
         self.state_encoder = cdr.FixedEncoder('fsm', 'Q2d')   # step, tip, tilt
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
-        self.sub = self.topic_subscription(Estimate, T.ESTIMATE, self.on_estimate, raw=True)
+        self.sub = self.topic_subscription(Estimate, T.ESTIMATE, self.on_estimate, read=cdr.estimate,
+                                           checks=self.checks)
 
     def describe(self) -> str:
         c = self.cp
         return (f'PI at {1 / self.dt:g} Hz ({"closed" if self.closed else "open"} loop), FSM tau {c.tau_s:g} s, '
                 f'limit {c.limit_rad:g} rad')
 
-    def on_estimate(self, raw: bytes) -> None:
-        msg = cdr.estimate(raw)
+    def on_estimate(self, msg: cdr.EstimateView) -> None:
         if not self.lockstep:  # realtime: the newest estimate, skipping any that arrive late
             if not self.checks.in_sequence(T.ESTIMATE, msg.step):
                 return

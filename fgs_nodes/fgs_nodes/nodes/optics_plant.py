@@ -10,9 +10,11 @@ lockstep: step k is traced only when both Attitude(k) and FsmState(k) are in
 realtime: each Attitude(k) is traced with the latest applied FSM state.
 
 Both inputs are taken raw and read in place, and each PlantTruth is
-serialised once from the values (``fgs_nodes.cdr``: no Python message). A non-finite attitude or FSM state is replaced
-by the last good one and counted; realtime: an Attitude whose step repeats or jumps more than
-MAX_STEP_GAP ahead is dropped (``InputChecks``).
+serialised once from the values (``fgs_nodes.cdr``: no Python message); bytes
+too short for their message are dropped and counted (malformed). A non-finite
+attitude or FSM state is replaced by the last good one and counted; realtime:
+an Attitude whose step repeats or jumps more than MAX_STEP_GAP ahead is dropped
+(``InputChecks``).
 """
 from __future__ import annotations
 
@@ -49,15 +51,16 @@ class OpticsPlant(FgsNode):
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.p['dt_s']))
         self.pub = self.topic_publisher(PlantTruth, T.PLANT_TRUTH)
         self.encoder = cdr.PlantTruthEncoder('focal_plane', self.names, len(self.model.science_mm))
-        self.sub_att = self.topic_subscription(Attitude, T.ATTITUDE, self.on_attitude, raw=True)
-        self.sub_fsm = self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm, raw=True)
+        self.sub_att = self.topic_subscription(Attitude, T.ATTITUDE, self.on_attitude, read=cdr.attitude,
+                                               checks=self.checks)
+        self.sub_fsm = self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm, read=cdr.fsm_state,
+                                               checks=self.checks)
 
     def describe(self) -> str:
         return (f'{self.p["projection"]} projection, d = {self.p["fsm_to_focal_plane_mm"]:g} mm, cameras '
                 f'{", ".join(self.names)}, {len(self.model.science_mm)} science stars')
 
-    def on_attitude(self, raw: bytes) -> None:
-        msg = cdr.attitude(raw)
+    def on_attitude(self, msg: cdr.AttitudeView) -> None:
         if self.lockstep:
             if not self.steps.put(msg.step, msg, slot=0):
                 self.checks.reject(T.ATTITUDE, 'seq_repeat', f'step {msg.step} already traced')
@@ -68,8 +71,7 @@ class OpticsPlant(FgsNode):
                 return
             self.trace(msg, *self.latest_fsm)
 
-    def on_fsm(self, raw: bytes) -> None:
-        msg = cdr.fsm_state(raw)
+    def on_fsm(self, msg: cdr.FsmStateView) -> None:
         fsm = self.latest_fsm = self.checks.fsm_angles(msg, self.latest_fsm)
         if self.lockstep:
             if not self.steps.put(msg.step, fsm, slot=1):
