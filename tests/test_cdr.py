@@ -146,7 +146,7 @@ def test_every_encoder_gives_bytes_rclpy_reads_back_as_the_fields(frame_id, name
     raw = cdr.EstimateEncoder(frame_id, names).pack(sec, ns, step, 2, True, f[0], f[1], w, a, f[2], True)
     check(raw, M.Estimate, dict(step=step, mode=2, valid=True, x_mm=f[0], y_mm=f[1], camera_names=list(names),
                                 weights=w, ages_s=a, roll_rad=f[2], roll_valid=True))
-    assert cdr.estimate(raw) == (sec, ns, step, 2, True, f[0], f[1]) or math.isnan(f[0])
+    _assert_view(cdr.estimate(raw), dict(sec=sec, nanosec=ns, step=step, mode=2, valid=True, x_mm=f[0], y_mm=f[1]))
     for n_sci in (0, 1, 16):
         x, y, sx, sy = (_floats(rng, k) for k in (len(names), len(names), n_sci, n_sci))
         raw = cdr.PlantTruthEncoder(frame_id, names, n_sci).pack(sec, ns, step, f[0], f[1], x, y, sx, sy, f[3],

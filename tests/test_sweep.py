@@ -308,7 +308,7 @@ def test_every_worker_runs_with_its_start_up_heap_frozen_on_a_local_cluster_and_
         again, _ = C.client(scheduler=plain.scheduler_address)
         try:
             still = list(again.run(gc.get_freeze_count).values())
-            assert still[0] > 10_000, still
+            assert len(still) == len(frozen) == 1 and still[0] > 10_000, still
         finally:
             again.close()
 

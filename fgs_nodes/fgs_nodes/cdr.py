@@ -1,10 +1,13 @@
-"""The hot inputs of the node graph read in place from their raw CDR bytes (ROS-free: :mod:`struct` only).
+"""The node graph's per-step messages in raw CDR: read in place, and written once from the values (ROS-free:
+:mod:`struct` only).
 
 A node's subscription with ``raw=True`` gets the serialised message; rclpy's typed subscription would instead
 build the whole Python message (every field, every array, the header's ``Time``) before the callback runs. Each
 lockstep step the cameras take a PlantTruth, the plant an Attitude and an FsmState and the controller an Estimate;
 these readers take only the fields those nodes use (:class:`PlantTruthView` stops before the science-star arrays,
-:class:`EstimateView` before the input arrays).
+:class:`EstimateView` before the input arrays). The encoders (:class:`FixedEncoder`, :class:`EstimateEncoder`,
+:class:`PlantTruthEncoder`, :class:`StepAckEncoder`) lay a node's constant parts (frame_id, names, padding) out
+once and pack the values of each step, so ``Publisher.publish`` sends bytes and rclpy builds no message.
 
 Layout: XCDR1 as rmw_fastrtps writes it, a 4-byte encapsulation header (byte 1: 1 = little endian, 0 = big), then
 the fields in ``.msg`` order, each aligned to its own size (at most 8) from the end of that header; a string is a
@@ -200,7 +203,7 @@ class _Piece:
     def f64_sequence(self, n: int) -> tuple[bytes, struct.Struct]:
         """Padding, then the Struct of the count and the ``n`` float64 (with the padding between them)."""
         p = self.pad(4)
-        inner = (-(self.o + 4 - 4)) % 8 if n else 0
+        inner = (-self.o) % 8 if n else 0   # the elements start 8-aligned from offset 4: after the count, at o + 4
         st = struct.Struct(f'<I{inner}x{n}d' if n else '<I')
         self.o += st.size
         return p, st
