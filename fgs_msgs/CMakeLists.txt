@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FsmState.msg"
   "msg/PlantTruth.msg"
   "msg/StepAck.msg"
+  "msg/StepBlock.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

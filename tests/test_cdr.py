@@ -178,3 +178,41 @@ def test_an_encoder_refuses_arrays_of_another_length():
     with pytest.raises(ValueError, match='1 weights and 2 ages for 2 inputs'):
         cdr.EstimateEncoder('focal_plane', ('fsc1', 'fsc2')).pack(1, 2, 3, 1, True, 0.0, 0.0, [1.0], [0.1, 0.2],
                                                                   0.0, False)
+
+
+# -- lockstep blocks (fgs_msgs/StepBlock) --------------------------------------------------------------------------
+
+@pytest.mark.parametrize('topic', ['', '/fgs/plant/truth', '/fgs/fsm/state', '/fgs/estimator/estimate', 'x' * 7])
+@pytest.mark.parametrize('n', [1, 2, 7])
+def test_a_step_block_carries_each_message_as_published_and_rclpy_reads_its_fields(topic, n):
+    rng = np.random.default_rng(n * 100 + len(topic))
+    msgs = []
+    for i in range(n):
+        s = M.FsmState()
+        _header(s, rng, 'f' * i)          # messages of different lengths and alignments
+        s.step, (s.tip_rad, s.tilt_rad) = 40 + i, _floats(rng, 2)
+        msgs.append(serialize_message(s))
+    raw = cdr.StepBlockEncoder(topic).pack(msgs)
+    m = deserialize_message(raw, M.StepBlock)
+    first = deserialize_message(msgs[0], M.FsmState)
+    assert (m.topic, m.first_step, list(m.sizes)) == (topic, 40, [len(b) for b in msgs])
+    assert m.header.stamp == first.header.stamp and bytes(m.data) == b''.join(msgs)
+    v = cdr.step_block(raw)
+    assert (v.sec, v.nanosec, v.topic, v.first_step) == (first.header.stamp.sec, first.header.stamp.nanosec, topic, 40)
+    assert v.messages == tuple(msgs)
+    assert [cdr.step_of(b) for b in v.messages] == list(range(40, 40 + n))
+    # rclpy's own serialisation of a block reads the same
+    assert cdr.step_block(serialize_message(m)) == v
+
+
+def test_a_step_block_whose_sizes_do_not_add_up_or_that_is_cut_short_is_a_cdr_error():
+    good = serialize_message(M.StepBlock(topic='/fgs/fsm/state', first_step=3, sizes=[3, 2], data=b'abcde'))
+    assert cdr.step_block(good).messages == (b'abc', b'de')
+    bad = serialize_message(M.StepBlock(topic='/fgs/fsm/state', first_step=3, sizes=[3, 3], data=b'abcde'))
+    with pytest.raises(cdr.CdrError, match='sizes add up to 6, data holds 5'):
+        cdr.step_block(bad)
+    for cut in (0, 15, 30, len(good) - 1):
+        with pytest.raises(cdr.CdrError):
+            cdr.step_block(good[:cut])
+    with pytest.raises(cdr.CdrError):
+        cdr.StepBlockEncoder('/t').pack([b'\x00\x01\x00\x00' + bytes(8)])   # no room for a step

@@ -289,3 +289,67 @@ class StepAckEncoder:
 
     def pack(self, sec: int, nanosec: int, step: int, frames_published: int) -> bytes:
         return _ENCAP_LE + _STAMP_LE.pack(sec, nanosec) + self._head + self._tail.pack(step, frames_published)
+
+
+# -- lockstep blocks: runs of per-step messages in one fgs_msgs/StepBlock (topics.STEP_TOPICS, topics.block_topic) --
+
+class StepBlockView(NamedTuple):
+    """A raw ``fgs_msgs/StepBlock``: its header stamp, the carried messages' topic and first step, and each
+    carried message's CDR bytes (a complete message, as it would have been published on ``topic`` alone)."""
+    sec: int
+    nanosec: int
+    topic: str
+    first_step: int
+    messages: tuple[bytes, ...]
+
+
+_U64 = {'<': struct.Struct('<Q'), '>': struct.Struct('>Q')}
+
+
+def step_block(raw: bytes) -> StepBlockView:
+    """A raw ``fgs_msgs/StepBlock``, split into its carried messages (raises :class:`CdrError` when the bytes are
+    too short or the sizes do not add up to the data)."""
+    e, sec, ns, o = _after_header(raw)
+    topic, o = _string(raw, o, e)
+    (first,), o = _fixed(_U64, raw, o, e, 'StepBlock')
+    n, o = _u32(raw, o, e)
+    if o + 4 * n > len(raw):
+        raise CdrError(f'{n} sizes at offset {o} run past the {len(raw)} bytes of the message')
+    sizes = struct.unpack_from(f'{e}{n}I', raw, o)
+    m, o = _u32(raw, o + 4 * n, e)
+    if o + m > len(raw) or sum(sizes) != m:
+        raise CdrError(f'a StepBlock of {len(raw)} bytes: sizes add up to {sum(sizes)}, data holds {m} '
+                       f'from offset {o}')
+    out = []
+    for size in sizes:
+        out.append(bytes(raw[o:o + size]))
+        o += size
+    return StepBlockView(sec, ns, topic, first, tuple(out))
+
+
+def step_of(raw: bytes) -> int:
+    """The ``step`` of a raw per-step message (``topics.STEP_TOPICS``: each has ``uint64 step`` right after its
+    header); raises :class:`CdrError` when too short."""
+    e, _sec, _ns, o = _after_header(raw)
+    (step,), _ = _fixed(_U64, raw, o, e, 'per-step message')
+    return step
+
+
+class StepBlockEncoder:
+    """``fgs_msgs/StepBlock`` of one topic (``topic`` and an empty ``frame_id`` laid out once)."""
+
+    def __init__(self, topic: str):
+        p = _Piece('')
+        name = p.string(topic)
+        pad = p.pad(8)
+        self._head = p.head + name + pad
+
+    def pack(self, messages) -> bytes:
+        """The block carrying ``messages`` (CDR bytes of per-step messages, in step order, at least one):
+        stamped and numbered with the first one's stamp and step."""
+        first = messages[0]
+        sec, ns = _STAMP[_endian(first)].unpack_from(first, 4)
+        sizes = [len(m) for m in messages]
+        data = b''.join(messages)
+        return b''.join((_ENCAP_LE, _STAMP_LE.pack(sec, ns), self._head,
+                         struct.pack(f'<QI{len(sizes)}II', step_of(first), len(sizes), *sizes, len(data)), data))

@@ -41,6 +41,26 @@ GRAPH_MATCHED = '/fgs/graph/matched'  # realtime: each node's matched endpoint c
 #                                       start; the coordinator starts time only once every one is connected. Not
 #                                       recorded (not in MSG_TYPES): it says how the graph connected, not what it did
 
+STEP_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, FSM_COMMAND, FSM_STATE)  # one message per step (K per run)
+STEP_BLOCK_TYPE = 'fgs_msgs/msg/StepBlock'
+"""lockstep: the messages of :data:`STEP_TOPICS` travel in blocks, runs of consecutive steps as one
+``fgs_msgs/StepBlock`` sample on :func:`block_topic` (``/fgs/plant/truth/block``): each node sends at the end of
+a callback every step it computed in it, and between two camera frames the loop has nothing to wait for, so a
+block carries the steps up to the next frame. The recorder records each carried message on its own topic, so a
+bag is the same; realtime sends one message per step on the topic itself."""
+
+
+def block_topic(topic: str) -> str:
+    """``/fgs/plant/truth`` -> ``/fgs/plant/truth/block``: where ``topic``'s messages travel in lockstep."""
+    return topic + '/block'
+
+
+def wire_topic(topic: str, time_mode: str) -> str:
+    """The canonical name ``topic``'s messages travel on in ``time_mode``: its :func:`block_topic` for a
+    per-step topic in lockstep (:data:`STEP_TOPICS`), else ``topic`` itself."""
+    return block_topic(topic) if time_mode == 'lockstep' and topic in STEP_TOPICS else topic
+
+
 RUN_AHEAD_STEPS = 100      # (> CLOCK_EVERY_STEPS) disturbance / cameras may work this far ahead of /clock
 RECORDER_LAG_STEPS = 300  # /clock waits when the recorder is this far behind
 RECORDER_ACK_EVERY = 10    # recorder reports its progress every N steps

@@ -19,8 +19,8 @@ def test_an_exported_ros_domain_id_is_the_run_s_domain(tmp_path, ros_env):
     r = _fgs('run', SCENARIO, '--out', tmp_path / 'run', '--duration-s', '1', env=ros_env)
     assert r.returncode == 0, r.stderr
     assert (f'ROS domain {did} (ROS_DOMAIN_ID from the environment; --domain-id N for another); watch it with: '
-            f'ROS_DOMAIN_ID={did} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ros2 topic hz /fgs/estimator/estimate'
-            ) in r.stderr
+            f'ROS_DOMAIN_ID={did} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ros2 topic hz /fgs/estimator/estimate/block '
+            f'(lockstep: the estimates travel in blocks of steps)') in r.stderr
     assert json.loads((tmp_path / 'run' / 'summary.json').read_text())['domain_id'] == int(did)
 
 

@@ -64,8 +64,9 @@ class Observer:
             if a.node_name == 'recorder':
                 with self.lock:
                     self.acks.append((time.time(), int(a.step)))
-        self.subs = [self.node.create_subscription(message_class(T.MSG_TYPES[t]), t, counter(t), Q.qos_for(t, mode),
-                                                   raw=True) for t in topics]
+        from fgs_nodes.blocks import step_topic_subscription   # lockstep: each message its blocks carry
+        self.subs = [step_topic_subscription(self.node, message_class(T.MSG_TYPES[t]), t, counter(t), mode)
+                     for t in topics]
         self.subs.append(self.node.create_subscription(StepAck, T.RECORDER_PROGRESS, on_ack,
                                                        Q.qos_for(T.RECORDER_PROGRESS, mode), raw=True))
         import faulthandler

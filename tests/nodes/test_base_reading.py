@@ -28,3 +28,22 @@ def test_a_good_message_reaches_the_callback_and_a_truncated_one_is_counted_as_m
     assert len(got) == 1
     assert [r for r, _ in rejected] == ['malformed'] * 3 and 'malformed' in REASONS
     assert rejected[0][1].startswith('0 bytes: ')
+
+
+def _block(topic, steps):
+    return cdr.StepBlockEncoder(topic).pack([_raw(M.FsmState(step=k)) for k in steps])
+
+
+def test_a_block_gives_the_callback_each_carried_message_in_order_and_a_bad_block_is_counted_as_malformed():
+    from fgs_nodes.blocks import block_reading
+    got, rejected = [], []
+    cb = block_reading(reading(cdr.fsm_state, got.append, None), lambda r, d: rejected.append((r, d)),
+                       '/fgs/fsm/state')
+    cb(_block('/fgs/fsm/state', [5, 6, 7]))
+    assert [v.step for v in got] == [5, 6, 7] and rejected == []
+    raw = _block('/fgs/fsm/state', [8])
+    for bad in (raw[:20], _block('/fgs/plant/truth', [8])):   # cut short; another topic's block
+        cb(bad)
+    assert [v.step for v in got] == [5, 6, 7]
+    assert [r for r, _ in rejected] == ['malformed'] * 2 and 'another' not in rejected[0][1]
+    assert "a block of '/fgs/plant/truth' on /fgs/fsm/state" in rejected[1][1]

@@ -61,5 +61,8 @@ def test_only_the_nodes_asked_for_are_needed_and_topics_outside_the_graph_are_no
 def test_what_the_coordinator_subscribes_to_is_in_the_expected_graph(lockstep, recorder, progress_subs, fsm_subs):
     e = expected_endpoints(CAMS, CAMS, lockstep=lockstep, recorder=recorder)
     assert e.get(T.RECORDER_PROGRESS, (None, None))[1] == progress_subs
-    assert e[T.FSM_STATE][1] == fsm_subs
+    # lockstep: the per-step topics are counted where their messages travel, on their blocks
+    fsm = T.block_topic(T.FSM_STATE) if lockstep else T.FSM_STATE
+    assert e[fsm][1] == fsm_subs
+    assert all((T.block_topic(t) in e) == lockstep and (t in e) != lockstep for t in T.STEP_TOPICS), sorted(e)
     assert e[T.LOCKSTEP_ACK] == (2, 1 + int(recorder))   # the cameras' acks: the estimator (and the recorder) take them

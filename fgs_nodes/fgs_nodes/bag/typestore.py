@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 from ..core.timebase import NS_PER_S
 
-MSG_NAMES = ('Attitude', 'Centroid', 'Estimate', 'FsmCommand', 'FsmState', 'PlantTruth', 'StepAck')
+MSG_NAMES = ('Attitude', 'Centroid', 'Estimate', 'FsmCommand', 'FsmState', 'PlantTruth', 'StepAck', 'StepBlock')
 
 
 def msg_dir() -> Path:

@@ -334,7 +334,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
         print(f'{sc.name} {mode}: ROS domain {domain_id}' + (f' ({domain_source})' if domain_source else '')
               + (f', namespace {ns}' if ns != '/' else '')
               + f'; watch it with: ROS_DOMAIN_ID={domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST '
-              f'ros2 topic hz {T.resolved(T.ESTIMATE, ns)}', file=sys.stderr, flush=True)
+              f'ros2 topic hz {T.resolved(T.wire_topic(T.ESTIMATE, mode), ns)}'
+              + (' (lockstep: the estimates travel in blocks of steps)' if mode == 'lockstep' else ''),
+              file=sys.stderr, flush=True)
     events = GraphEvents(on_progress=_progress_printer(sc, mode) if progress else None)
     procs, how, outcome, interrupted = [], {}, Outcome('complete'), False
     interrupts = _Interrupts()

@@ -14,6 +14,7 @@ from rclpy.parameter import Parameter
 
 from .. import qos as Q
 from .. import topics as T
+from ..blocks import BlockPublisher, block_reading
 from ..core.checks import node_problems
 from ..core.params import SCHEMA, ParamSpec
 from ..core.timebase import stamp_from_s
@@ -105,6 +106,7 @@ class FgsNode(Node):
         self._running = False            # set by announce(): from then on, parameter sets are run-time changes
         self._changes: list[tuple[str, object]] = []
         self.camera_blocks = None        # nodes with camera.<name>.* parameters: {name: block} (cross-key rules)
+        self._block_pubs: list[BlockPublisher] = []   # lockstep: the per-step topics' publishers (topic_publisher)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._after_set)
         self.p = self.declare_specs(SCHEMA[self.node_type])
@@ -114,26 +116,60 @@ class FgsNode(Node):
 
     def topic_publisher(self, msg_type, topic: str):
         """A publisher of ``msg_type`` on the canonical FGS ``topic`` (:mod:`fgs_nodes.topics`), by its
-        relative name (so the node's namespace moves it) and with the topic's QoS in this time mode."""
+        relative name (so the node's namespace moves it) and with the topic's QoS in this time mode; in lockstep,
+        for a per-step topic, a :class:`BlockPublisher` (its messages travel in blocks, ``topics.STEP_TOPICS``)."""
+        if self.lockstep and topic in T.STEP_TOPICS:
+            bp = BlockPublisher(self, msg_type, topic)
+            self._block_pubs.append(bp)
+            return bp
         return self.create_publisher(msg_type, T.wire(topic), Q.qos_for(topic, self.time_mode))
 
     def topic_subscription(self, msg_type, topic: str, callback, *, raw: bool = False, read=None, checks=None):
         """A subscription to the canonical FGS ``topic``, relative name and QoS as :meth:`topic_publisher`
-        (profiling, ``$FGS_PROFILE_DIR``: the messages it receives are counted, :data:`RECEIVED`).
+        (profiling, ``$FGS_PROFILE_DIR``: the samples it receives are counted, :data:`RECEIVED`).
 
         ``read`` (with ``checks``, the node's :class:`~.inputs.InputChecks`): the messages are taken raw and
         read in place, ``callback`` gets ``read``'s view and bytes it refuses are counted as malformed
-        (:func:`reading`)."""
+        (:func:`reading`). In lockstep a per-step topic is read from its blocks (``topics.STEP_TOPICS``):
+        ``callback`` gets each carried message as it would have got it alone (typed, raw or read), a block that
+        does not parse is counted as malformed (:func:`block_reading`). In lockstep, after each callback the node's
+        :meth:`after_callback` runs and its blocks are sent (:meth:`flush_blocks`)."""
+        reject = (lambda reason, detail: checks.reject(topic, reason, detail)) if checks is not None else \
+            (lambda reason, detail: self.get_logger().warning(f'{topic}: dropped a {reason} message ({detail})'))
         if read is not None:
             raw = True
-            callback = reading(read, callback, lambda reason, detail: checks.reject(topic, reason, detail))
+            callback = reading(read, callback, reject)
+        name = topic
+        if self.lockstep and topic in T.STEP_TOPICS:
+            if not raw:
+                from rclpy.serialization import deserialize_message
+                callback = (lambda b, _cb=callback, _ty=msg_type: _cb(deserialize_message(b, _ty)))
+            callback = block_reading(callback, reject, topic)
+            from fgs_msgs.msg import StepBlock
+            msg_type, raw, name = StepBlock, True, T.block_topic(topic)
         if _profiling():
             inner = callback
 
-            def callback(msg, _inner=inner, _key=(self.get_name(), topic)):
+            def callback(msg, _inner=inner, _key=(self.get_name(), name)):
                 RECEIVED[_key] = RECEIVED.get(_key, 0) + 1
                 return _inner(msg)
-        return self.create_subscription(msg_type, T.wire(topic), callback, Q.qos_for(topic, self.time_mode), raw=raw)
+        if self.lockstep:
+            inner_cb = callback
+
+            def callback(msg, _inner=inner_cb):
+                _inner(msg)
+                self.after_callback()
+                self.flush_blocks()
+        return self.create_subscription(msg_type, T.wire(name), callback, Q.qos_for(topic, self.time_mode), raw=raw)
+
+    def after_callback(self) -> None:
+        """lockstep: runs after each subscription callback, before the node's blocks are sent (a node that
+        works on every input a block brought at once overrides it: the plant traces its ready steps here)."""
+
+    def flush_blocks(self) -> None:
+        """Send every block publisher's pending messages (lockstep; done after each callback)."""
+        for bp in self._block_pubs:
+            bp.flush()
 
     def declare_specs(self, specs, *, prefix: str = '') -> dict:
         """Declare ``specs`` as parameters ``<prefix><name>``; returns ``{name: checked value}``.

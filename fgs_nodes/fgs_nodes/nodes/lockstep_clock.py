@@ -69,7 +69,8 @@ def paced_by_recorder(*, lockstep: bool, recorder: bool) -> bool:
 def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = False, kalman: bool = False,
                        kalman_gyro: bool = False, lockstep: bool = True) -> dict[str, tuple[int, int]]:
     """``{topic: (min publishers, min subscribers)}`` of the connected graph (the recorder, which
-    subscribes to every recorded topic and publishes its progress, included unless ``recorder`` is false).
+    subscribes to every recorded topic and publishes its progress, included unless ``recorder`` is false); in
+    lockstep a per-step topic is counted on its block topic, where its messages travel (``topics.wire_topic``).
 
     ``gyro``: the graph has a gyro node (it publishes /fgs/gyro/rate and takes /clock); ``kalman``: the
     estimator is a Kalman filter (it also takes /fgs/fsm/state) and ``kalman_gyro`` a gyro-aided one (it
@@ -88,7 +89,8 @@ def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = F
         e[T.centroid_topic(c)] = (1, r + (1 if c in inputs else 0))
     if gyro:
         e[T.GYRO] = (1, r + int(bool(kalman_gyro)))
-    return e
+    mode = 'lockstep' if lockstep else 'realtime'
+    return {T.wire_topic(topic, mode): n for topic, n in e.items()}   # lockstep: the per-step topics' blocks
 
 
 def scenario_endpoints(sc, *, recorder: bool = True) -> dict[str, tuple[int, int]]:
@@ -140,7 +142,8 @@ class LockstepClock(FgsNode):
             self.own_sub = (T.RECORDER_PROGRESS,
                             self.topic_subscription(StepAck, T.RECORDER_PROGRESS, self.on_progress))
         else:
-            self.own_sub = (T.FSM_STATE, self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm))
+            self.own_sub = (T.wire_topic(T.FSM_STATE, self.time_mode),
+                            self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm))
         # realtime: the sensor topics are volatile, so time starts only once every node's endpoints are matched
         # (each node reports its own counts; the ROS graph seen from here says only that the endpoints exist)
         self.graph_nodes = {*sc.node_types, *(('recorder',) if self.recorder else ())}

@@ -6,7 +6,9 @@ engine's model factory (``core.model.plant_model``) builds the plant.
 
 Subscribes Attitude(k) and FsmState(step=k) (u_0 = 0), publishes PlantTruth(k).
 lockstep: step k is traced only when both Attitude(k) and FsmState(k) are in
-(buffered by step, so cross-topic delivery order does not matter).
+(buffered by step, so cross-topic delivery order does not matter); the steps a
+callback made ready (a block's) are traced together, the science stars in one
+vectorised trace, and published as one block (``topics.STEP_TOPICS``).
 realtime: each Attitude(k) is traced with the latest applied FSM state.
 
 Both inputs are taken raw and read in place, and each PlantTruth is
@@ -61,46 +63,50 @@ class OpticsPlant(FgsNode):
                 f'{", ".join(self.names)}, {len(self.model.science_mm)} science stars')
 
     def on_attitude(self, msg: cdr.AttitudeView) -> None:
-        if self.lockstep:
+        if self.lockstep:   # traced once the callback is over (after_callback): every step a block made ready
             if not self.steps.put(msg.step, msg, slot=0):
                 self.checks.reject(T.ATTITUDE, 'seq_repeat', f'step {msg.step} already traced')
-                return
-            self._advance()
         else:
             if not self.checks.in_sequence(T.ATTITUDE, msg.step):
                 return
-            self.trace(msg, *self.latest_fsm)
+            self.trace([(msg, self.latest_fsm)])
 
     def on_fsm(self, msg: cdr.FsmStateView) -> None:
         fsm = self.latest_fsm = self.checks.fsm_angles(msg, self.latest_fsm)
         if self.lockstep:
             if not self.steps.put(msg.step, fsm, slot=1):
                 self.checks.reject(T.FSM_STATE, 'seq_repeat', f'step {msg.step} already traced')
-                return
-            self._advance()
 
-    def _advance(self) -> None:
-        for _k, (att, fsm) in self.steps.pop_ready():
-            self.trace(att, *fsm)
+    def after_callback(self) -> None:
+        """lockstep: trace every step whose Attitude and FsmState are in (a block's steps at once)."""
+        ready = [v for _k, v in self.steps.pop_ready()]
+        if ready:
+            self.trace(ready)
 
-    def trace(self, a: cdr.AttitudeView, tip: float, tilt: float) -> None:
-        att = [a.pitch_rad, a.cross_pitch_rad, a.roll_rad]
-        if not all(map(math.isfinite, att)):
-            self.checks.reject(T.ATTITUDE, 'non_finite', f'step {a.step}: {att} rad', held=True)
-            att = list(self.last_att)
-        self.last_att = tuple(att)
-        cam = self.model.camera_truth_fast_mm(att, tip, tilt)
-        # the vectorised trace, as the engine's (the bag's science stars bit-equal to its; the plain-float path
-        # agrees only to 1e-10 mm, which moves metrics fitted to the science stars by more than their tests allow)
-        sci = self.model.science_truth_mm(att, tip, tilt)
-        rsc_px, rsc_valid = 0.0, False   # without an RSC: 0 and not valid (a topic carries no NaN)
-        if self.rsc_index:
-            i = self.rsc_index[0]
-            rsc_px, rsc_valid = float(cam[i][0]) / self.cams[i].pixel_mm, True
-        self.pub.publish(self.encoder.pack(
-            a.sec, a.nanosec, a.step, tip, tilt, [float(c[0]) for c in cam], [float(c[1]) for c in cam],
-            sci[:, 0].tolist(), sci[:, 1].tolist(), rsc_px, rsc_valid))
-        self.checks.step_done(a.step, view_stamp(a))
+    def trace(self, steps) -> None:
+        """Trace consecutive steps ``[(attitude view, (tip_rad, tilt_rad))]`` and publish each PlantTruth."""
+        atts = []
+        for a, _fsm in steps:
+            att = [a.pitch_rad, a.cross_pitch_rad, a.roll_rad]
+            if not all(map(math.isfinite, att)):
+                self.checks.reject(T.ATTITUDE, 'non_finite', f'step {a.step}: {att} rad', held=True)
+                att = list(self.last_att)
+            self.last_att = tuple(att)
+            atts.append(att)
+        # the science stars in one vectorised trace over the steps, as the engine's over the run (bit-equal to its,
+        # step by step; the plain-float path agrees only to 1e-10 mm, which moves metrics fitted to the science
+        # stars by more than their tests allow)
+        sci = self.model.science_truth_mm(atts, [f[0] for _a, f in steps], [f[1] for _a, f in steps])
+        for (a, (tip, tilt)), att, s in zip(steps, atts, sci):
+            cam = self.model.camera_truth_fast_mm(att, tip, tilt)
+            rsc_px, rsc_valid = 0.0, False   # without an RSC: 0 and not valid (a topic carries no NaN)
+            if self.rsc_index:
+                i = self.rsc_index[0]
+                rsc_px, rsc_valid = float(cam[i][0]) / self.cams[i].pixel_mm, True
+            self.pub.publish(self.encoder.pack(
+                a.sec, a.nanosec, a.step, tip, tilt, [float(c[0]) for c in cam], [float(c[1]) for c in cam],
+                s[:, 0].tolist(), s[:, 1].tolist(), rsc_px, rsc_valid))
+            self.checks.step_done(a.step, view_stamp(a))
 
 
 def main(args=None):

@@ -1,6 +1,7 @@
 """recorder: records every FGS topic to a rosbag2 bag folder (MCAP storage) via ``fgs_nodes.bag``.
 
-Subscribes with ``raw=True`` and writes the CDR bytes as received. Log time is
+Subscribes with ``raw=True`` and writes the CDR bytes as received (lockstep: each message a
+per-step topic's blocks carry, on that topic: ``topics.STEP_TOPICS``). Log time is
 the message's header stamp in lockstep (deterministic bags), receive wall time
 in realtime. The resolved scenario and seed go into the bag's custom metadata
 (and the /fgs/scenario topic is recorded). It reports its progress on
@@ -44,7 +45,7 @@ from ..core.timebase import ns_from_s
 from ..msgtypes import message_class
 from .base import FgsNode, ignore_signals, spin_node, to_time, watch_signals
 
-PER_STEP = (T.ATTITUDE, T.PLANT_TRUTH, T.ESTIMATE, T.FSM_COMMAND, T.FSM_STATE)
+PER_STEP = T.STEP_TOPICS
 FLUSH_S = 1.0          # [s] at most this much log time / wall time of messages is unflushed
 FLUSH_CHECK_S = 0.25   # [s] steady-clock timer period checking the wall-time bound
 
@@ -109,7 +110,12 @@ class Recorder(FgsNode):
             if not self.writer.is_open:
                 return
             if is_ack:   # the cameras' acks: the last step's says how many centroids the camera published
-                v = B.step_ack_fields(raw)
+                try:
+                    v = B.step_ack_fields(raw)
+                except ValueError as exc:   # too short for a StepAck: recorded as it came, covers nothing
+                    self.get_logger().warning(f'{T.LOCKSTEP_ACK}: a malformed ack ({len(raw)} bytes: {exc})')
+                    v = None
+            if is_ack and v is not None:
                 if v.step == self.K - 1:
                     self.last_frames[v.node_name] = v.frames_published
                 # only a run camera's ack of a run step covers steps (a stray one is recorded as it came, so a

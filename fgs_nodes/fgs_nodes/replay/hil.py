@@ -268,11 +268,10 @@ class _Driver:
         self.fsm = {0: (0.0, 0.0)}   # the FSM starts at rest (the engine's initial state)
         self.completed = 0
         self.next_step = 0
-        self.subs = [
-            self.node.create_subscription(Estimate, T.ESTIMATE, self._on_estimate, Q.qos_for(T.ESTIMATE, q)),
-            self.node.create_subscription(FsmCommand, T.FSM_COMMAND, self._on_cmd, Q.qos_for(T.FSM_COMMAND, q)),
-            self.node.create_subscription(FsmState, T.FSM_STATE, self._on_state, Q.qos_for(T.FSM_STATE, q)),
-        ]
+        from ..blocks import step_topic_subscription   # lockstep: the units' blocks (topics.STEP_TOPICS)
+        self.subs = [step_topic_subscription(self.node, ty, topic, cb, q) for ty, topic, cb in (
+            (Estimate, T.ESTIMATE, self._on_estimate), (FsmCommand, T.FSM_COMMAND, self._on_cmd),
+            (FsmState, T.FSM_STATE, self._on_state))]
         self.connect_timeout_s = connect_timeout_s
         self.done = threading.Event()
         self.t_start = None
@@ -331,9 +330,10 @@ class _Driver:
         for s in self.subs:
             if s.get_publisher_count() < 1:
                 miss.append(f'{s.topic_name} has no publisher')
-        n = self.node.count_subscribers(T.ESTIMATE)
+        est = T.wire_topic(T.ESTIMATE, self.time_mode)
+        n = self.node.count_subscribers(est)
         if n < 2:
-            miss.append(f'{T.ESTIMATE}: {n}/2 subscribers (controller + driver)')
+            miss.append(f'{est}: {n}/2 subscribers (controller + driver)')
         return miss
 
     def _connect(self, ex, procs, t0: float) -> float:

@@ -1,0 +1,90 @@
+"""The lockstep graph's blocks (issue 13): a per-step topic's run of steps sent as one ``fgs_msgs/StepBlock``.
+
+In lockstep the per-step topics (``topics.STEP_TOPICS``: Attitude, PlantTruth, Estimate, FsmCommand, FsmState)
+travel on their block topics (``topics.block_topic``): a node collects what it publishes during a callback and
+sends it as one sample when the callback returns (:class:`BlockPublisher`), and a subscriber gets each carried
+message as if it had come alone (:func:`block_reading`). Between two camera frames the loop waits for nothing,
+so a block carries the steps up to the next frame: a few samples per frame on each topic instead of one per
+step, and the same messages in the bag (the recorder writes each carried one on its own topic).
+"""
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from . import cdr
+from . import qos as Q
+from . import topics as T
+
+
+class BlockPublisher:
+    """lockstep: the publisher of a per-step topic (``topics.STEP_TOPICS``). What the node publishes on it during
+    a callback is collected and sent, when the callback returns (``nodes.base.FgsNode.flush_blocks``), as one
+    ``fgs_msgs/StepBlock`` on the topic's block topic (``topics.block_topic``): a run of steps computed at once
+    costs one DDS sample instead of one per step. ``publish`` takes the CDR bytes of one message (an
+    ``fgs_nodes.cdr`` encoder's) or a message, serialised here."""
+
+    def __init__(self, node: Node, msg_type, topic: str):
+        from fgs_msgs.msg import StepBlock
+        self.topic = topic
+        self.publisher = node.create_publisher(StepBlock, T.wire(T.block_topic(topic)),
+                                               Q.qos_for(topic, node.time_mode))
+        self._encoder = cdr.StepBlockEncoder(topic)
+        self._pending: list[bytes] = []
+
+    def publish(self, msg) -> None:
+        if not isinstance(msg, (bytes, bytearray, memoryview)):
+            from rclpy.serialization import serialize_message
+            msg = serialize_message(msg)
+        self._pending.append(bytes(msg))
+
+    def flush(self) -> None:
+        """Send what was published since the last flush as one block (nothing when nothing was)."""
+        if self._pending:
+            out, self._pending = self._pending, []
+            self.publisher.publish(self._encoder.pack(out))
+
+    @property
+    def topic_name(self) -> str:
+        return self.publisher.topic_name
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count()
+
+    def wait_for_all_acked(self, timeout) -> bool:
+        self.flush()
+        return self.publisher.wait_for_all_acked(timeout)
+
+
+def block_reading(per_step, reject, topic: str):
+    """lockstep: a raw ``fgs_msgs/StepBlock`` subscription's callback that gives ``per_step`` each carried message
+    (CDR bytes), in step order; a block that does not parse, or carries another topic than ``topic``, goes to
+    ``reject(reason, detail)`` as ``'malformed'``."""
+    def cb(raw: bytes) -> None:
+        try:
+            v = cdr.step_block(raw)
+            if v.topic != topic:
+                raise cdr.CdrError(f'a block of {v.topic!r} on {topic}')
+        except ValueError as exc:
+            reject('malformed', f'{len(raw)} bytes: {exc}')
+            return
+        for m in v.messages:
+            per_step(m)
+    return cb
+
+
+def step_topic_subscription(node: Node, msg_type, topic: str, callback, time_mode: str, *, name: str | None = None):
+    """A typed subscription of a plain rclpy ``node`` (not an :class:`FgsNode`: ``fgs hil``'s driver, a test's
+    observer) to the canonical per-step ``topic`` (``topics.STEP_TOPICS``) in ``time_mode``: in lockstep its
+    blocks, ``callback`` getting each carried message deserialised (a block that does not parse is logged and
+    dropped), otherwise the topic itself. ``name``: the topic name to subscribe by (default ``topic``, absolute)."""
+    qos = Q.qos_for(topic, time_mode)
+    name = name or topic
+    if time_mode != 'lockstep' or topic not in T.STEP_TOPICS:
+        return node.create_subscription(msg_type, name, callback, qos)
+    from rclpy.serialization import deserialize_message
+
+    from fgs_msgs.msg import StepBlock
+    cb = block_reading(lambda b: callback(deserialize_message(b, msg_type)),
+                       lambda reason, detail: node.get_logger().warning(f'{topic}: dropped a {reason} block ({detail})'),
+                       topic)
+    return node.create_subscription(StepBlock, T.block_topic(name), cb, qos, raw=True)
