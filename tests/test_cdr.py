@@ -216,3 +216,25 @@ def test_a_step_block_whose_sizes_do_not_add_up_or_that_is_cut_short_is_a_cdr_er
             cdr.step_block(good[:cut])
     with pytest.raises(cdr.CdrError):
         cdr.StepBlockEncoder('/t').pack([b'\x00\x01\x00\x00' + bytes(8)])   # no room for a step
+
+
+@pytest.mark.parametrize('frame_id', [fid for fid, _ in CASES[::4]])
+def test_a_centroid_reads_as_rclpy_serialised_it_and_its_encoding_reads_back_in_rclpy(frame_id):
+    rng = np.random.default_rng(7 + len(frame_id))
+    c = M.Centroid()
+    _header(c, rng, frame_id)
+    c.camera_id, c.role, c.frame_seq, c.valid = 2, 3, int(rng.integers(0, 2**32)), True
+    c.x_px, c.y_px, c.x_mm, c.y_mm = _floats(rng, 4)
+    c.exposure_start = Time(sec=int(rng.integers(0, 2**31 - 1)), nanosec=int(rng.integers(0, 10**9)))
+    c.exposure_s, c.snr, c.flux_e = rng.random(3).tolist()
+    c.mode = 2
+    fields = dict(sec=c.header.stamp.sec, nanosec=c.header.stamp.nanosec, camera_id=2, role=3,
+                  frame_seq=c.frame_seq, valid=True, x_px=c.x_px, y_px=c.y_px, x_mm=c.x_mm, y_mm=c.y_mm,
+                  exposure_start_sec=c.exposure_start.sec, exposure_start_nanosec=c.exposure_start.nanosec,
+                  exposure_s=c.exposure_s, mode=2, snr=c.snr, flux_e=c.flux_e)
+    _assert_view(cdr.centroid(serialize_message(c)), fields)
+    back = deserialize_message(cdr.CentroidEncoder(frame_id).pack(*fields.values()), M.Centroid)
+    assert back.header.frame_id == frame_id
+    _assert_view(cdr.centroid(serialize_message(back)), fields)
+    with pytest.raises(cdr.CdrError):
+        cdr.centroid(serialize_message(c)[:-1])

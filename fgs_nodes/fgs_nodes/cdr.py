@@ -164,6 +164,56 @@ def plant_truth(raw: bytes) -> PlantTruthView:
     return PlantTruthView(sec, ns, step, tip, tilt, tuple(names), x, y)
 
 
+class CentroidView(NamedTuple):
+    """The fields of a raw ``fgs_msgs/Centroid`` (all of them but ``header.frame_id``); ``sec``/``nanosec`` are the
+    header stamp (the readout), ``exposure_start_sec``/``_nanosec`` the exposure start."""
+    sec: int
+    nanosec: int
+    camera_id: int
+    role: int
+    frame_seq: int
+    valid: bool
+    x_px: float
+    y_px: float
+    x_mm: float
+    y_mm: float
+    exposure_start_sec: int
+    exposure_start_nanosec: int
+    exposure_s: float
+    mode: int
+    snr: float
+    flux_e: float
+
+
+# Centroid after its header: (field code, alignment), in .msg order
+_CENTROID_FIELDS = (('B', 1), ('B', 1), ('I', 4), ('?', 1), ('4d', 8), ('iI', 4), ('d', 8), ('B', 1), ('2d', 8))
+
+
+def _centroid_code(o: int) -> str:
+    """The struct code (no byte order) of the Centroid fields laid out from offset ``o`` (padding included)."""
+    code = ''
+    for c, n in _CENTROID_FIELDS:
+        pad = (-(o - 4)) % n
+        code += f'{pad}x{c}' if pad else c
+        o += pad + struct.calcsize('<' + c)
+    return code
+
+
+_CENTROID_ST: dict = {}   # (endian, (o - 4) % 8) -> Struct of the fields after the header
+
+
+def centroid(raw: bytes) -> CentroidView:
+    """A raw ``fgs_msgs/Centroid`` (raises :class:`CdrError` when too short)."""
+    e, sec, ns, o = _after_header(raw)
+    key = (e, (o - 4) % 8)
+    st = _CENTROID_ST.get(key)
+    if st is None:
+        st = _CENTROID_ST[key] = struct.Struct(e + _centroid_code(o))
+    if o + st.size > len(raw):
+        raise CdrError(f'a Centroid of {len(raw)} bytes: expected at least {o + st.size}')
+    return CentroidView(sec, ns, *st.unpack_from(raw, o))
+
+
 # -- writing: each message serialised once, from plain values (no Python message, no rclpy conversion) ---------------
 
 _ENCAP_LE = b'\x00\x01\x00\x00'      # XCDR1, little endian, no options
@@ -276,6 +326,22 @@ class PlantTruthEncoder:
         parts.append(self._rpad)
         parts.append(self._roll.pack(roll_sensor_x_px, roll_sensor_valid))
         return b''.join(parts)
+
+
+class CentroidEncoder:
+    """``fgs_msgs/Centroid`` of one camera (``frame_id`` fixed, the camera's name)."""
+
+    def __init__(self, frame_id: str):
+        p = _Piece(frame_id)
+        self._head = p.head
+        self._fields = struct.Struct('<' + _centroid_code(p.o))
+
+    def pack(self, sec: int, nanosec: int, camera_id: int, role: int, frame_seq: int, valid: bool, x_px: float,
+             y_px: float, x_mm: float, y_mm: float, exposure_start_sec: int, exposure_start_nanosec: int,
+             exposure_s: float, mode: int, snr: float, flux_e: float) -> bytes:
+        return _ENCAP_LE + _STAMP_LE.pack(sec, nanosec) + self._head + self._fields.pack(
+            camera_id, role, frame_seq, valid, x_px, y_px, x_mm, y_mm, exposure_start_sec, exposure_start_nanosec,
+            exposure_s, mode, snr, flux_e)
 
 
 class StepAckEncoder:

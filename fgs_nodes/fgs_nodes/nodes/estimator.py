@@ -26,8 +26,9 @@ A gyro sample that is not finite is replaced by the last good one (counted);
 realtime: whatever has arrived is used (missing samples held).
 
 Each Estimate is serialised once, from the values (``fgs_nodes.cdr``); the
-cameras' StepAcks (about one per camera per step) are taken raw and read in
-place (``bag.step_ack_fields``, the recorder's reader; bytes too short for a
+centroids are taken raw and read in place (``fgs_nodes.cdr.centroid``), the
+cameras' StepAcks (about one per camera per frame) too
+(``bag.step_ack_fields``, the recorder's reader; bytes too short for a
 StepAck are dropped and counted, malformed).
 """
 from __future__ import annotations
@@ -88,7 +89,8 @@ class Estimator(FgsNode):
         q = self.time_mode
         self.pub = self.topic_publisher(Estimate, T.ESTIMATE)
         self.encoder = cdr.EstimateEncoder('focal_plane', self.inputs)
-        self.subs = [self.topic_subscription(Centroid, T.centroid_topic(c), self._centroid_cb(c)) for c in self.inputs]
+        self.subs = [self.topic_subscription(Centroid, T.centroid_topic(c), self._centroid_cb(c), read=cdr.centroid,
+                                             checks=self.checks) for c in self.inputs]
         self.epoch = 0.0
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
         self.ack_sub = self.topic_subscription(StepAck, T.LOCKSTEP_ACK, self.on_ack, checks=self.checks,
@@ -169,14 +171,14 @@ class Estimator(FgsNode):
             u = self.latest_fsm
         self.kf.set_fsm(k, *u)
 
-    def _latency_steps(self, m: Centroid, t: float) -> int:
+    def _latency_steps(self, m: cdr.CentroidView, t: float) -> int:
         """Realtime: steps from a centroid's stamp (its readout) to the step ``t`` [s] it is estimated in."""
-        return max(0, int(round((t - (stamp_s(m.header.stamp) - self.epoch)) / self.dt)))
+        return max(0, int(round((t - (stamp_s(m) - self.epoch)) / self.dt)))
 
     def _centroid_cb(self, camera: str):
         topic = T.centroid_topic(camera)
 
-        def cb(msg: Centroid) -> None:
+        def cb(msg: cdr.CentroidView) -> None:
             if self.lockstep:  # sim time: /clock is at most one tick past the next step to estimate, and the
                 # cameras run at most RUN_AHEAD_STEPS past /clock: no genuine frame is stamped later
                 now = (self.acks.next + T.CLOCK_EVERY_STEPS + T.RUN_AHEAD_STEPS) * self.dt
@@ -187,12 +189,12 @@ class Estimator(FgsNode):
             st = self.gate_state[camera]
             reason, new = gate.check_centroid(
                 self.gates[camera], st, camera_id=msg.camera_id, frame_seq=msg.frame_seq, valid=bool(msg.valid),
-                x_px=msg.x_px, y_px=msg.y_px, x_mm=msg.x_mm, y_mm=msg.y_mm, stamp_s=stamp_s(msg.header.stamp),
+                x_px=msg.x_px, y_px=msg.y_px, x_mm=msg.x_mm, y_mm=msg.y_mm, stamp_s=stamp_s(msg),
                 now_s=now, earliest_s=earliest)
             if reason is not None:
                 self.checks.reject(topic, reason, f'frame_seq {msg.frame_seq}, camera_id {msg.camera_id}, '
                                                   f'x {msg.x_mm!r} mm, y {msg.y_mm!r} mm, stamp '
-                                                  f'{stamp_s(msg.header.stamp):.3f} s')
+                                                  f'{stamp_s(msg):.3f} s')
                 if self.lockstep and reason in ('non_finite', 'off_detector') and msg.frame_seq == st.last_seq + 1:
                     # the camera's own next frame is bad: its slot is filled, so the step can complete
                     self.gate_state[camera] = st._replace(last_seq=msg.frame_seq)
@@ -261,8 +263,8 @@ class Estimator(FgsNode):
                     if m is REJECTED:
                         continue
                     # lockstep: a centroid is stamped at its readout step's time (its latency earlier than t_k)
-                    k_r = step_of_stamp(m.header.stamp, self.dt) if self.lockstep else k
-                    t_c = k_r * self.dt if self.lockstep else stamp_s(m.header.stamp) - self.epoch
+                    k_r = step_of_stamp(m, self.dt) if self.lockstep else k
+                    t_c = k_r * self.dt if self.lockstep else stamp_s(m) - self.epoch
                     self.zoh = est.hold(self.ep, self.zoh, c, m.x_mm, m.y_mm, t_c, bool(m.valid))
                     if self.kalman and m.valid and math.isfinite(t_c):
                         frames.append(Frame(self.slot[c], m.frame_seq, m.x_mm, m.y_mm, m.exposure_s,

@@ -66,6 +66,7 @@ class FscCamera(FgsNode):
         self.pub = self.topic_publisher(Centroid, T.centroid_topic(self.name))
         self.ack_pub = self.topic_publisher(StepAck, T.LOCKSTEP_ACK)
         self.ack_encoder = cdr.StepAckEncoder(self.name)   # serialised once, from the values
+        self.centroid_encoder = cdr.CentroidEncoder(self.name)
         self.sub = self.topic_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, read=cdr.plant_truth,
                                            checks=self.checks)
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
@@ -154,21 +155,12 @@ class FscCamera(FgsNode):
         self.ack_pub.publish(self.ack_encoder.pack(stamp.sec, stamp.nanosec, k, frames))
 
     def publish_centroid(self, c, stamp) -> None:
-        m = Centroid()
-        m.header.stamp = stamp
-        m.header.frame_id = self.name
-        m.camera_id = self.cp.camera_id
-        m.role = self.role_code
-        m.frame_seq = c.frame_seq
-        m.valid = bool(c.valid)
-        m.x_px, m.y_px, m.x_mm, m.y_mm = float(c.x_px), float(c.y_px), float(c.x_mm), float(c.y_mm)
         start = c.exposure_start_s if c.exposure_start_s == c.exposure_start_s else c.stamp_s
-        m.exposure_start = to_time(self.epoch + start)
-        m.exposure_s = float(c.exposure_s)
-        m.mode = cam.MODE_CODES[c.mode]
-        m.snr = float(c.snr)
-        m.flux_e = float(c.flux_e)
-        self.pub.publish(m)
+        t0 = to_time(self.epoch + start)
+        self.pub.publish(self.centroid_encoder.pack(   # serialised once, from the values (fgs_nodes.cdr)
+            stamp.sec, stamp.nanosec, self.cp.camera_id, self.role_code, c.frame_seq, bool(c.valid), float(c.x_px),
+            float(c.y_px), float(c.x_mm), float(c.y_mm), t0.sec, t0.nanosec, float(c.exposure_s),
+            cam.MODE_CODES[c.mode], float(c.snr), float(c.flux_e)))
         self.frames += 1
 
 

@@ -41,8 +41,9 @@ class FsmController(FgsNode):
         self.fsm = FsmState()
         self.estimates = StepBuffer()  # Estimate by step; .next: the next step to control
         q = self.time_mode
-        self.cmd_pub = self.topic_publisher(FsmCommand, T.FSM_COMMAND)
+        # lockstep: the blocks go out in this order, the FsmState (what the plant waits for) first
         self.state_pub = self.topic_publisher(FsmStateMsg, T.FSM_STATE)
+        self.cmd_pub = self.topic_publisher(FsmCommand, T.FSM_COMMAND)
         self.cmd_encoder = cdr.FixedEncoder('fsm', 'Q4d')     # step, tip, tilt, integral x, integral y
         self.state_encoder = cdr.FixedEncoder('fsm', 'Q2d')   # step, tip, tilt
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
