@@ -1,10 +1,11 @@
 """Node-graph benchmark, in one run.
 
 1. lockstep: simulated seconds per wall second for SuperBIT multi-star (300 s
-   by default), all nodes as separate processes and composed (``fgs run
-   --compose``: the scenario nodes in one process), with the graph's CPU
-   seconds per simulated second, beside the reference engine's figure for the
-   same scenario;
+   by default), all nodes as separate processes, the same pinned to CPUs
+   (``fgs run --pin-cpus``: the loop on one CPU, the rest on the others) and
+   composed (``fgs run --compose``: the scenario nodes in one process), with the
+   graph's CPU seconds per simulated second, beside the reference engine's
+   figure for the same scenario;
 2. realtime (wall clock, --realtime-s): per-topic rates, disturbance step lag
    (message receive time minus its absolute deadline), centroid-to-command
    latency p50/p99 (recorder receive time of FsmCommand(k) minus that of the
@@ -97,12 +98,13 @@ class CpuSampler(threading.Thread):
                 for n in self.cpu}
 
 
-def lockstep_run(sc, run_dir, *, compose, extra_env=None):
+def lockstep_run(sc, run_dir, *, compose, extra_env=None, pin_cpus=False):
     """One lockstep run of ``sc``: its rate, wall times and graph CPU per simulated second (benchmarks/graph_ab.py
-    too; ``extra_env`` goes to the node processes)."""
+    too; ``extra_env`` goes to the node processes; ``pin_cpus``: ``fgs run --pin-cpus``)."""
     sampler = CpuSampler(run_dir)
     sampler.start()
-    s = run_scenario(sc, out_dir=run_dir, time_mode='lockstep', progress=False, compose=compose, extra_env=extra_env)
+    s = run_scenario(sc, out_dir=run_dir, time_mode='lockstep', progress=False, compose=compose, extra_env=extra_env,
+                     pin_cpus=pin_cpus)
     sampler.stop = True
     sampler.join()
     if not s.ok:
@@ -119,8 +121,9 @@ def bench_lockstep(duration_s, tmp):
     ref = run(sc)
     eng = duration_s / ref.wall_s
     sep = lockstep_run(sc, tmp / 'lockstep', compose=False)
+    pinned = lockstep_run(sc, tmp / 'lockstep_pinned', compose=False, pin_cpus=True)
     comp = lockstep_run(sc, tmp / 'lockstep_composed', compose=True)
-    return {'duration_s': duration_s, 'graph_sim_s_per_wall_s': sep['sim_s_per_wall_s'],
+    return {'duration_s': duration_s, 'graph_sim_s_per_wall_s': sep['sim_s_per_wall_s'], 'pinned': pinned,
             'graph_run_wall_s': sep['run_wall_s'], 'graph_total_wall_s_incl_startup': sep['total_wall_s_incl_startup'],
             'graph_cpu_s_per_sim_s': sep['cpu_s_per_sim_s'], 'composed': comp,
             'engine_sim_s_per_wall_s': eng, 'engine_wall_s': ref.wall_s,
@@ -162,6 +165,10 @@ def main(argv=None):
     print(f"  node graph, separate processes {ls['graph_sim_s_per_wall_s']:8.2f} sim-s per wall-s  "
           f"({ls['graph_run_wall_s']:.1f} s; {ls['graph_total_wall_s_incl_startup']:.1f} s with start-up; "
           f"CPU {ls['graph_cpu_s_per_sim_s']:.3f} s per sim-s)")
+    pn = ls['pinned']
+    print(f"  separate processes, pinned     {pn['sim_s_per_wall_s']:8.2f} sim-s per wall-s  ({pn['run_wall_s']:.1f} s; "
+          f"{pn['total_wall_s_incl_startup']:.1f} s with start-up; CPU {pn['cpu_s_per_sim_s']:.3f} s per sim-s; "
+          f"fgs run --pin-cpus; {pn['sim_s_per_wall_s'] / ls['graph_sim_s_per_wall_s']:.2f}x unpinned)")
     print(f"  node graph, composed           {c['sim_s_per_wall_s']:8.2f} sim-s per wall-s  ({c['run_wall_s']:.1f} s; "
           f"{c['total_wall_s_incl_startup']:.1f} s with start-up; CPU {c['cpu_s_per_sim_s']:.3f} s per sim-s; "
           f"{c['sim_s_per_wall_s'] / ls['graph_sim_s_per_wall_s']:.2f}x the separate processes)")

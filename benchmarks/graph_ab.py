@@ -13,7 +13,7 @@ With ``--realtime-s``, also realtime runs interleaved the same way: centroid-to-
 times, ``evaluate.timing``) beside the bare Python 100 Hz loop's p99 measured during each run (the machine's floor).
 
 Run:  . ros2_ws/env.sh && python benchmarks/graph_ab.py --baseline 612e22d [--lockstep-s 60] [--rounds 3] [--compose]
-                                                          [--realtime-s 30]
+                                                          [--realtime-s 30] [--pin-cpus]
 """
 from __future__ import annotations
 
@@ -37,8 +37,8 @@ def _env(pythonpath):
     return {'PYTHONPATH': pythonpath + os.pathsep + os.environ.get('PYTHONPATH', '')} if pythonpath else None
 
 
-def one_run(label: str, tmp: Path, k: int, sc, *, compose: bool, pythonpath: str | None) -> dict:
-    r = lockstep_run(sc, tmp / f'{label}_{k}', compose=compose, extra_env=_env(pythonpath))
+def one_run(label: str, tmp: Path, k: int, sc, *, compose: bool, pythonpath: str | None, pin_cpus: bool = False) -> dict:
+    r = lockstep_run(sc, tmp / f'{label}_{k}', compose=compose, extra_env=_env(pythonpath), pin_cpus=pin_cpus)
     return {'rate': r['sim_s_per_wall_s'], 'cpu_per_sim_s': r['cpu_s_per_sim_s']}
 
 
@@ -54,6 +54,9 @@ def main() -> None:
     ap.add_argument('--lockstep-s', type=float, default=60.0)
     ap.add_argument('--rounds', type=int, default=3)
     ap.add_argument('--compose', action='store_true')
+    ap.add_argument('--pin-cpus', action='store_true',
+                    help="this tree's lockstep runs pinned (fgs run --pin-cpus; the baseline's not): with "
+                         "--baseline HEAD, what pinning buys")
     ap.add_argument('--realtime-s', type=float, default=0.0,
                     help='also realtime runs of this many wall seconds, interleaved the same way (0: none)')
     a = ap.parse_args()
@@ -66,13 +69,15 @@ def main() -> None:
         try:
             rev = subprocess.run(['git', '-C', str(base), 'rev-parse', '--short', 'HEAD'], check=True,
                                  capture_output=True, text=True).stdout.strip()
-            mode = 'composed' if a.compose else 'separate processes'
+            mode = ('composed' if a.compose else 'separate processes') + (', this tree pinned (--pin-cpus)'
+                                                                          if a.pin_cpus else '')
             print(f'lockstep SuperBIT multi-star {a.lockstep_s:g} s, {mode}: baseline {rev} vs this tree, '
                   f'{a.rounds} rounds interleaved')
             runs = {'baseline': [], 'current': []}
             for k in range(a.rounds):
                 for label, pp in (('baseline', str(base / 'fgs_nodes')), ('current', None)):
-                    r = one_run(label, tmp, k, sc, compose=a.compose, pythonpath=pp)
+                    r = one_run(label, tmp, k, sc, compose=a.compose, pythonpath=pp,
+                                pin_cpus=a.pin_cpus and label == 'current')
                     runs[label].append(r)
                     print(f'  round {k + 1} {label:9s} {r["rate"]:6.2f} sim-s per wall-s   '
                           f'CPU {r["cpu_per_sim_s"]:.3f} s per sim-s', flush=True)

@@ -46,7 +46,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         s = run_scenario(scenario, out_dir=args.out, time_mode=args.time_mode, duration_s=args.duration_s,
                          domain_id=did, progress=not args.quiet, share_domain=args.share_domain,
                          allow_non_empty=allow_non_empty, namespace=args.namespace, split=args.split,
-                         compose=args.compose, domain_source=('ROS_DOMAIN_ID from the environment; --domain-id N for another'
+                         compose=args.compose, pin_cpus=args.pin_cpus, domain_source=('ROS_DOMAIN_ID from the environment; --domain-id N for another'
                                         if did is not None and args.domain_id is None else None))
     except DomainBusy as exc:
         print(f'fgs run: {exc}', file=sys.stderr)
@@ -92,6 +92,11 @@ def add_run_parser(sub) -> None:
                    help='run every scenario node in one process on one executor (as ROS 2 components would be; '
                         'the recorder and the coordinator stay processes of their own); the same topics on the '
                         'wire, the same bag; logs in logs/composed.log')
+    p.add_argument('--pin-cpus', action='store_true',
+                   help='pin the processes to CPUs: the closed loop (plant, estimator, controller, every other '
+                        'camera) on the first CPU this command may use, the rest (recorder, coordinator, '
+                        'disturbance, the other cameras) on the others; lockstep runs faster on few cores '
+                        '(README, Performance); summary.json lists each process\'s CPUs')
     p.add_argument('--attitude-bag', type=Path, metavar='BAG',
                    help='drive the plant with the attitude recorded in BAG (/fgs/disturbance/attitude) instead of the '
                         "scenario's disturbance; refused if BAG was recorded with another geometry")

@@ -397,6 +397,10 @@ class NodeSpec:
     children : tuple of NodeSpec
         A composed process (``exe`` ``composed``, :mod:`fgs_nodes.nodes.composed`): the nodes it holds, each
         with its own params file; ``params`` is then unused.
+    cpus : tuple of int
+        The CPUs the process may run on (``sched_setaffinity`` before exec, inherited by every thread and
+        by a prefix command's exec); empty: wherever the launcher may (``fgs run --pin-cpus``:
+        :func:`fgs_nodes.graph.run.cpu_plan`).
     """
     name: str
     exe: str
@@ -404,6 +408,7 @@ class NodeSpec:
     namespace: str = '/'
     prefix: tuple = ()
     children: tuple = ()
+    cpus: tuple = ()
 
 
 def uses_sim_time(node: str, time_mode: str) -> bool:
@@ -505,15 +510,18 @@ except (OSError, AttributeError):  # pragma: no cover - not Linux
     _prctl = None
 
 
-def _die_with_launcher(launcher_pid: int) -> Callable[[], None]:
+def _die_with_launcher(launcher_pid: int, cpus=()) -> Callable[[], None]:
     """A ``preexec_fn``: in the forked child, before exec, ask for SIGTERM when the parent dies
     (``prctl(PR_SET_PDEATHSIG)``, kept across exec), then close the race with a launcher that died
-    between the fork and the prctl (the child was already re-parented: do not start the node)."""
+    between the fork and the prctl (the child was already re-parented: do not start the node); with
+    ``cpus``, restrict the child to them (``sched_setaffinity``, kept across exec)."""
     def preexec() -> None:
         if _prctl is not None:
             _prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
         if os.getppid() != launcher_pid:
             os._exit(128 + int(signal.SIGTERM))
+        if cpus:
+            os.sched_setaffinity(0, cpus)
     return preexec
 
 
@@ -603,7 +611,7 @@ class NodeProcess:
         self.echo = echo
         self.on_line = on_line
         self.log = open(self.log_path, 'w', encoding='utf-8')
-        argv, preexec = [str(a) for a in args], _die_with_launcher(os.getpid())
+        argv, preexec = [str(a) for a in args], _die_with_launcher(os.getpid(), spec.cpus if spec else ())
         try:
             self.popen = _spawner.call(lambda: subprocess.Popen(
                 argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -613,6 +621,10 @@ class NodeProcess:
             raise
         self.thread = threading.Thread(target=self._pump, name=f'pump-{name}', daemon=True)
         self.thread.start()
+        try:   # the CPUs it runs on, as the OS has them (Popen returns once the child has exec'd)
+            self.cpus = tuple(sorted(os.sched_getaffinity(self.popen.pid)))
+        except (OSError, AttributeError):
+            self.cpus = ()
 
     def _pump(self) -> None:
         """Drain the node's output to its log (and the status-line handler) until it exits. A log that can

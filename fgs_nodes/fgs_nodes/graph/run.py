@@ -91,6 +91,44 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     return specs
 
 
+LOOP_NODE_TYPES = ('optics_plant', 'estimator', 'fsm_controller')   # the closed loop, with the cameras
+
+
+def cpu_plan(specs, cameras, cpus) -> dict[str, tuple[int, ...]]:
+    """``fgs run --pin-cpus``: the CPUs of each process, ``{name: (cpu, ...)}``.
+
+    In lockstep the loop closes at every camera frame: plant, cameras, estimator and controller take
+    their turns one after another, so they share the first of ``cpus`` (a hand-over between them is then a
+    switch on one warm CPU, not a wake-up on another); the cameras alternate with the other CPUs (the
+    first, third, ... on the loop's: both cameras take every PlantTruth, one of them in parallel), and the
+    recorder, the coordinator, the disturbance (it works ahead) and the gyro share the others. A composed
+    process is the loop. Fewer than 2 CPUs: ``{}`` (nothing is pinned).
+
+    Parameters
+    ----------
+    specs : sequence of NodeSpec
+        The run's processes (:func:`graph_nodes`).
+    cameras : sequence of str
+        The scenario's cameras, in order.
+    cpus : iterable of int
+        The CPUs the run may use (the launcher's, ``os.sched_getaffinity(0)``).
+    """
+    cpus = sorted(set(cpus))
+    if len(cpus) < 2:
+        return {}
+    loop, rest = (cpus[0],), tuple(cpus[1:])
+    cams = list(cameras)
+    out = {}
+    for spec in specs:
+        if spec.children or spec.exe in LOOP_NODE_TYPES:
+            out[spec.name] = loop
+        elif spec.exe == 'fsc_camera' and spec.name in cams:
+            out[spec.name] = loop if cams.index(spec.name) % 2 == 0 else rest
+        else:
+            out[spec.name] = rest
+    return out
+
+
 SPLIT_ENV = {  # a graph split across hosts: DDS over the network, not this machine's loopback or shared memory
     'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
     'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4',
@@ -225,6 +263,7 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
         'graph_connect_s': (events.get('connected') or {}).get('wait_s'),
         'topics': rates, 'exit_status': exit_status, 'failed_nodes': failed, 'message': message,
         'exit_code': code, 'bag': None if conflict else str(bag_path), 'recorder': events.get('recorder_done'),
+        'cpu_affinity': {p.name: list(getattr(p, 'cpus', ())) for p in procs},   # as the OS had it at the start
         'conflict': events.get('conflict') if conflict else None,
         # {node: {topic: {reason: n}}}: received messages each node rejected (its last /diagnostics)
         'input_rejections': rejections,
@@ -250,7 +289,7 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
 def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, duration_s=None,
                  progress=True, timeout_s=None, extra_env=None, share_domain=False,
                  allow_non_empty=True, domain_source=None, namespace=None, split=None,
-                 compose=False) -> RunSummary:
+                 compose=False, pin_cpus=False) -> RunSummary:
     """Run one scenario on the node graph; returns the :class:`RunSummary` (also in ``summary.json``).
 
     Parameters
@@ -295,6 +334,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     compose : bool
         Every scenario node in one process on one executor (:func:`graph_nodes`); the topics, the bag and
         the supervision are the same (the composed process is one node process to the launcher).
+    pin_cpus : bool
+        Keyword only (``fgs run --pin-cpus``): each process on the CPUs of :func:`cpu_plan` (the loop on
+        one CPU, the rest on the others); ``summary.json`` holds every process's CPUs (``cpu_affinity``).
 
     Returns
     -------
@@ -330,6 +372,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
         raise
     specs = [replace(x, prefix=prefixes.get(x.name, ())) for x in graph_nodes(sc, run_dir, namespace=ns,
                                                                               compose=compose)]
+    if pin_cpus:
+        plan = cpu_plan(specs, sc.cameras, os.sched_getaffinity(0))
+        specs = [replace(x, cpus=plan.get(x.name, ())) for x in specs]
     if progress:
         print(f'{sc.name} {mode}: ROS domain {domain_id}' + (f' ({domain_source})' if domain_source else '')
               + (f', namespace {ns}' if ns != '/' else '')
