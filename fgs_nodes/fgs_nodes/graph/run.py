@@ -99,17 +99,17 @@ def cpu_plan(specs, cameras, cpus) -> dict[str, tuple[int, ...]]:
 
     In lockstep the loop closes at every camera frame: plant, cameras, estimator and controller take
     their turns one after another, so they share the first of ``cpus`` (a hand-over between them is then a
-    switch on one warm CPU, not a wake-up on another); the cameras alternate with the other CPUs (the
-    first, third, ... on the loop's: both cameras take every PlantTruth, one of them in parallel), and the
-    recorder, the coordinator, the disturbance (it works ahead) and the gyro share the others. A composed
-    process is the loop. Fewer than 2 CPUs: ``{}`` (nothing is pinned).
+    switch on one warm CPU, not a wake-up on another); the cameras alternate with the other CPUs in the
+    order given (the first, third, ... on the loop's: every camera takes every PlantTruth, so the others
+    work in parallel), and the recorder, the coordinator, the disturbance (it works ahead) and the gyro
+    share the others. A composed process is the loop. Fewer than 2 CPUs: ``{}`` (nothing is pinned).
 
     Parameters
     ----------
     specs : sequence of NodeSpec
         The run's processes (:func:`graph_nodes`).
     cameras : sequence of str
-        The scenario's cameras, in order.
+        The scenario's cameras, the one that closes the loop most often first (:func:`loop_camera_order`).
     cpus : iterable of int
         The CPUs the run may use (the launcher's, ``os.sched_getaffinity(0)``).
     """
@@ -127,6 +127,14 @@ def cpu_plan(specs, cameras, cpus) -> dict[str, tuple[int, ...]]:
         else:
             out[spec.name] = rest
     return out
+
+
+def loop_camera_order(scenario) -> list[str]:
+    """The cameras in the order :func:`cpu_plan` gives them the loop's CPU: the estimator's inputs (they close
+    the loop, once per frame) by frame rate, fastest first, then the others (in scenario order)."""
+    inputs = scenario.nodes['estimator']['inputs']
+    fed = sorted((c for c in scenario.cameras if c in inputs), key=lambda c: -scenario.nodes[c]['rate_hz'])
+    return fed + [c for c in scenario.cameras if c not in inputs]
 
 
 SPLIT_ENV = {  # a graph split across hosts: DDS over the network, not this machine's loopback or shared memory
@@ -373,7 +381,7 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     specs = [replace(x, prefix=prefixes.get(x.name, ())) for x in graph_nodes(sc, run_dir, namespace=ns,
                                                                               compose=compose)]
     if pin_cpus:
-        plan = cpu_plan(specs, sc.cameras, os.sched_getaffinity(0))
+        plan = cpu_plan(specs, loop_camera_order(sc), os.sched_getaffinity(0))
         specs = [replace(x, cpus=plan.get(x.name, ())) for x in specs]
     if progress:
         print(f'{sc.name} {mode}: ROS domain {domain_id}' + (f' ({domain_source})' if domain_source else '')
