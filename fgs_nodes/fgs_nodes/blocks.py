@@ -23,7 +23,7 @@ class BlockPublisher:
     costs one DDS sample instead of one per step. ``publish`` takes the CDR bytes of one message (an
     ``fgs_nodes.cdr`` encoder's) or a message, serialised here."""
 
-    def __init__(self, node: Node, msg_type, topic: str):
+    def __init__(self, node: Node, topic: str):
         from fgs_msgs.msg import StepBlock
         self.topic = topic
         self.publisher = node.create_publisher(StepBlock, T.wire(T.block_topic(topic)),
@@ -43,22 +43,18 @@ class BlockPublisher:
             out, self._pending = self._pending, []
             self.publisher.publish(self._encoder.pack(out))
 
-    @property
-    def topic_name(self) -> str:
-        return self.publisher.topic_name
 
-    def get_subscription_count(self) -> int:
-        return self.publisher.get_subscription_count()
-
-    def wait_for_all_acked(self, timeout) -> bool:
-        self.flush()
-        return self.publisher.wait_for_all_acked(timeout)
-
-
-def block_reading(per_step, reject, topic: str):
+def block_reading(per_step, reject, topic: str, msg_type=None):
     """lockstep: a raw ``fgs_msgs/StepBlock`` subscription's callback that gives ``per_step`` each carried message
-    (CDR bytes), in step order; a block that does not parse, or carries another topic than ``topic``, goes to
-    ``reject(reason, detail)`` as ``'malformed'``."""
+    in step order: its CDR bytes, or with ``msg_type`` the message deserialised; a block that does not parse, or
+    carries another topic than ``topic``, goes to ``reject(reason, detail)`` as ``'malformed'``."""
+    if msg_type is not None:
+        from rclpy.serialization import deserialize_message
+        typed = per_step
+
+        def per_step(b: bytes) -> None:
+            typed(deserialize_message(b, msg_type))
+
     def cb(raw: bytes) -> None:
         try:
             v = cdr.step_block(raw)
@@ -72,19 +68,16 @@ def block_reading(per_step, reject, topic: str):
     return cb
 
 
-def step_topic_subscription(node: Node, msg_type, topic: str, callback, time_mode: str, *, name: str | None = None):
+def step_topic_subscription(node: Node, msg_type, topic: str, callback, time_mode: str):
     """A typed subscription of a plain rclpy ``node`` (not an :class:`FgsNode`: ``fgs hil``'s driver, a test's
     observer) to the canonical per-step ``topic`` (``topics.STEP_TOPICS``) in ``time_mode``: in lockstep its
     blocks, ``callback`` getting each carried message deserialised (a block that does not parse is logged and
-    dropped), otherwise the topic itself. ``name``: the topic name to subscribe by (default ``topic``, absolute)."""
+    dropped), otherwise the topic itself."""
     qos = Q.qos_for(topic, time_mode)
-    name = name or topic
-    if time_mode != 'lockstep' or topic not in T.STEP_TOPICS:
-        return node.create_subscription(msg_type, name, callback, qos)
-    from rclpy.serialization import deserialize_message
-
+    wire = T.wire_topic(topic, time_mode)
+    if wire == topic:
+        return node.create_subscription(msg_type, topic, callback, qos)
     from fgs_msgs.msg import StepBlock
-    cb = block_reading(lambda b: callback(deserialize_message(b, msg_type)),
-                       lambda reason, detail: node.get_logger().warning(f'{topic}: dropped a {reason} block ({detail})'),
-                       topic)
-    return node.create_subscription(StepBlock, T.block_topic(name), cb, qos, raw=True)
+    cb = block_reading(callback, lambda reason, detail: node.get_logger().warning(
+        f'{topic}: dropped a {reason} block ({detail})'), topic, msg_type)
+    return node.create_subscription(StepBlock, wire, cb, qos, raw=True)

@@ -42,7 +42,6 @@ GRAPH_MATCHED = '/fgs/graph/matched'  # realtime: each node's matched endpoint c
 #                                       recorded (not in MSG_TYPES): it says how the graph connected, not what it did
 
 STEP_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, FSM_COMMAND, FSM_STATE)  # one message per step (K per run)
-STEP_BLOCK_TYPE = 'fgs_msgs/msg/StepBlock'
 """lockstep: the messages of :data:`STEP_TOPICS` travel in blocks, runs of consecutive steps as one
 ``fgs_msgs/StepBlock`` sample on :func:`block_topic` (``/fgs/plant/truth/block``): each node sends at the end of
 a callback every step it computed in it, and between two camera frames the loop has nothing to wait for, so a

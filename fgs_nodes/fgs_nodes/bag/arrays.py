@@ -28,7 +28,7 @@ from .recover import needs_recovery, one_warning, recover
 
 CENTROID_SUFFIX = '/centroid'
 DIAGNOSTICS_PREFIX = 'fgs/'  # our DiagnosticStatus names: fgs/<node> (nodes.inputs)
-PER_STEP = (T.ATTITUDE, T.PLANT_TRUTH, T.ESTIMATE, T.FSM_COMMAND, T.FSM_STATE, T.SCENARIO)
+PER_STEP = T.STEP_TOPICS + (T.SCENARIO,)
 
 
 @dataclass

@@ -118,8 +118,8 @@ class FgsNode(Node):
         """A publisher of ``msg_type`` on the canonical FGS ``topic`` (:mod:`fgs_nodes.topics`), by its
         relative name (so the node's namespace moves it) and with the topic's QoS in this time mode; in lockstep,
         for a per-step topic, a :class:`BlockPublisher` (its messages travel in blocks, ``topics.STEP_TOPICS``)."""
-        if self.lockstep and topic in T.STEP_TOPICS:
-            bp = BlockPublisher(self, msg_type, topic)
+        if T.wire_topic(topic, self.time_mode) != topic:
+            bp = BlockPublisher(self, topic)
             self._block_pubs.append(bp)
             return bp
         return self.create_publisher(msg_type, T.wire(topic), Q.qos_for(topic, self.time_mode))
@@ -139,14 +139,11 @@ class FgsNode(Node):
         if read is not None:
             raw = True
             callback = reading(read, callback, reject)
-        name = topic
-        if self.lockstep and topic in T.STEP_TOPICS:
-            if not raw:
-                from rclpy.serialization import deserialize_message
-                callback = (lambda b, _cb=callback, _ty=msg_type: _cb(deserialize_message(b, _ty)))
-            callback = block_reading(callback, reject, topic)
+        name = T.wire_topic(topic, self.time_mode)
+        if name != topic:   # lockstep, a per-step topic: its blocks
+            callback = block_reading(callback, reject, topic, None if raw else msg_type)
             from fgs_msgs.msg import StepBlock
-            msg_type, raw, name = StepBlock, True, T.block_topic(topic)
+            msg_type, raw = StepBlock, True
         if _profiling():
             inner = callback
 

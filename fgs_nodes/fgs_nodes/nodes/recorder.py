@@ -45,7 +45,6 @@ from ..core.timebase import ns_from_s
 from ..msgtypes import message_class
 from .base import FgsNode, ignore_signals, spin_node, to_time, watch_signals
 
-PER_STEP = T.STEP_TOPICS
 FLUSH_S = 1.0          # [s] at most this much log time / wall time of messages is unflushed
 FLUSH_CHECK_S = 0.25   # [s] steady-clock timer period checking the wall-time bound
 
@@ -104,7 +103,7 @@ class Recorder(FgsNode):
         is_ack = topic == T.LOCKSTEP_ACK
         no_header = topic == T.SCENARIO
         is_clock = topic == T.CLOCK
-        per_step = topic in PER_STEP
+        per_step = topic in T.STEP_TOPICS
 
         def cb(raw: bytes) -> None:
             if not self.writer.is_open:
@@ -133,7 +132,7 @@ class Recorder(FgsNode):
             except OSError as exc:
                 self._write_failed(exc)
                 return
-            if per_step:   # progress (the least count of PER_STEP) can only have moved when this count passed it
+            if per_step:   # progress (the least count of STEP_TOPICS) can only have moved when this count passed it
                 n = self.writer.counts[topic]
                 if n >= self.acked + T.RECORDER_ACK_EVERY or n == self.K:
                     self._progress()
@@ -158,7 +157,7 @@ class Recorder(FgsNode):
 
     def _progress(self) -> None:
         c = self.writer.counts
-        prog = min(c[t] for t in PER_STEP)
+        prog = min(c[t] for t in T.STEP_TOPICS)
         if prog >= self.acked + T.RECORDER_ACK_EVERY or prog == self.K:
             if prog != self.acked:
                 self.acked = prog
