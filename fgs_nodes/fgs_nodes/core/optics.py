@@ -133,6 +133,7 @@ class OpticsPlant:
         e_x /= np.linalg.norm(e_x)
         self._axes = np.stack([e_x, np.cross(self._n_fp, e_x)])  # (2, 3) rows e_x, e_y
         self._r_in0, self._p_in0 = self._input_rays(pts)
+        self._p_in0_rel = self._p_in0 - self._pb
         self._nominal = self._trace_raw(np.zeros(3), 0.0, 0.0)
         self.boresight_jacobian_mm_per_rad = self._jacobian_raw(np.zeros((1, 2)))[0] * params.empirical_gain
         # Plain-float copies for the single-step scalar path (displacement_fast_mm).
@@ -156,12 +157,17 @@ class OpticsPlant:
 
         Returns focal-plane coordinates (..., N, 2) [mm], no gain.
         """
-        r_in0 = self._r_in0 if r_in0 is None else r_in0
-        p_in0 = self._p_in0 if p_in0 is None else p_in0
+        if r_in0 is None:
+            r_in0, p_rel = self._r_in0, self._p_in0_rel
+        else:
+            p_rel = p_in0 - self._pb
         c_d = expm_so3(attitude_rad)                                    # (..., 3, 3)
-        # (..., 3, 3) x (N, 3) -> (..., N, 3); tensordot is one GEMM over all leading dims
-        r = np.swapaxes(np.tensordot(c_d, r_in0, axes=([-1], [1])), -1, -2)
-        p = self._pb + np.swapaxes(np.tensordot(c_d, p_in0 - self._pb, axes=([-1], [1])), -1, -2)
+        # (..., 3, 3) x (N, 3) -> (..., N, 3): one GEMM over all leading dims (np.tensordot's own reshape and
+        # dot, without its argument handling: a block of a few steps is traced per lockstep callback)
+        lead = c_d.shape[:-1] + (len(r_in0),)
+        c_2d = c_d.reshape(-1, 3)
+        r = np.swapaxes(np.dot(c_2d, r_in0.T).reshape(lead), -1, -2)
+        p = self._pb + np.swapaxes(np.dot(c_2d, p_rel.T).reshape(lead), -1, -2)
         n_b = np.moveaxis(mirror_normal_m(tip_rad, tilt_rad), 0, -1) @ self._c_bm.T  # (..., 3)
         n_b = n_b[..., None, :]                                          # (..., 1, 3)
         r_dot_n = np.sum(r * n_b, axis=-1)

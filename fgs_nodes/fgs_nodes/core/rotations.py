@@ -17,12 +17,15 @@ def skew(v: ArrayLike) -> NDArray[np.float64]:
     ndarray, shape (..., 3, 3)
     """
     v = np.asarray(v, dtype=float)
-    z = np.zeros(v.shape[:-1])
+    k = np.zeros(v.shape[:-1] + (3, 3))
     x, y, w = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)],
-        -2,
-    )
+    k[..., 0, 1] = -w
+    k[..., 0, 2] = y
+    k[..., 1, 0] = w
+    k[..., 1, 2] = -x
+    k[..., 2, 0] = -y
+    k[..., 2, 1] = x
+    return k
 
 
 def expm_so3(theta: ArrayLike) -> NDArray[np.float64]:
@@ -47,12 +50,19 @@ def expm_so3(theta: ArrayLike) -> NDArray[np.float64]:
     a2 = np.sum(theta * theta, axis=-1)
     a = np.sqrt(a2)
     small = a < 1e-4
-    safe_a = np.where(small, 1.0, a)
-    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe_a) / safe_a)
-    c = np.where(small, 0.5 - a2 / 24.0 + a2 * a2 / 720.0, (1.0 - np.cos(safe_a)) / (safe_a * safe_a))
+    if small.all():     # every angle in the series' range (a balloon's disturbance): the series alone
+        s = 1.0 - a2 / 6.0 + a2 * a2 / 120.0
+        c = 0.5 - a2 / 24.0 + a2 * a2 / 720.0
+    elif not small.any():
+        s = np.sin(a) / a
+        c = (1.0 - np.cos(a)) / (a * a)
+    else:
+        safe_a = np.where(small, 1.0, a)
+        s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe_a) / safe_a)
+        c = np.where(small, 0.5 - a2 / 24.0 + a2 * a2 / 720.0, (1.0 - np.cos(safe_a)) / (safe_a * safe_a))
     k = skew(theta)
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye + s[..., None, None] * k + c[..., None, None] * (k @ k)
+    kk = k @ k
+    return np.eye(3) + s[..., None, None] * k + c[..., None, None] * kk
 
 
 def rot_x(angle_rad: float) -> NDArray[np.float64]:
