@@ -138,3 +138,13 @@ def test_scenario_gyro_block_documents_its_source():
         for line in text.splitlines():
             if line.strip().startswith(("noise_density", "bias_walk")):
                 assert "ASSUMED" in line and "DSP-1760" in text, line
+
+
+def test_kalman_on_a_still_focal_plane_is_refused_at_load():
+    """empirical_gain 0 (allowed for the other estimators: the cameras then see nothing) leaves the filter's model
+    singular: refused when the scenario is read, naming the key, not when the run builds the filter (found by
+    tests/core/test_core_scenario_fuzz.py)."""
+    with pytest.raises(ScenarioError, match=r"optics_plant\.ros__parameters\.empirical_gain: 0 moves no point"):
+        derived("superbit_kalman", optics_plant={"empirical_gain": 0.0})
+    sc = derived("superbit_multi", optics_plant={"empirical_gain": 0.0})   # multi-star: runs (and sees nothing)
+    assert sc.nodes["optics_plant"]["empirical_gain"] == 0.0

@@ -300,6 +300,11 @@ def _cross_check(where: str, settings: dict[str, Any], nodes: dict[str, dict[str
     if est["mode"] == "kalman" and est["gyro_aided"] and "gyro" not in nodes:
         raise ScenarioError(f"{where}: estimator.ros__parameters.gyro_aided: mode kalman with gyro_aided needs a gyro "
                             "block (the gyro's samples drive the filter); add one, or set gyro_aided: false")
+    gain = nodes.get("optics_plant", {}).get("empirical_gain")
+    if est["mode"] == "kalman" and isinstance(gain, (int, float)) and gain == 0:
+        raise ScenarioError(f"{where}: optics_plant.ros__parameters.empirical_gain: 0 moves no point of the focal "
+                            "plane, so the Kalman estimator's model (image motion per rotation) is singular "
+                            "(expected > 0 with estimator mode kalman)")
     for node, node_type in node_types.items():
         for key, message in node_problems(node_type, nodes[node], cameras={c: nodes[c] for c in cams}):
             raise ScenarioError(f"{where}: {node}.ros__parameters.{key}: {message}")
