@@ -29,7 +29,7 @@ def _run(args, cwd, env=None):
 
 
 ROS_FREE = ['fgs_nodes.core', 'fgs_nodes.topics', 'fgs_nodes.bag', 'fgs_nodes.cdr', 'fgs_nodes.evaluate', 'fgs_nodes.study',
-            'fgs_nodes.graph', 'fgs_nodes.sweep', 'fgs_nodes.cluster']
+            'fgs_nodes.graph', 'fgs_nodes.sweep', 'fgs_nodes.cluster', 'fgs_nodes.trace']
 
 
 def _contracts():

@@ -30,6 +30,7 @@ class BlockPublisher:
                                                Q.qos_for(topic, node.time_mode))
         self._encoder = cdr.StepBlockEncoder(topic)
         self._pending: list[bytes] = []
+        self._trace = getattr(node, 'tracer', None)   # $FGS_TRACE_DIR (fgs_nodes.trace): a block's publish traced
 
     def publish(self, msg) -> None:
         if not isinstance(msg, (bytes, bytearray, memoryview)):
@@ -41,7 +42,12 @@ class BlockPublisher:
         """Send what was published since the last flush as one block (nothing when nothing was)."""
         if self._pending:
             out, self._pending = self._pending, []
-            self.publisher.publish(self._encoder.pack(out))
+            if self._trace is None:
+                self.publisher.publish(self._encoder.pack(out))
+            else:
+                self._trace('pub0', self.topic)
+                self.publisher.publish(self._encoder.pack(out))
+                self._trace('pub1', self.topic)
 
 
 def block_reading(per_step, reject, topic: str, msg_type=None):

@@ -41,3 +41,31 @@ def test_every_process_profiles_its_spin_and_counts_what_it_received(tmp_path):
             assert 0 < got[('optics_plant', '/fgs/fsm/state/block')] < 150
         if p.stem == 'recorder':
             assert counts['/fgs/fsm/state'] == 300 and 0 < got[('recorder', '/fgs/fsm/state/block')] < 150
+
+
+def test_every_node_traces_its_callbacks_and_publishes_and_a_frame_adds_up(tmp_path):
+    """``FGS_TRACE_DIR`` (benchmarks/chain_trace.py): every node of a lockstep run leaves its trace, and the loop's
+    frames are followed through it, each the sum of its segments, none negative."""
+    from fgs_nodes.trace import CHAIN_SEGMENTS, TRACE_ENV, frame_chain, read_traces
+    lease = allocate_domain_id()
+    try:
+        s = run_scenario(f'{REPO_ROOT}/scenarios/superbit_multi.yaml', out_dir=tmp_path / 'run', duration_s=4.0,
+                         domain_id=lease.domain_id, progress=False, timeout_s=120,
+                         extra_env={TRACE_ENV: str(tmp_path / 'trace')})
+    finally:
+        lease.release()
+    assert s.ok, s.message
+    traces = read_traces(tmp_path / 'trace')
+    assert sorted(traces) == sorted(['disturbance', 'estimator', 'fsc1', 'fsc2', 'fsm_controller', 'lockstep_clock',
+                                     'optics_plant', 'recorder'])
+    for node, events in traces.items():
+        kinds = {e for _t, e, _tp in events}
+        assert {'cb0', 'cb1'} <= kinds or node == 'lockstep_clock' and 'pub0' in kinds, node
+    counts = B.topic_counts(s.bag_path)
+    est_pubs = [t for t, e, tp in traces['estimator'] if e == 'pub0' and tp == T.ESTIMATE]
+    assert 0 < len(est_pubs) < counts[T.ESTIMATE]   # a block per frame or so, not one per step
+    chain = frame_chain(traces, ['fsc1', 'fsc2'])
+    assert len(chain['frame']) >= 0.5 * 0.6 * len(est_pubs)   # most of the middle 60 % followed
+    for i, frame_us in enumerate(chain['frame']):
+        parts = [chain[name][i] for name, _ in CHAIN_SEGMENTS]
+        assert min(parts) >= 0 and abs(sum(parts) - frame_us) < 1e-6, (i, parts, frame_us)

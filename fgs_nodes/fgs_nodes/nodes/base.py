@@ -14,6 +14,7 @@ from rclpy.parameter import Parameter
 
 from .. import qos as Q
 from .. import topics as T
+from .. import trace as TR
 from ..blocks import BlockPublisher, block_reading
 from ..core.checks import node_problems
 from ..core.params import SCHEMA, ParamSpec
@@ -107,6 +108,7 @@ class FgsNode(Node):
         self._changes: list[tuple[str, object]] = []
         self.camera_blocks = None        # nodes with camera.<name>.* parameters: {name: block} (cross-key rules)
         self._block_pubs: list[BlockPublisher] = []   # lockstep: the per-step topics' publishers (topic_publisher)
+        self.tracer = TR.tracer(self.get_name())   # $FGS_TRACE_DIR: callbacks and publishes traced (fgs_nodes.trace)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._after_set)
         self.p = self.declare_specs(SCHEMA[self.node_type])
@@ -122,7 +124,8 @@ class FgsNode(Node):
             bp = BlockPublisher(self, topic)
             self._block_pubs.append(bp)
             return bp
-        return self.create_publisher(msg_type, T.wire(topic), Q.qos_for(topic, self.time_mode))
+        pub = self.create_publisher(msg_type, T.wire(topic), Q.qos_for(topic, self.time_mode))
+        return pub if self.tracer is None else TR.TracedPublisher(pub, topic, self.tracer)
 
     def topic_subscription(self, msg_type, topic: str, callback, *, raw: bool = False, read=None, checks=None):
         """A subscription to the canonical FGS ``topic``, relative name and QoS as :meth:`topic_publisher`
@@ -133,7 +136,8 @@ class FgsNode(Node):
         (:func:`reading`). In lockstep a per-step topic is read from its blocks (``topics.STEP_TOPICS``):
         ``callback`` gets each carried message as it would have got it alone (typed, raw or read), a block that
         does not parse is counted as malformed (:func:`block_reading`). In lockstep, after each callback the node's
-        :meth:`after_callback` runs and its blocks are sent (:meth:`flush_blocks`)."""
+        :meth:`after_callback` runs and its blocks are sent (:meth:`flush_blocks`); with ``$FGS_TRACE_DIR`` the
+        whole is traced (``cb0`` / ``cb1``, :mod:`fgs_nodes.trace`)."""
         reject = (lambda reason, detail: checks.reject(topic, reason, detail)) if checks is not None else \
             (lambda reason, detail: self.get_logger().warning(f'{topic}: dropped a {reason} message ({detail})'))
         if read is not None:
@@ -157,6 +161,13 @@ class FgsNode(Node):
                 _inner(msg)
                 self.after_callback()
                 self.flush_blocks()
+            if self.tracer is not None:
+                traced, trace = callback, self.tracer
+
+                def callback(msg, _inner=traced, _name=name):
+                    trace('cb0', _name)
+                    _inner(msg)
+                    trace('cb1', _name)
         return self.create_subscription(msg_type, T.wire(name), callback, Q.qos_for(topic, self.time_mode), raw=raw)
 
     def after_callback(self) -> None:
