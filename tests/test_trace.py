@@ -14,7 +14,7 @@ def _frames(n_frames, *, framing=('fsc2', 'fsc1'), t0_ns=1_000_000, idle_us=0, o
     other camera, a callback on each truth block that publishes nothing: it did not frame). With ``overlap_us``,
     every publish call returns that long after its receiver started (what is left of it runs beside)."""
     tr = {n: [] for n in ('estimator', 'fsm_controller', 'optics_plant', 'fsc1', 'fsc2')}
-    est_b, st_b, tr_b = (T.block_topic(t) for t in (T.ESTIMATE, T.FSM_STATE, T.PLANT_TRUTH))
+    est_b, st_b, tr_b = (T.block_topic(t) for t in (T.ESTIMATE, T.FSM_STATE, T.CAMERA_TRUTH))
     late = overlap_us * 1000
     t = t0_ns
     for i in range(n_frames + 1):
@@ -29,8 +29,8 @@ def _frames(n_frames, *, framing=('fsc2', 'fsc1'), t0_ns=1_000_000, idle_us=0, o
             break
         tr['fsm_controller'] += [(c0, 'cb0', est_b), (cs0, 'pub0', T.FSM_STATE),
                                  (p0 + late if late else cs1, 'pub1', T.FSM_STATE), (p0 + late + 1, 'cb1', est_b)]
-        tr['optics_plant'] += [(p0, 'cb0', st_b), (pt0, 'pub0', T.PLANT_TRUTH),
-                               (f0 + late if late else pt1, 'pub1', T.PLANT_TRUTH), (f0 + late + 1, 'cb1', st_b)]
+        tr['optics_plant'] += [(p0, 'cb0', st_b), (pt0, 'pub0', T.CAMERA_TRUTH),
+                               (f0 + late if late else pt1, 'pub1', T.CAMERA_TRUTH), (f0 + late + 1, 'cb1', st_b)]
         tr[cam] += [(f0, 'cb0', tr_b), (fc0, 'pub0', T.centroid_topic(cam)), (fc1, 'pub1', T.centroid_topic(cam)),
                     (fa1 - 1000, 'pub0', T.LOCKSTEP_ACK), (ack + late if late else fa1, 'pub1', T.LOCKSTEP_ACK),
                     (ack + late + 1, 'cb1', tr_b)]

@@ -42,6 +42,13 @@ GRAPH_MATCHED = '/fgs/graph/matched'  # realtime: each node's matched endpoint c
 #                                       recorded (not in MSG_TYPES): it says how the graph connected, not what it did
 
 STEP_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, FSM_COMMAND, FSM_STATE)  # one message per step (K per run)
+CAMERA_TRUTH = '/fgs/plant/camera_truth'
+"""lockstep: the cameras' share of each step's PlantTruth, sent in blocks before the rest (fgs_msgs/PlantTruth
+with no science stars: the fields up to ``camera_y_mm`` as in the full one, the science arrays empty). A frame
+waits for the cameras' truth only; the science stars are traced after it goes out, while the cameras work. Not
+recorded (the bag has the full PlantTruth on :data:`PLANT_TRUTH`); realtime has no such topic (the cameras read
+PlantTruth)."""
+BLOCK_TOPICS = STEP_TOPICS + (CAMERA_TRUTH,)  # lockstep: the topics that travel in blocks (per-step: K per run)
 """lockstep: the messages of :data:`STEP_TOPICS` travel in blocks, runs of consecutive steps as one
 ``fgs_msgs/StepBlock`` sample on :func:`block_topic` (``/fgs/plant/truth/block``): each node sends at the end of
 a callback every step it computed in it, and between two camera frames the loop has nothing to wait for, so a
@@ -56,8 +63,8 @@ def block_topic(topic: str) -> str:
 
 def wire_topic(topic: str, time_mode: str) -> str:
     """The canonical name ``topic``'s messages travel on in ``time_mode``: its :func:`block_topic` for a
-    per-step topic in lockstep (:data:`STEP_TOPICS`), else ``topic`` itself."""
-    return block_topic(topic) if time_mode == 'lockstep' and topic in STEP_TOPICS else topic
+    per-step topic in lockstep (:data:`BLOCK_TOPICS`), else ``topic`` itself."""
+    return block_topic(topic) if time_mode == 'lockstep' and topic in BLOCK_TOPICS else topic
 
 
 RUN_AHEAD_STEPS = 100      # (> CLOCK_EVERY_STEPS) disturbance / cameras may work this far ahead of /clock

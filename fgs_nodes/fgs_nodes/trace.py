@@ -96,7 +96,7 @@ CHAIN_SEGMENTS = (   # a frame's critical path, in order: (name, from -> to)
     ('controller compute', '-> publishing the FsmState block'),
     ('controller publish', '-> it returns (or the plant starts)'),
     ('hop controller -> plant', '-> the plant callback starts'),
-    ('plant compute', '-> publishing the PlantTruth block (the trace of the block\'s steps)'),
+    ('plant compute', '-> publishing the cameras\' truth block (topics.CAMERA_TRUTH: their points traced)'),
     ('plant publish', '-> it returns (or the framing camera starts)'),
     ('hop plant -> camera', '-> the framing camera\'s callback starts'),
     ('camera compute', '-> publishing the Centroid (exposure, readout)'),
@@ -113,7 +113,7 @@ def frame_chain(traces: dict, cameras, *, estimator: str = 'estimator', controll
 
     From each Estimate block the estimator starts to publish (the first and last ``skip`` of the run's left out:
     start-up and wind-down) the path is followed forward: the controller's next callback on the Estimate blocks,
-    its FsmState publish, the plant's next callback on those, its PlantTruth publish, then, back from the
+    its FsmState publish, the plant's next callback on those, its publish of the cameras' truth, then, back from the
     estimator's next Estimate publish, the ack callback before it and the camera whose Centroid was published
     last before that ack (the framing camera): its callback on the truth, its Centroid and StepAck publishes.
     A receiver may start before the publish call that woke it returns: the publish then ends, on the path, where
@@ -144,13 +144,13 @@ def frame_chain(traces: dict, cameras, *, estimator: str = 'estimator', controll
         i = bisect.bisect_right(ts, t)
         return ts[i - 1] if i else None
 
-    est_block, state_block, truth_block = (T.block_topic(t) for t in (T.ESTIMATE, T.FSM_STATE, T.PLANT_TRUTH))
+    est_block, state_block, truth_block = (T.block_topic(t) for t in (T.ESTIMATE, T.FSM_STATE, T.CAMERA_TRUTH))
     e_pub0, e_pub1 = times(estimator, 'pub0', T.ESTIMATE), times(estimator, 'pub1', T.ESTIMATE)
     e_ack = times(estimator, 'cb0', T.LOCKSTEP_ACK)
     c_cb = times(controller, 'cb0', est_block)
     c_pub0, c_pub1 = times(controller, 'pub0', T.FSM_STATE), times(controller, 'pub1', T.FSM_STATE)
     p_cb = times(plant, 'cb0', state_block)
-    p_pub0, p_pub1 = times(plant, 'pub0', T.PLANT_TRUTH), times(plant, 'pub1', T.PLANT_TRUTH)
+    p_pub0, p_pub1 = times(plant, 'pub0', T.CAMERA_TRUTH), times(plant, 'pub1', T.CAMERA_TRUTH)
     cams = [(times(c, 'cb0', truth_block), times(c, 'pub0', T.centroid_topic(c)),
              times(c, 'pub1', T.centroid_topic(c)), times(c, 'pub1', T.LOCKSTEP_ACK)) for c in cameras]
     out = {name: [] for name, _ in CHAIN_SEGMENTS}

@@ -36,11 +36,15 @@ def test_every_process_profiles_its_spin_and_counts_what_it_received(tmp_path):
             assert counts['/fgs/disturbance/attitude'] == 300
             assert 1 <= got[('optics_plant', '/fgs/disturbance/attitude/block')] <= len(T.clock_ticks(300))
             # the loop sends a block per camera frame or so (8 + 20 Hz: 84 frames in 3 s), not one per step
-            assert got[('fsc1', '/fgs/plant/truth/block')] == got[('fsc2', '/fgs/plant/truth/block')] < 150
+            # the cameras take their truth from the plant's camera blocks (topics.CAMERA_TRUTH), not the PlantTruth's
+            assert got[('fsc1', '/fgs/plant/camera_truth/block')] == got[('fsc2', '/fgs/plant/camera_truth/block')] < 150
+            assert ('fsc1', '/fgs/plant/truth/block') not in got
             assert 0 < got[('fsm_controller', '/fgs/estimator/estimate/block')] < 150
             assert 0 < got[('optics_plant', '/fgs/fsm/state/block')] < 150
         if p.stem == 'recorder':
             assert counts['/fgs/fsm/state'] == 300 and 0 < got[('recorder', '/fgs/fsm/state/block')] < 150
+            assert counts['/fgs/plant/truth'] == 300 and 0 < got[('recorder', '/fgs/plant/truth/block')] < 150
+            assert '/fgs/plant/camera_truth' not in counts   # not recorded
 
 
 def test_every_node_traces_its_callbacks_and_publishes_and_a_frame_adds_up(tmp_path):

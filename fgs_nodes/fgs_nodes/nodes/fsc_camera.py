@@ -12,7 +12,8 @@ estimator and the recorder fill the steps in (the bag holds one ack per step).
 
 lockstep: a step whose time is outside the exposure needs no truth, so it is
 acked as soon as /clock allows (up to RUN_AHEAD_STEPS ahead); a step inside
-the exposure waits for PlantTruth(k).
+the exposure waits for PlantTruth(k), read from the plant's blocks of the cameras'
+truth (``topics.CAMERA_TRUTH``: sent before the plant traces the science stars).
 realtime: every PlantTruth(k) that arrives is processed as step k.
 PlantTruth is taken raw and read in place up to the cameras' arrays
 (``fgs_nodes.cdr.plant_truth``: no Python message, no science-star arrays);
@@ -67,7 +68,9 @@ class FscCamera(FgsNode):
         self.ack_pub = self.topic_publisher(StepAck, T.LOCKSTEP_ACK)
         self.ack_encoder = cdr.StepAckEncoder(self.name)   # serialised once, from the values
         self.centroid_encoder = cdr.CentroidEncoder(self.name)
-        self.sub = self.topic_subscription(PlantTruth, T.PLANT_TRUTH, self.on_truth, read=cdr.plant_truth,
+        # lockstep: the plant's blocks of the cameras' truth (topics.CAMERA_TRUTH, sent before the science stars)
+        self.truth_topic = T.CAMERA_TRUTH if self.lockstep else T.PLANT_TRUTH
+        self.sub = self.topic_subscription(PlantTruth, self.truth_topic, self.on_truth, read=cdr.plant_truth,
                                            checks=self.checks)
         self.clock_sub = self.topic_subscription(Clock, T.CLOCK, self.on_clock)
 
@@ -89,14 +92,14 @@ class FscCamera(FgsNode):
         if self.index is None:
             names = list(msg.camera_names)
             if self.name not in names:
-                self.checks.reject(T.PLANT_TRUTH, 'wrong_camera', f'step {msg.step}: no {self.name} in {names}')
+                self.checks.reject(self.truth_topic, 'wrong_camera', f'step {msg.step}: no {self.name} in {names}')
                 return
             self.index = names.index(self.name)
         if self.lockstep:  # a truth for a step already acked outside the exposure was not needed: put ignores it
             self.truth.put(msg.step, msg)
             self._advance()
         else:  # realtime: every truth that arrives is processed as its step
-            if not self.checks.in_sequence(T.PLANT_TRUTH, msg.step):
+            if not self.checks.in_sequence(self.truth_topic, msg.step):
                 return
             self.truth.take(msg.step)
             self.step(msg.step, msg)
@@ -127,7 +130,7 @@ class FscCamera(FgsNode):
             except IndexError:  # a truth without this camera's entry
                 xy = (math.nan, math.nan)
             if not all(map(math.isfinite, xy)):
-                self.checks.reject(T.PLANT_TRUTH, 'non_finite', f'step {k}: {xy} mm at {self.name}', held=True)
+                self.checks.reject(self.truth_topic, 'non_finite', f'step {k}: {xy} mm at {self.name}', held=True)
                 xy = self.last_truth
             self.last_truth = xy
             self.state = cam.integrate(self.cp, self.state, t, *xy)

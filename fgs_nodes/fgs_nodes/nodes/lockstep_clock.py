@@ -89,6 +89,8 @@ def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = F
         e[T.centroid_topic(c)] = (1, r + (1 if c in inputs else 0))
     if gyro:
         e[T.GYRO] = (1, r + int(bool(kalman_gyro)))
+    if lockstep:   # the cameras read their truth from topics.CAMERA_TRUTH, the PlantTruth is the recorder's
+        e[T.PLANT_TRUTH], e[T.CAMERA_TRUTH] = (1, r), (1, C)
     mode = 'lockstep' if lockstep else 'realtime'
     return {T.wire_topic(topic, mode): n for topic, n in e.items()}   # lockstep: the per-step topics' blocks
 

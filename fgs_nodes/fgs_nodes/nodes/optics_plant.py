@@ -7,8 +7,10 @@ engine's model factory (``core.model.plant_model``) builds the plant.
 Subscribes Attitude(k) and FsmState(step=k) (u_0 = 0), publishes PlantTruth(k).
 lockstep: step k is traced only when both Attitude(k) and FsmState(k) are in
 (buffered by step, so cross-topic delivery order does not matter); the steps a
-callback made ready (a block's) are traced together, the science stars in one
-vectorised trace, and published as one block (``topics.STEP_TOPICS``).
+callback made ready (a block's) are traced together: first the cameras' points,
+sent at once as a block of PlantTruth without science stars on
+``topics.CAMERA_TRUTH`` (what a frame waits for), then the science stars in one
+vectorised trace, the full PlantTruth published as one block (``topics.STEP_TOPICS``).
 realtime: each Attitude(k) is traced with the latest applied FSM state.
 
 Both inputs are taken raw and read in place, and each PlantTruth is
@@ -51,6 +53,9 @@ class OpticsPlant(FgsNode):
         self.latest_fsm = (0.0, 0.0)
         self.last_att = (0.0, 0.0, 0.0)
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.p['dt_s']))
+        # lockstep: the cameras' truth goes out first, on its own blocks (topics.CAMERA_TRUTH), then the PlantTruth
+        self.cam_pub = self.topic_publisher(PlantTruth, T.CAMERA_TRUTH) if self.lockstep else None
+        self.cam_encoder = cdr.PlantTruthEncoder('focal_plane', self.names, 0)
         self.pub = self.topic_publisher(PlantTruth, T.PLANT_TRUTH)
         self.encoder = cdr.PlantTruthEncoder('focal_plane', self.names, len(self.model.science_mm))
         self.sub_att = self.topic_subscription(Attitude, T.ATTITUDE, self.on_attitude, read=cdr.attitude,
@@ -93,19 +98,27 @@ class OpticsPlant(FgsNode):
                 att = list(self.last_att)
             self.last_att = tuple(att)
             atts.append(att)
-        # the science stars in one vectorised trace over the steps, as the engine's over the run (bit-equal to its,
-        # step by step; the plain-float path agrees only to 1e-10 mm, which moves metrics fitted to the science
-        # stars by more than their tests allow)
-        sci = self.model.science_truth_mm(atts, [f[0] for _a, f in steps], [f[1] for _a, f in steps])
-        for (a, (tip, tilt)), att, s in zip(steps, atts, sci):
+        # the cameras' points per step in plain floats (what a frame waits for: lockstep sends them at once, on
+        # topics.CAMERA_TRUTH), then the science stars in one vectorised trace over the steps, as the engine's over
+        # the run (bit-equal to its, step by step; the plain-float path agrees only to 1e-10 mm, which moves metrics
+        # fitted to the science stars by more than their tests allow)
+        cams = []
+        for (a, (tip, tilt)), att in zip(steps, atts):
             cam = self.model.camera_truth_fast_mm(att, tip, tilt)
             rsc_px, rsc_valid = 0.0, False   # without an RSC: 0 and not valid (a topic carries no NaN)
             if self.rsc_index:
                 i = self.rsc_index[0]
                 rsc_px, rsc_valid = float(cam[i][0]) / self.cams[i].pixel_mm, True
-            self.pub.publish(self.encoder.pack(
-                a.sec, a.nanosec, a.step, tip, tilt, [float(c[0]) for c in cam], [float(c[1]) for c in cam],
-                s[:, 0].tolist(), s[:, 1].tolist(), rsc_px, rsc_valid))
+            cams.append(([float(c[0]) for c in cam], [float(c[1]) for c in cam], rsc_px, rsc_valid))
+        if self.cam_pub is not None:
+            for (a, (tip, tilt)), (cx, cy, rsc_px, rsc_valid) in zip(steps, cams):
+                self.cam_pub.publish(self.cam_encoder.pack(a.sec, a.nanosec, a.step, tip, tilt, cx, cy, (), (),
+                                                           rsc_px, rsc_valid))
+            self.cam_pub.flush()
+        sci = self.model.science_truth_mm(atts, [f[0] for _a, f in steps], [f[1] for _a, f in steps])
+        for (a, (tip, tilt)), (cx, cy, rsc_px, rsc_valid), s in zip(steps, cams, sci):
+            self.pub.publish(self.encoder.pack(a.sec, a.nanosec, a.step, tip, tilt, cx, cy, s[:, 0].tolist(),
+                                               s[:, 1].tolist(), rsc_px, rsc_valid))
             self.checks.step_done(a.step, view_stamp(a))
 
 
