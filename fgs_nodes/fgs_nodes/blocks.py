@@ -14,6 +14,7 @@ from rclpy.node import Node
 from . import cdr
 from . import qos as Q
 from . import topics as T
+from .trace import TracedPublisher
 
 
 class BlockPublisher:
@@ -28,9 +29,11 @@ class BlockPublisher:
         self.topic = topic
         self.publisher = node.create_publisher(StepBlock, T.wire(T.block_topic(topic)),
                                                Q.qos_for(topic, node.time_mode))
+        tracer = getattr(node, 'tracer', None)   # $FGS_TRACE_DIR: a block's publish traced on its carried topic
+        if tracer is not None:
+            self.publisher = TracedPublisher(self.publisher, topic, tracer)
         self._encoder = cdr.StepBlockEncoder(topic)
         self._pending: list[bytes] = []
-        self._trace = getattr(node, 'tracer', None)   # $FGS_TRACE_DIR (fgs_nodes.trace): a block's publish traced
 
     def publish(self, msg) -> None:
         if not isinstance(msg, (bytes, bytearray, memoryview)):
@@ -42,12 +45,7 @@ class BlockPublisher:
         """Send what was published since the last flush as one block (nothing when nothing was)."""
         if self._pending:
             out, self._pending = self._pending, []
-            if self._trace is None:
-                self.publisher.publish(self._encoder.pack(out))
-            else:
-                self._trace('pub0', self.topic)
-                self.publisher.publish(self._encoder.pack(out))
-                self._trace('pub1', self.topic)
+            self.publisher.publish(self._encoder.pack(out))
 
 
 def block_reading(per_step, reject, topic: str, msg_type=None):

@@ -55,7 +55,7 @@ class OpticsPlant(FgsNode):
         self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.p['dt_s']))
         # lockstep: the cameras' truth goes out first, on its own blocks (topics.CAMERA_TRUTH), then the PlantTruth
         self.cam_pub = self.topic_publisher(PlantTruth, T.CAMERA_TRUTH) if self.lockstep else None
-        self.cam_encoder = cdr.PlantTruthEncoder('focal_plane', self.names, 0)
+        self.cam_encoder = cdr.PlantTruthEncoder('focal_plane', self.names, 0) if self.lockstep else None
         self.pub = self.topic_publisher(PlantTruth, T.PLANT_TRUTH)
         self.encoder = cdr.PlantTruthEncoder('focal_plane', self.names, len(self.model.science_mm))
         self.sub_att = self.topic_subscription(Attitude, T.ATTITUDE, self.on_attitude, read=cdr.attitude,
