@@ -89,3 +89,13 @@ def test_a_malformed_trace_line_names_its_file_and_line(tmp_path):
     (tmp_path / 'plant.trace').write_text('12 cb0 /fgs/fsm/state/block\nnot a line\n')
     with pytest.raises(ValueError, match=r'plant\.trace:2: expected'):
         read_traces(tmp_path)
+
+
+def test_a_trace_folder_that_cannot_be_made_is_a_clear_error(tmp_path):
+    from fgs_nodes.trace import TRACE_ENV, check_dir
+    (tmp_path / 'file').write_text('')
+    with pytest.raises(ValueError, match=rf"{TRACE_ENV}=.*file/x: cannot create or write the trace folder "
+                                         r"\(Not a directory\)"):
+        check_dir(tmp_path / 'file' / 'x')
+    check_dir(tmp_path / 'new' / 'dir')   # made, with its parents
+    assert (tmp_path / 'new' / 'dir').is_dir()

@@ -47,9 +47,32 @@ class Tracer:
 
 
 def tracer(node_name: str) -> Optional[Tracer]:
-    """The node's :class:`Tracer` when ``$FGS_TRACE_DIR`` is set (``<dir>/<node_name>.trace``), else None."""
+    """The node's :class:`Tracer` when ``$FGS_TRACE_DIR`` is set (``<dir>/<node_name>.trace``), else None.
+
+    Raises
+    ------
+    OSError
+        The folder or the file cannot be created.
+    """
     d = os.environ.get(TRACE_ENV)
     return Tracer(Path(d) / f'{node_name}{SUFFIX}') if d else None
+
+
+def check_dir(directory) -> None:
+    """Make the trace folder ``directory`` (``$FGS_TRACE_DIR``) before a run starts.
+
+    Raises
+    ------
+    ValueError
+        It cannot be created or written, naming the variable, the path and why.
+    """
+    try:
+        Path(directory).mkdir(parents=True, exist_ok=True)
+        if not os.access(directory, os.W_OK):
+            raise PermissionError(13, 'Permission denied', str(directory))
+    except OSError as exc:
+        raise ValueError(f'{TRACE_ENV}={directory}: cannot create or write the trace folder '
+                         f'({exc.strerror or exc})') from None
 
 
 class TracedPublisher:

@@ -4,6 +4,8 @@ the bag's messages."""
 import json
 import pstats
 
+import pytest
+
 from conftest import REPO_ROOT, allocate_domain_id
 
 from fgs_nodes import bag as B
@@ -73,3 +75,39 @@ def test_every_node_traces_its_callbacks_and_publishes_and_a_frame_adds_up(tmp_p
     for i, frame_us in enumerate(chain['frame']):
         parts = [chain[name][i] for name, _ in CHAIN_SEGMENTS]
         assert min(parts) >= 0 and abs(sum(parts) - frame_us) < 1e-6, (i, parts, frame_us)
+
+
+def test_a_bad_trace_folder_stops_the_run_before_anything_starts(tmp_path):
+    from fgs_nodes.trace import TRACE_ENV
+    (tmp_path / 'file').write_text('')
+    with pytest.raises(ValueError, match=f'{TRACE_ENV}=.*: cannot create or write the trace folder'):
+        run_scenario(f'{REPO_ROOT}/scenarios/superbit_multi.yaml', out_dir=tmp_path / 'run', duration_s=1.0,
+                     progress=False, extra_env={TRACE_ENV: str(tmp_path / 'file' / 'x')})
+    assert not (tmp_path / 'run').exists()
+
+
+NODE_CHILD = r'''
+import sys
+import rclpy
+from fgs_nodes.nodes.recorder import Recorder
+rclpy.init(args=['--ros-args', '-p', f'scenario_file:={sys.argv[1]}', '-p', f'bag_path:={sys.argv[2]}'])
+Recorder()
+'''
+
+
+def test_a_node_that_cannot_write_its_trace_says_so_in_one_line(tmp_path, ros_env):
+    """A node started on its own (ros2 run) with an unusable FGS_TRACE_DIR: one line naming it, exit 1, no
+    traceback."""
+    import subprocess
+    import sys
+    from fgs_nodes.core.scenario import load_scenario
+    from fgs_nodes.trace import TRACE_ENV
+    sc = tmp_path / 'scenario.yaml'
+    sc.write_text(load_scenario(f'{REPO_ROOT}/scenarios/superbit_multi.yaml', duration_s=1.0).to_yaml())
+    (tmp_path / 'file').write_text('')
+    r = subprocess.run([sys.executable, '-c', NODE_CHILD, str(sc), str(tmp_path / 'bag')],
+                       env={**ros_env, TRACE_ENV: str(tmp_path / 'file' / 'x')}, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert f'{TRACE_ENV}: cannot write the trace' in r.stderr and 'Traceback' not in r.stderr, r.stderr
+    assert not (tmp_path / 'bag').exists()

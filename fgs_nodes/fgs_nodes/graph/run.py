@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .. import topics as T
+from ..trace import TRACE_ENV, check_dir as check_trace_dir
 from .processes import (CLOCK_NODE, PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, NodeSpec, Outcome,
                         await_domain_clear, claim_domain, lease_domain, prepare_run_dir, ros_env, start_nodes, stop,
                         supervise)
@@ -358,6 +359,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     DomainBusy
         ``domain_id`` is claimed by another fgs run (or the nodes of one whose launcher died), and
         not ``share_domain``: nothing is started and the run folder is not created.
+    ValueError
+        A bad ``split`` group, or ``$FGS_TRACE_DIR`` (in ``extra_env`` or the environment) that cannot be
+        created or written: nothing is started.
     """
     sc = load_run_scenario(scenario_or_path, duration_s, time_mode=time_mode)
     mode = sc.time_mode
@@ -366,6 +370,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
                                                                      compose=compose)])
     if prefixes:
         extra_env = {**{k: v for k, v in SPLIT_ENV.items() if k not in os.environ}, **(extra_env or {})}
+    trace_dir = (extra_env or {}).get(TRACE_ENV, os.environ.get(TRACE_ENV))
+    if trace_dir:   # every node would fail at start-up: say it once, before anything starts
+        check_trace_dir(trace_dir)
     note = {'command': 'fgs run', 'scenario': sc.name, 'run_dir': str(Path(out_dir))}
     if domain_id is None:
         lease = lease_domain(claim=note, namespace=ns)

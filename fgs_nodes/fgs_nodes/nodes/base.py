@@ -108,7 +108,10 @@ class FgsNode(Node):
         self._changes: list[tuple[str, object]] = []
         self.camera_blocks = None        # nodes with camera.<name>.* parameters: {name: block} (cross-key rules)
         self._block_pubs: list[BlockPublisher] = []   # lockstep: the per-step topics' publishers (topic_publisher)
-        self.tracer = TR.tracer(self.get_name())   # $FGS_TRACE_DIR: callbacks and publishes traced (fgs_nodes.trace)
+        try:   # $FGS_TRACE_DIR: callbacks and publishes traced (fgs_nodes.trace)
+            self.tracer = TR.tracer(self.get_name())
+        except OSError as exc:
+            self._fail(f'{TR.TRACE_ENV}: cannot write the trace {exc.filename}: {exc.strerror or exc}')
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._after_set)
         self.p = self.declare_specs(SCHEMA[self.node_type])
