@@ -247,10 +247,11 @@ def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_c
     first run's traffic and refuses naming it; the first run's bag is exactly a solo run's."""
     from fgs_nodes import bag as B
     first_dir = tmp_path / 'first'
-    # the first run: 6000 lockstep steps (~12 s alone), so that it still runs when the second is refused: that
-    # takes the second's start-up, its 3 s probe and the reading of the first's /fgs/scenario, and once in CI
-    # 3000 steps had ended by then (the refusal could name neither the run nor its pid)
-    first = _fgs_run(procs, ros_env, SINGLE, first_dir, '--duration-s', '60')
+    # the first run: 60000 lockstep steps (~26 s alone at 23x real time), so that it still runs when the second is
+    # refused: that takes the second's start-up, its 3 s probe and the reading of the first's /fgs/scenario (12.5 s
+    # once in CI), and in CI 3000 steps and then, at stop 25's 20x, 6000 steps had ended by then (the refusal
+    # could name neither the run nor its pid)
+    first = _fgs_run(procs, ros_env, SINGLE, first_dir, '--duration-s', '600')
     _wait_progress(procs, first, first_dir)
     second = _fgs_run(procs, ros_env, MULTI, tmp_path / 'second', '--duration-s', '1', '--share-domain',
                       name='second')
@@ -267,10 +268,10 @@ def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_c
     assert summary['conflict']['scenario'] == 'superbit_single'
     assert set(summary['exit_status']) == {'lockstep_clock'}   # no other node of the second run was started
     assert not (tmp_path / 'second' / 'bag').exists()          # no recording
-    wait_for(lambda: first.popen.poll() is not None, 120, 'the first run to finish\n' + procs.describe())
+    wait_for(lambda: first.popen.poll() is not None, 300, 'the first run to finish\n' + procs.describe())
     assert first.popen.returncode == 0, procs.describe()
     counts = B.topic_counts(first_dir / 'bag')
-    K = 6000
+    K = 60000
     assert counts[T.PLANT_TRUTH] == K and counts[T.ATTITUDE] == K and counts[T.FSM_COMMAND] == K
     assert counts[T.CLOCK] == len(T.clock_ticks(K)) and counts[T.SCENARIO] == 1
     assert counts[T.LOCKSTEP_ACK] == 2 * K
