@@ -98,7 +98,9 @@ def test_evaluation_excludes_the_recorded_bad_frames_and_reports_the_counts(inje
     assert f'| estimator | {T.centroid_topic("fsc2")} | future_stamp | {N_EACH} |' in text
 
 
-LOCKSTEP_S = 60.0   # [s] simulated: several wall seconds, so the stray acks land while the run is on
+LOCKSTEP_S = 300.0  # [s] simulated: 10-20 wall seconds at 15-25x real time, so the stray acks (sent once the
+                    # helper's publisher is matched, after the graph connects) land while the run is on; 60 s
+                    # lasted under 3 s at 20x, about the helper's start-up and discovery
 
 
 @pytest.mark.timeout(240)
