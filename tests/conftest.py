@@ -6,6 +6,9 @@
   test, so concurrent pytest runs on one machine never share a domain (nor one
   an fgs run, or the nodes of a killed one, still claims). The
   search starts at a pid-derived offset to keep contention low.
+- tests/core runs once a session: in the ROS-free run of
+  tests/test_import_layers.py when that test is selected (its items are then
+  deselected here), else in this process.
 - ``wait_for(predicate, timeout_s, what)``: poll with a deadline (no bare sleeps).
 - ``procs`` fixture: start subprocesses (own session, stdout lines kept in
   memory, stderr to a file) that are always stopped, with their children, on
@@ -43,6 +46,23 @@ def pytest_collection_finish(session):
         raise pytest.UsageError(
             f'{exc}: run the tests with `make test`, or `source ros2_ws/env.sh` '
             'first (after `make setup`)') from exc
+
+
+ROS_FREE_CORE_RUN = 'tests/test_import_layers.py::test_core_tests_run_without_ros'
+
+
+@pytest.hookimpl(trylast=True)   # after -k / -m have deselected theirs: only what is really to run counts
+def pytest_collection_modifyitems(config, items):
+    """tests/core runs once a session. When :data:`ROS_FREE_CORE_RUN` is to run too, it runs the whole of tests/core
+    in a fresh interpreter with rclpy and fgs_msgs unimportable (the stricter check), so tests/core's own items are
+    deselected here rather than run a second time (about 90 s of CI); ``pytest tests/core`` still runs them here."""
+    if not any(item.nodeid == ROS_FREE_CORE_RUN for item in items):
+        return
+    prefix = os.path.relpath(CORE_TESTS_DIR, str(config.rootpath)).replace(os.sep, '/') + '/'
+    core = [item for item in items if item.nodeid.startswith(prefix)]
+    if core:
+        config.hook.pytest_deselected(items=core)
+        items[:] = [item for item in items if not item.nodeid.startswith(prefix)]
 
 
 def allocate_domain_id():

@@ -6,6 +6,7 @@ importing every module in a fresh interpreter; each check is shown to catch a
 violation on a throw-away package with the same layout."""
 import configparser
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -131,10 +132,15 @@ def test_the_runtime_check_catches_an_indirect_ros_import(fake_package):
     assert r.returncode == 1 and 'FORBIDDEN rclpy' in r.stdout, r.stdout + r.stderr
 
 
+@pytest.mark.timeout(900)
 def test_core_tests_run_without_ros():
-    """tests/core needs no ROS at all: with rclpy and fgs_msgs made unimportable, it still passes."""
+    """tests/core needs no ROS at all: with rclpy and fgs_msgs made unimportable, it still passes. This is where a
+    session that selects this test runs tests/core (tests/conftest.py deselects its items from the session: the
+    same tests, run once, in the stricter place)."""
     code = ("import sys; sys.modules['rclpy'] = None; sys.modules['fgs_msgs'] = None; import pytest; "
-            "sys.exit(pytest.main(['-q', '-p', 'no:cacheprovider', 'tests/core']))")
-    p = _run([sys.executable, '-c', code], cwd=REPO_ROOT)
-    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-2000:]
-    assert ' passed' in p.stdout and 'error' not in p.stdout.lower().split('passed')[-1]
+            "sys.exit(pytest.main(['-q', '-p', 'no:cacheprovider', '-rfE', '--tb=short', 'tests/core']))")
+    p = subprocess.run([sys.executable, '-c', code], cwd=REPO_ROOT, capture_output=True, text=True, timeout=840)
+    assert p.returncode == 0, p.stdout[-8000:] + p.stderr[-2000:]
+    tail = p.stdout.strip().splitlines()[-1]
+    assert re.fullmatch(r'=* ?\d+ passed(, \d+ warnings?)? in [\d.]+s( \([\d:]+\))? ?=*', tail), p.stdout[-3000:]
+    print(f'tests/core without ROS: {tail}', file=sys.__stderr__)
