@@ -12,12 +12,18 @@ The baseline must share this tree's ``fgs_msgs`` definitions and parameter schem
 With ``--realtime-s``, also realtime runs interleaved the same way: centroid-to-command p50/p99 (recorder receive
 times, ``evaluate.timing``) beside the bare Python 100 Hz loop's p99 measured during each run (the machine's floor).
 
+``--require-ratio R`` makes it a check: exit 1 when this tree's median rate is under R times the baseline's. Issue
+13 states its targets on its own machine, where the tree it started from (612e22d) ran 8.9 sim-s per wall-s: the
+20x floor is then 20 / 8.9 = 2.25x that tree and the 30x aim 30 / 8.9 = 3.37x, ratios that hold on a machine
+slower or faster than that one (these machines' speed varies from hour to hour: the baseline has run 4.3-6.9 here).
+
 Run:  . ros2_ws/env.sh && python benchmarks/graph_ab.py --baseline 612e22d [--lockstep-s 60] [--rounds 3] [--compose]
-                                                          [--realtime-s 30] [--pin-cpus]
+                                                          [--realtime-s 30] [--pin-cpus] [--require-ratio 2.25]
 """
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import subprocess
@@ -59,7 +65,12 @@ def main() -> None:
                          "--baseline HEAD, what pinning buys")
     ap.add_argument('--realtime-s', type=float, default=0.0,
                     help='also realtime runs of this many wall seconds, interleaved the same way (0: none)')
+    ap.add_argument('--require-ratio', type=float, default=None, metavar='R',
+                    help="exit 1 when this tree's median lockstep rate is under R x the baseline's")
     a = ap.parse_args()
+    if a.require_ratio is not None and not (math.isfinite(a.require_ratio) and a.require_ratio > 0):
+        ap.error(f'--require-ratio: expected a finite number > 0, got {a.require_ratio}')
+    ratio = None
     with tempfile.TemporaryDirectory(prefix='fgs_graph_ab_') as td:
         tmp = Path(td)
         sc = load_scenario(SCENARIO, duration_s=a.lockstep_s)
@@ -83,8 +94,9 @@ def main() -> None:
                           f'CPU {r["cpu_per_sim_s"]:.3f} s per sim-s', flush=True)
             med = {lb: {m: statistics.median(x[m] for x in rs) for m in ('rate', 'cpu_per_sim_s')}
                    for lb, rs in runs.items()}
+            ratio = med["current"]["rate"] / med["baseline"]["rate"]
             print(f'median: baseline {med["baseline"]["rate"]:.2f}, this tree {med["current"]["rate"]:.2f} sim-s '
-                  f'per wall-s ({med["current"]["rate"] / med["baseline"]["rate"]:.2f}x); CPU '
+                  f'per wall-s ({ratio:.2f}x); CPU '
                   f'{med["baseline"]["cpu_per_sim_s"]:.3f} -> {med["current"]["cpu_per_sim_s"]:.3f} s per sim-s '
                   f'({med["current"]["cpu_per_sim_s"] / med["baseline"]["cpu_per_sim_s"]:.2f}x)')
             if a.realtime_s > 0:
@@ -104,6 +116,11 @@ def main() -> None:
                           f'{statistics.median(x["floor_p99_ms"] for x in rs):.2f} ms')
         finally:
             subprocess.run(['git', '-C', str(REPO), 'worktree', 'remove', '--force', str(base)], capture_output=True)
+    if a.require_ratio is not None:
+        ok = ratio >= a.require_ratio
+        print(f'{"PASS" if ok else "FAIL"}: this tree ran {ratio:.2f}x the baseline (required: {a.require_ratio:g}x)')
+        if not ok:
+            sys.exit(1)
 
 
 if __name__ == '__main__':
