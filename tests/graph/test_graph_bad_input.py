@@ -98,9 +98,9 @@ def test_evaluation_excludes_the_recorded_bad_frames_and_reports_the_counts(inje
     assert f'| estimator | {T.centroid_topic("fsc2")} | future_stamp | {N_EACH} |' in text
 
 
-LOCKSTEP_S = 300.0  # [s] simulated: 10-20 wall seconds at 15-25x real time, so the stray acks (sent once the
-                    # helper's publisher is matched, after the graph connects) land while the run is on; 60 s
-                    # lasted under 3 s at 20x, about the helper's start-up and discovery
+LOCKSTEP_S = 150.0  # [s] simulated: 6-12 wall seconds at 12-25x real time, so the stray acks (sent once the
+                    # helper, started with the run, sees /fgs/scenario and has its publisher matched) land while
+                    # the run is on; 60 s lasted under 3 s at 20x (300 s: 45 s of CI on a slow day)
 
 
 @pytest.mark.timeout(240)
