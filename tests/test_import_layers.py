@@ -144,3 +144,22 @@ def test_core_tests_run_without_ros():
     tail = p.stdout.strip().splitlines()[-1]
     assert re.fullmatch(r'=* ?\d+ passed(, \d+ warnings?)? in [\d.]+s( \([\d:]+\))? ?=*', tail), p.stdout[-3000:]
     print(f'tests/core without ROS: {tail}', file=sys.__stderr__)
+
+
+@pytest.mark.parametrize('args,core_here', [
+    (['tests'], False),                               # the ROS-free run is selected: it runs tests/core
+    (['tests', '-k', 'gate'], True),                  # -k leaves it out: tests/core's gate tests run here
+    (['tests/core/test_core_gate.py'], True),
+], ids=['whole-suite', 'k-gate', 'core-file'])
+def test_tests_core_runs_once_either_here_or_without_ros(args, core_here):
+    """tests/conftest.py: a session runs tests/core's items itself exactly when the ROS-free run is not in it."""
+    p = subprocess.run([sys.executable, '-m', 'pytest', '--collect-only', '-q', '-p', 'no:cacheprovider', *args],
+                       cwd=REPO_ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-2000:]
+    ids = [line for line in p.stdout.splitlines() if '::' in line]
+    core = [i for i in ids if i.startswith('tests/core/')]
+    ros_free = 'tests/test_import_layers.py::test_core_tests_run_without_ros' in ids
+    assert ros_free != core_here, ids[:5]
+    assert bool(core) == core_here, (len(core), ids[:5])
+    if core_here:
+        assert all('gate' in i for i in core) and len(core) >= 10, core[:5]
