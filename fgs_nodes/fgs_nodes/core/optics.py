@@ -157,10 +157,8 @@ class OpticsPlant:
 
         Returns focal-plane coordinates (..., N, 2) [mm], no gain.
         """
-        if r_in0 is None:
-            r_in0, p_rel = self._r_in0, self._p_in0_rel
-        else:
-            p_rel = p_in0 - self._pb
+        r_in0 = self._r_in0 if r_in0 is None else r_in0
+        p_rel = self._p_in0_rel if p_in0 is None else p_in0 - self._pb
         c_d = expm_so3(attitude_rad)                                    # (..., 3, 3)
         # (..., 3, 3) x (N, 3) -> (..., N, 3): one GEMM over all leading dims (np.tensordot's own reshape and
         # dot, without its argument handling: a block of a few steps is traced per lockstep callback)
