@@ -42,6 +42,11 @@ GRAPH_MATCHED = '/fgs/graph/matched'  # realtime: each node's matched endpoint c
 #                                       recorded (not in MSG_TYPES): it says how the graph connected, not what it did
 
 STEP_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, FSM_COMMAND, FSM_STATE)  # one message per step (K per run)
+"""lockstep: the messages of :data:`STEP_TOPICS` travel in blocks, runs of consecutive steps as one
+``fgs_msgs/StepBlock`` sample on :func:`block_topic` (``/fgs/plant/truth/block``): each node sends at the end of
+a callback every step it computed in it, and between two camera frames the loop has nothing to wait for, so a
+block carries the steps up to the next frame. The recorder records each carried message on its own topic, so a
+bag is the same; realtime sends one message per step on the topic itself."""
 CAMERA_TRUTH = '/fgs/plant/camera_truth'
 """lockstep: the cameras' share of each step's PlantTruth, sent in blocks before the rest (fgs_msgs/PlantTruth
 with no science stars: the fields up to ``camera_y_mm`` as in the full one, the science arrays empty). A frame
@@ -49,11 +54,6 @@ waits for the cameras' truth only; the science stars are traced after it goes ou
 recorded (the bag has the full PlantTruth on :data:`PLANT_TRUTH`); realtime has no such topic (the cameras read
 PlantTruth)."""
 BLOCK_TOPICS = STEP_TOPICS + (CAMERA_TRUTH,)  # lockstep: the topics that travel in blocks (per-step: K per run)
-"""lockstep: the messages of :data:`STEP_TOPICS` travel in blocks, runs of consecutive steps as one
-``fgs_msgs/StepBlock`` sample on :func:`block_topic` (``/fgs/plant/truth/block``): each node sends at the end of
-a callback every step it computed in it, and between two camera frames the loop has nothing to wait for, so a
-block carries the steps up to the next frame. The recorder records each carried message on its own topic, so a
-bag is the same; realtime sends one message per step on the topic itself."""
 
 
 def block_topic(topic: str) -> str:
