@@ -25,8 +25,8 @@ def _lint_imports():
     return exe
 
 
-def _run(args, cwd, env=None):
-    return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+def _run(args, cwd, env=None, timeout_s=120):
+    return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout_s)
 
 
 ROS_FREE = ['fgs_nodes.core', 'fgs_nodes.topics', 'fgs_nodes.bag', 'fgs_nodes.cdr', 'fgs_nodes.evaluate', 'fgs_nodes.study',
@@ -139,7 +139,7 @@ def test_core_tests_run_without_ros():
     same tests, run once, in the stricter place)."""
     code = ("import sys; sys.modules['rclpy'] = None; sys.modules['fgs_msgs'] = None; import pytest; "
             "sys.exit(pytest.main(['-q', '-p', 'no:cacheprovider', '-rfE', '--tb=short', 'tests/core']))")
-    p = subprocess.run([sys.executable, '-c', code], cwd=REPO_ROOT, capture_output=True, text=True, timeout=840)
+    p = _run([sys.executable, '-c', code], cwd=REPO_ROOT, timeout_s=840)
     assert p.returncode == 0, p.stdout[-8000:] + p.stderr[-2000:]
     tail = p.stdout.strip().splitlines()[-1]
     assert re.fullmatch(r'=* ?\d+ passed(, \d+ warnings?)? in [\d.]+s( \([\d:]+\))? ?=*', tail), p.stdout[-3000:]
@@ -153,8 +153,7 @@ def test_core_tests_run_without_ros():
 ], ids=['whole-suite', 'k-gate', 'core-file'])
 def test_tests_core_runs_once_either_here_or_without_ros(args, core_here):
     """tests/conftest.py: a session runs tests/core's items itself exactly when the ROS-free run is not in it."""
-    p = subprocess.run([sys.executable, '-m', 'pytest', '--collect-only', '-q', '-p', 'no:cacheprovider', *args],
-                       cwd=REPO_ROOT, capture_output=True, text=True, timeout=120)
+    p = _run([sys.executable, '-m', 'pytest', '--collect-only', '-q', '-p', 'no:cacheprovider', *args], cwd=REPO_ROOT)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-2000:]
     ids = [line for line in p.stdout.splitlines() if '::' in line]
     core = [i for i in ids if i.startswith('tests/core/')]
