@@ -75,8 +75,10 @@ def main() -> None:
         tmp = Path(td)
         sc = load_scenario(SCENARIO, duration_s=a.lockstep_s)
         base = tmp / 'baseline'
-        subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '--detach', str(base), a.baseline], check=True,
-                       capture_output=True)
+        made = subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '--detach', str(base), a.baseline],
+                              capture_output=True, text=True)
+        if made.returncode:
+            ap.error(f'--baseline {a.baseline}: not a revision of {REPO} ({made.stderr.strip().splitlines()[-1]})')
         try:
             rev = subprocess.run(['git', '-C', str(base), 'rev-parse', '--short', 'HEAD'], check=True,
                                  capture_output=True, text=True).stdout.strip()
