@@ -157,6 +157,37 @@ def test_stop_escalates_sigint_sigterm_sigkill(tmp_path, started):
                   'done_already': 0}
 
 
+DEAF = Path(REPO_ROOT) / 'tests' / 'helpers' / 'deaf_node.py'   # deaf to SIGINT and SIGTERM; SIGUSR1: its stacks
+
+
+def test_a_node_deaf_to_sigint_leaves_its_python_stacks_in_its_log_before_the_sigkill(tmp_path, started, capsys):
+    """stop() asks a node that did not stop on SIGINT for its Python stacks (SIGUSR1) before the SIGTERM, and
+    again before the SIGKILL: they are in its log, stop() says where and fills ``stacks``. A process that does
+    not catch SIGUSR1 (sh, for which it would be fatal) is not sent it."""
+    lines = {}
+    started += _start(tmp_path, {'deaf': f'exec {sys.executable} {DEAF} "$@"',
+                                 'deaf_sh': "trap '' INT TERM; echo ready; while :; do sleep 0.1; done",
+                                 'polite': 'echo ready; ' + LONG}, lines=lines)
+    wait_for(lambda: all('ready' in lines.get(n, ()) for n in ('deaf', 'deaf_sh', 'polite')), 60,
+             'the stand-ins to be ready')
+    stacks = {}
+    how = stop(started, sigint_timeout_s=1.0, sigterm_timeout_s=1.0, sigkill_timeout_s=5.0, stacks=stacks)
+    assert how == {'deaf': 'SIGKILL', 'deaf_sh': 'SIGKILL', 'polite': 'SIGINT'}
+    assert [p.poll() for p in started] == [-signal.SIGKILL, -signal.SIGKILL, -signal.SIGINT]
+    for p in started:
+        p.close()
+    log_path = tmp_path / 'logs' / 'deaf.log'
+    assert stacks == {'deaf': {'stage': 'SIGINT', 'log': str(log_path), 'dumped': True}}
+    log = log_path.read_text()
+    # two dumps (before the SIGTERM, before the SIGKILL), each naming where the main thread waits
+    assert log.count('Current thread') == 2 and log.count('in wait_for_nothing') == 2, log
+    assert 'most recent call first' not in (tmp_path / 'logs' / 'deaf_sh.log').read_text()
+    err = capsys.readouterr().err
+    assert f'[deaf] did not stop within 1 s of SIGINT; its Python stacks are in {log_path}; sending SIGTERM' in err
+    assert f'[deaf] did not stop within 1 s of SIGTERM; its Python stacks are in {log_path}; sending SIGKILL' in err
+    assert '[deaf_sh]' not in err and '[polite]' not in err
+
+
 # ---------------------------------------------------------------- supervise
 
 DONE = """echo 'RECORDER_DONE {"why": "complete"}'; exit 0"""
@@ -316,6 +347,7 @@ def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig,
     wait_for(lambda: p.popen.poll() is not None, 60, 'fgs run to end\n' + procs.describe())
     assert p.popen.returncode == 130, procs.describe()
     summary = json.loads((run_dir / 'summary.json').read_text())
+    assert summary['stuck_nodes'] == {}, summary['message']   # a node that needed more than SIGINT: its stacks' log
     told = 'interrupted (SIGTERM)' if sig == signal.SIGTERM else 'interrupted (Ctrl-C)'
     assert summary['exit_code'] == 130 and summary['message'] == told
     assert domain_holder(int(ros_env['ROS_DOMAIN_ID'])) is None   # released: every node was reaped
@@ -330,6 +362,35 @@ def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig,
     assert summary['recorder']['why'] == 'interrupted'
     assert (run_dir / 'bag' / 'metadata.yaml').is_file()
     assert B.topic_counts(run_dir / 'bag')['/fgs/plant/truth'] > 0
+
+
+def test_a_node_deaf_to_sigint_is_named_in_the_summary_with_its_stacks(tmp_path, procs, ros_env):
+    """SIGTERM to `fgs run` whose camera fsc1 does not stop on SIGINT (a stand-in started in its place through
+    --split's command prefix, tests/helpers/deaf_node.py): its Python stacks are in its log before the SIGKILL,
+    and summary.json and the message name it and its log."""
+    run_dir = tmp_path / 'run'
+    p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', f'{REPO_ROOT}/scenarios/superbit_single.yaml',
+                     '--out', run_dir, '--duration-s', '120', '--domain-id', ros_env['ROS_DOMAIN_ID'], '--quiet',
+                     '--split', f'fsc1@{sys.executable} {DEAF}'], env=ros_env, name='fgs_run')
+    log = run_dir / 'logs' / 'fsc1.log'
+    others = [run_dir / 'logs' / f'{n}.log' for n in ('recorder', 'disturbance', 'optics_plant', 'fsc2', 'estimator',
+                                                      'fsm_controller', 'lockstep_clock')]
+    wait_for(lambda: (log.is_file() and 'ready' in log.read_text() and all(  # every node up (its start-up line)
+        f.is_file() and '; publishes ' in f.read_text() for f in others)) or p.popen.poll() is not None, 90,
+             'the stand-in and the nodes to be ready')
+    assert p.popen.poll() is None, 'fgs run ended before the signal\n' + procs.describe()
+    p.popen.send_signal(signal.SIGTERM)
+    wait_for(lambda: p.popen.poll() is not None, 60, 'fgs run to end\n' + procs.describe())
+    assert p.popen.returncode == 130, procs.describe()
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    assert summary['stuck_nodes'] == {'fsc1': {'stage': 'SIGINT', 'log': str(log), 'dumped': True}}
+    assert summary['message'] == f'interrupted (SIGTERM); node fsc1 did not stop on SIGINT: its Python stacks are in {log}'
+    status = summary['exit_status']
+    assert status['fsc1'] == {'returncode': -signal.SIGKILL, 'stopped_by': 'SIGKILL'}
+    assert all(s == {'returncode': 0, 'stopped_by': 'SIGINT'} for n, s in status.items() if n != 'fsc1'), status
+    text = log.read_text()
+    assert text.count('Current thread') == 2 and 'in wait_for_nothing' in text, text
+    assert domain_holder(int(ros_env['ROS_DOMAIN_ID'])) is None
 
 
 # ---------------------------------------------------------------- namespaces (issue 15)

@@ -733,12 +733,83 @@ def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict
     return started
 
 
+STACKS_WAIT_S = 1.0   # [s] at most, for a stuck node's Python stacks (SIGUSR1) to reach its log before it is
+#                      signalled harder (the dump itself is written at once, by faulthandler's C handler)
+STACKS_MARK = '(most recent call first)'   # faulthandler's line heading each thread's stack
+
+
+def _catches(pid: int, sig: int) -> bool:
+    """Whether process ``pid`` has a handler for ``sig`` (``SigCgt`` of ``/proc/<pid>/status``): only such a
+    process is sent SIGUSR1 (the default action of SIGUSR1 is to terminate)."""
+    try:
+        with open(f'/proc/{int(pid)}/status', encoding='ascii') as f:
+            for line in f:
+                if line.startswith('SigCgt:'):
+                    return bool((int(line.split()[1], 16) >> (int(sig) - 1)) & 1)
+    except (OSError, ValueError):
+        pass
+    return False
+
+
+def request_stacks(procs, *, wait_s: float = STACKS_WAIT_S, poll_s: float = 0.02) -> dict[str, bool]:
+    """Ask each running process that dumps its Python stacks on SIGUSR1 (every node: :func:`fgs_nodes.nodes.base.
+    watch_signals`) for them, and wait until they are in its log (``log_path``), at most ``wait_s`` [s] for all.
+
+    Parameters
+    ----------
+    procs : sequence
+        Objects with ``name``, ``popen`` and ``log_path`` (:class:`NodeProcess`); others are left out.
+    wait_s, poll_s : float
+        Keyword only: the longest wait [s] for every dump together; how often [s] the logs are read.
+
+    Returns
+    -------
+    dict
+        ``{name: True if its stacks reached its log, else False}``, for each process that was asked.
+    """
+    asked = {}
+    for p in procs:
+        log = getattr(p, 'log_path', None)
+        if log is None or p.popen.poll() is not None or not _catches(p.popen.pid, signal.SIGUSR1):
+            continue
+        try:
+            offset = os.path.getsize(log)
+            os.kill(p.popen.pid, signal.SIGUSR1)   # the node's process only: its children may not catch it
+        except OSError:
+            continue
+        asked[p.name] = [p, offset, None]   # None: no dump seen yet; then (size, time) when it last grew
+    deadline = time.monotonic() + wait_s
+    while True:
+        now = time.monotonic()
+        for name, entry in asked.items():
+            p, offset, seen = entry
+            try:
+                size = os.path.getsize(p.log_path)
+                if seen is None:
+                    with open(p.log_path, 'rb') as f:
+                        f.seek(offset)
+                        if STACKS_MARK.encode() in f.read():
+                            entry[2] = (size, now)
+                elif size != seen[0]:
+                    entry[2] = (size, now)
+            except OSError:
+                pass
+        # done once every dump is in and has not grown for a few polls (the pump writes it line by line)
+        if all(e[2] is not None and now - e[2][1] >= 3 * poll_s for e in asked.values()) or now >= deadline:
+            break
+        time.sleep(poll_s)
+    return {name: e[2] is not None for name, e in asked.items()}
+
+
 def stop(procs, *, sigint_timeout_s: float = SIGINT_TIMEOUT_S, sigterm_timeout_s: float = SIGTERM_TIMEOUT_S,
-         sigkill_timeout_s: float = SIGKILL_TIMEOUT_S) -> dict[str, str]:
+         sigkill_timeout_s: float = SIGKILL_TIMEOUT_S, stacks: Optional[dict] = None,
+         stacks_wait_s: float = STACKS_WAIT_S) -> dict[str, str]:
     """Stop processes like ROS 2 launch: SIGINT, then SIGTERM, then SIGKILL to those still running.
 
     Each signal goes to the process's session (its children too); the next
     stage starts when the stage's timeout [s] has passed with some still alive.
+    Before the SIGTERM and the SIGKILL, each node still running is asked for its
+    Python stacks (:func:`request_stacks`), which land in its log: why it did not stop.
 
     Parameters
     ----------
@@ -746,6 +817,12 @@ def stop(procs, *, sigint_timeout_s: float = SIGINT_TIMEOUT_S, sigterm_timeout_s
         Objects with ``name`` and ``popen`` (:class:`NodeProcess`, or the tests' processes).
     sigint_timeout_s, sigterm_timeout_s, sigkill_timeout_s : float
         Keyword only: how long each stage waits [s].
+    stacks : dict, optional
+        Keyword only: filled with ``{name: {'stage': 'SIGINT' | 'SIGTERM', 'log': path, 'dumped': bool}}``
+        for each node that did not stop on that signal and was asked for its stacks (the first such
+        stage; ``dumped``: they reached the log within ``stacks_wait_s``).
+    stacks_wait_s : float
+        Keyword only: the longest wait [s] for the stacks, per stage.
 
     Returns
     -------
@@ -755,10 +832,22 @@ def stop(procs, *, sigint_timeout_s: float = SIGINT_TIMEOUT_S, sigterm_timeout_s
     """
     procs = list(procs)
     how = {}
-    for stage, sig, timeout in (('SIGINT', signal.SIGINT, sigint_timeout_s),
-                                ('SIGTERM', signal.SIGTERM, sigterm_timeout_s),
-                                ('SIGKILL', signal.SIGKILL, sigkill_timeout_s)):
+    stages = (('SIGINT', signal.SIGINT, sigint_timeout_s), ('SIGTERM', signal.SIGTERM, sigterm_timeout_s),
+              ('SIGKILL', signal.SIGKILL, sigkill_timeout_s))
+    for i, (stage, sig, timeout) in enumerate(stages):
         alive = [p for p in procs if p.popen.poll() is None]
+        if alive and i > 0:   # why they did not stop on the last signal: their stacks, before the next one
+            before, waited = stages[i - 1][0], stages[i - 1][2]
+            dumped = request_stacks(alive, wait_s=stacks_wait_s)
+            for p in alive:
+                if p.name in dumped:
+                    where = (f'its Python stacks are in {p.log_path}' if dumped[p.name] else
+                             f'it did not write its Python stacks to {p.log_path} within {stacks_wait_s:g} s')
+                    print(f'[{p.name}] did not stop within {waited:g} s of {before}; {where}; sending {stage}',
+                          file=sys.stderr, flush=True)
+                    if stacks is not None and p.name not in stacks:
+                        stacks[p.name] = {'stage': before, 'log': str(p.log_path), 'dumped': dumped[p.name]}
+            alive = [p for p in alive if p.popen.poll() is None]
         if not alive:
             break
         for p in alive:

@@ -224,21 +224,22 @@ def _progress_printer(sc, mode):
     return show
 
 
-def _stop_graph(procs) -> dict:
+def _stop_graph(procs, stacks=None) -> dict:
     """Stop every node, the recorder last (it records the others' last messages and finalises the bag);
     returns once each has exited and is reaped (the caller then releases the domain), or after a
-    last SIGKILL wait for one that is stuck (it keeps the domain claimed through its inherited fd)."""
-    how = stop([p for p in procs if p.name != RECORDER_NODE])
-    how.update(stop([p for p in procs if p.name == RECORDER_NODE]))
+    last SIGKILL wait for one that is stuck (it keeps the domain claimed through its inherited fd).
+    ``stacks`` (a dict) gets the nodes that did not stop on SIGINT and where their stacks are (:func:`stop`)."""
+    how = stop([p for p in procs if p.name != RECORDER_NODE], stacks=stacks)
+    how.update(stop([p for p in procs if p.name == RECORDER_NODE], stacks=stacks))
     for p in procs:
         if p.poll() is None:
-            how.update(stop([p], sigint_timeout_s=0.0, sigterm_timeout_s=0.0, sigkill_timeout_s=10.0))
+            how.update(stop([p], sigint_timeout_s=0.0, sigterm_timeout_s=0.0, sigkill_timeout_s=10.0, stacks=stacks))
         p.close()
     return how
 
 
 def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message, interrupted, wall,
-               progress, conflict=False, namespace='/') -> RunSummary:
+               progress, conflict=False, namespace='/', stacks=None) -> RunSummary:
     """Read the bag's topic counts, write ``summary.json``, print the one-line result. A run refused
     for a domain conflict has no bag (its recorder never started, or its bag, which may hold the other
     graph's messages, is removed)."""
@@ -246,6 +247,12 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
 
     from .. import bag as B
     exit_status = {p.name: {'returncode': p.poll(), 'stopped_by': how.get(p.name)} for p in procs}
+    stacks = dict(stacks or {})   # nodes that did not stop on a signal: where their Python stacks are
+    if stacks:
+        message = '; '.join([message] * bool(message) + [
+            f'node {n} did not stop on {s["stage"]}: ' + (f'its Python stacks are in {s["log"]}' if s['dumped'] else
+                                                         f'its log {s["log"]} got no Python stacks')
+            for n, s in stacks.items()])
     bag_path = run_dir / 'bag'
     counts, rejections = {}, None
     if conflict:
@@ -270,7 +277,7 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
         'domain_id': domain_id, 'namespace': namespace, 'sim_s': sim_s, 'run_wall_s': run_wall, 'total_wall_s': wall,
         'sim_s_per_wall_s': (sim_s / run_wall) if run_wall else None,
         'graph_connect_s': (events.get('connected') or {}).get('wait_s'),
-        'topics': rates, 'exit_status': exit_status, 'failed_nodes': failed, 'message': message,
+        'topics': rates, 'exit_status': exit_status, 'stuck_nodes': stacks, 'failed_nodes': failed, 'message': message,
         'exit_code': code, 'bag': None if conflict else str(bag_path), 'recorder': events.get('recorder_done'),
         'cpu_affinity': {p.name: list(getattr(p, 'cpus', ())) for p in procs},   # as the OS had it at the start
         'conflict': events.get('conflict') if conflict else None,
@@ -398,7 +405,7 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
               + (' (lockstep: the estimates travel in blocks of steps)' if mode == 'lockstep' else ''),
               file=sys.stderr, flush=True)
     events = GraphEvents(on_progress=_progress_printer(sc, mode) if progress else None)
-    procs, how, outcome, interrupted = [], {}, Outcome('complete'), False
+    procs, how, outcome, interrupted, stacks = [], {}, Outcome('complete'), False, {}
     interrupts = _Interrupts()
     env = ros_env(domain_id, extra=extra_env)
     probe_s = float(env.pop(PROBE_ENV, SHARE_PROBE_S))  # only the coordinator of a shared run probes
@@ -421,14 +428,14 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
                 interrupted = True
             finally:
                 interrupts.ignore()
-                how = _stop_graph(procs)
+                how = _stop_graph(procs, stacks)
     finally:
         lease.release()  # after _stop_graph: every node has exited (a stuck one keeps the claim itself)
     message = interrupts.message() if interrupted else outcome.message
     failed = [] if interrupted else list(outcome.failed)
     return _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message, interrupted,
                       time.monotonic() - t0, progress, conflict=not interrupted and outcome.status == 'conflict',
-                      namespace=ns)
+                      namespace=ns, stacks=stacks)
 
 
 def run_and_evaluate(scenario, *, out_dir, time_mode='lockstep', progress=True, **run_options):
