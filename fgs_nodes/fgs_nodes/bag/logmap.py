@@ -4,55 +4,8 @@ CSV / Parquet tables it names read into the bag's units. ROS-free (no rosbags ei
 Everything is checked before anything is written: each error is one :class:`LogMappingError` naming the
 file, the mapping key or column, the row (CSV: also the line) and what was expected.
 
-Mapping file (YAML)
--------------------
-One block per stream; every block names its file (``.csv`` or ``.parquet``, relative to the mapping
-file; several streams may share one file), its time column, a column for each field and a unit for each
-column that has one::
-
-    version: 1                    # optional (the only format so far)
-    name: bench_0302              # optional: the scenario stub's name (default: the mapping file's stem)
-    attitude:                     # fgs_msgs/Attitude on /fgs/disturbance/attitude
-      file: attitude.csv
-      time: {column: t_s, unit: s, base: start}
-      columns: {pitch: pitch_arcsec, cross_pitch: cross_pitch_arcsec, roll: roll_arcsec}
-      units: {pitch_arcsec: arcsec, cross_pitch_arcsec: arcsec, roll_arcsec: arcsec}
-    gyro:                         # sensor_msgs/Imu angular_velocity on /fgs/gyro/rate
-      file: gyro.parquet
-      time: {column: t_ns, unit: ns, base: epoch, offset_s: -0.002}
-      columns: {roll_rate: wz}
-      units: {wz: deg/s}
-    fsm_command:                  # fgs_msgs/FsmCommand on /fgs/fsm/command
-      ...                         #   tip, tilt (angles); integral_x, integral_y (optional)
-    fsm_state:                    # fgs_msgs/FsmState on /fgs/fsm/state: tip, tilt
-      ...
-    centroids:                    # fgs_msgs/Centroid on /fgs/<camera>/centroid, one block per camera
-      fsc1:
-        file: fsc1.csv
-        role: passive             # active | passive | estimator_input | roll_sensor
-        pixel_um: 3.45            # [um] pixel pitch: the message holds px and mm, one is converted
-        camera_id: 1              # optional: default the camera's position in this block (1, 2, ...)
-        time: {column: t_s, unit: s, base: start}
-        columns: {x: x_um, y: y_um, valid: ok, frame_seq: frame, exposure: exp_ms}
-        units: {x_um: um, y_um: um, exp_ms: ms}
-
-Fields (:data:`FIELDS`): ``attitude`` pitch, cross_pitch, roll (at least one; a missing axis is 0);
-``gyro`` pitch_rate, cross_pitch_rate, roll_rate (body +x, +y, +z; at least one, a missing axis 0);
-``fsm_command`` tip, tilt, integral_x, integral_y (the integrator states optional, 0); ``fsm_state``
-tip, tilt; a camera x, y, and optionally valid (default true), frame_seq (default the row index) and
-exposure (default 0). ``attitude``, ``fsm_command`` and ``fsm_state`` may also map ``step`` (default:
-the row index). Units (:data:`UNITS`): angles rad, mrad, urad, deg, arcsec, mas; rates those per second
-(``arcsec/s``); centroid positions mm, um or px (converted with ``pixel_um``); integrator states
-``mm*s``, ``um*s``; exposure and time s, ms, us, ns. ``valid`` takes 1/0/true/false, ``frame_seq`` and
-``step`` integers >= 0; every number must be finite (an empty cell, NaN or inf is refused with its row).
-
-Time. ``time.column`` with ``unit`` (s, ms, us, ns; in Parquet also ``timestamp`` for an Arrow timestamp
-column) and ``base``: ``start`` (the values count from the start of the log: bag time = value +
-``offset_s``) or ``epoch`` (absolute times on a clock common to the epoch streams, e.g. Unix time: bag
-time = value + ``offset_s`` - the earliest such time of all epoch streams, which ``import.json`` keeps).
-The bag's time axis starts at 0 with the log, as a lockstep run's does; times must be strictly
-increasing within a stream and not negative. CSV time cells are read as exact decimals, so a time
-written to the nanosecond (``1700000000.123456789``) is kept to the nanosecond.
+The mapping file's format (streams, :data:`FIELDS`, :data:`UNITS`, time bases) is documented in
+``docs/import-format.md``; ``tests/data/import_example/mapping.yaml`` is a complete example.
 """
 from __future__ import annotations
 
