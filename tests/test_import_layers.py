@@ -1,9 +1,11 @@
 """The package's import structure (.importlinter): the pure core and the outer
 ROS-free layers (topics, bag I/O, evaluation, study, node starter) never import
 rclpy or fgs_msgs, and the layers import only downwards (nothing imports the
-CLI). Checked by import-linter on the package and, for the ROS-free ones, by
-importing every module in a fresh interpreter; each check is shown to catch a
-violation on a throw-away package with the same layout."""
+CLI); inside fgs_nodes.core and fgs_nodes.bag the modules are layered too, and
+no package has an import circle among its modules. Checked by import-linter on
+the package and, for the ROS-free ones, by importing every module in a fresh
+interpreter; each check is shown to catch a violation on a throw-away package
+with the same layout."""
 import configparser
 import os
 import re
@@ -39,10 +41,22 @@ def _contracts():
     return cfg
 
 
-def _layer_modules():
-    """Top-level modules named in the layers contract (siblings split on '|')."""
-    layers = _contracts()['importlinter:contract:layers']['layers'].split()
+def _layer_modules(contract='layers'):
+    """Modules named in a layers contract (siblings split on '|'), relative to its container."""
+    layers = _contracts()[f'importlinter:contract:{contract}']['layers'].split()
     return [m for m in layers if m != '|']
+
+
+def _inner_layers():
+    """``{subpackage: (contract, its modules)}`` of the layers contracts inside a subpackage (``fgs_nodes.core``)."""
+    cfg = _contracts()
+    out = {}
+    for section in cfg.sections():
+        c = cfg[section]
+        if c.get('type') == 'layers' and c['containers'].strip() != 'fgs_nodes':
+            package = c['containers'].strip().removeprefix('fgs_nodes.')
+            out[package] = (section.split(':')[-1], _layer_modules(section.split(':')[-1]))
+    return out
 
 
 def test_import_linter_contract():
@@ -74,16 +88,31 @@ def test_the_contracts_cover_every_module():
     assert sorted(ros_free + ['fgs_nodes.core']) == sorted(ROS_FREE)
 
 
+def test_the_inner_layers_cover_every_module_of_core_and_bag():
+    """fgs_nodes.core and fgs_nodes.bag have their own layers, exhaustive: every module is in one, once."""
+    import importlib
+    import pkgutil
+    inner = _inner_layers()
+    assert set(inner) == {'core', 'bag'}
+    for package, (contract, modules) in inner.items():
+        assert _contracts()[f'importlinter:contract:{contract}']['exhaustive'] == 'true'
+        pkg = importlib.import_module(f'fgs_nodes.{package}')
+        assert sorted(modules) == sorted(m.name for m in pkgutil.iter_modules(pkg.__path__)), package
+
+
 @pytest.fixture
 def fake_package(tmp_path):
-    """fakepkg: every top-level module of the layers contract as a package, importing nothing."""
+    """fakepkg: every top-level module of the layers contract as a package, importing nothing (core and bag
+    with the modules their own layers name, the others with one module)."""
     root = tmp_path / 'fakepkg'
     root.mkdir()
     (root / '__init__.py').write_text('')
+    inner = _inner_layers()
     for m in _layer_modules() + _contracts()['importlinter:contract:layers']['exhaustive_ignores'].split():
         (root / m).mkdir()
         (root / m / '__init__.py').write_text('')
-        (root / m / 'clean.py').write_text('import math\n')
+        for sub in (inner[m][1] if m in inner else ['clean']):
+            (root / m / f'{sub}.py').write_text('import math\n')
     cfg = tmp_path / '.importlinter'
     cfg.write_text(open(os.path.join(REPO_ROOT, '.importlinter')).read().replace('fgs_nodes', 'fakepkg'))
     env = dict(os.environ)
@@ -95,32 +124,88 @@ def _lint(cfg, cwd, env):
     return _run([_lint_imports(), '--config', str(cfg), '--no-cache'], cwd=cwd, env=env)
 
 
+def _contract_count():
+    return sum(1 for s in _contracts().sections() if s.startswith('importlinter:contract:'))
+
+
 def test_the_fake_package_passes_as_is(fake_package):
     root, cfg, env = fake_package
     r = _lint(cfg, root, env)
     assert r.returncode == 0 and 'BROKEN' not in r.stdout, r.stdout + r.stderr
+    assert f'Contracts: {_contract_count()} kept, 0 broken.' in r.stdout, r.stdout
+
+
+def _inject(root, where: str, line: str) -> None:
+    """Add ``line`` to fakepkg: ``pkg/mod`` appends it to that module, ``pkg`` writes it to a new ``pkg/leaky.py``
+    (only in a package without its own exhaustive layers, where a new module is itself a violation)."""
+    pkg, _, mod = where.partition('/')
+    path = root / 'fakepkg' / pkg / f'{mod or "leaky"}.py'
+    assert path.exists() == bool(mod), path
+    with open(path, 'a') as f:
+        f.write(line + '\n')
 
 
 # (module that gets the bad import, what it imports, the contract that must break)
 VIOLATIONS = [
-    ('core', 'import rclpy.qos', 'fakepkg.core never imports rclpy'),
-    ('core', 'from .. import topics', 'fakepkg.core is not allowed to import fakepkg.topics'),
-    ('bag', 'from .. import evaluate', 'fakepkg.bag is not allowed to import fakepkg.evaluate'),
+    ('core/engine', 'import rclpy.qos', 'fakepkg.core never imports rclpy'),
+    ('core/params', 'from .. import topics', 'fakepkg.core is not allowed to import fakepkg.topics'),
+    ('bag/arrays', 'from .. import evaluate', 'fakepkg.bag is not allowed to import fakepkg.evaluate'),
     ('evaluate', 'import rclpy', 'never import rclpy or fgs_msgs BROKEN'),
     ('graph', 'import fgs_msgs.msg', 'never import rclpy or fgs_msgs BROKEN'),
     ('graph', 'from .. import cli', 'fakepkg.graph is not allowed to import fakepkg.cli'),
     ('nodes', 'from .. import replay', 'fakepkg.nodes is not allowed to import fakepkg.replay'),
     ('topics', 'from .. import qos', 'fakepkg.topics is not allowed to import fakepkg.qos'),
+    # inside the core: the two edges that closed its circle, a sibling import, one skipping layers
+    ('core/checks', 'from . import model', 'fakepkg.core.checks is not allowed to import fakepkg.core.model'),
+    ('core/gyro', 'from .model import disturbance_modes', 'fakepkg.core.gyro is not allowed to import '
+                                                          'fakepkg.core.model'),
+    ('core/camera', 'from . import gyro', 'fakepkg.core.camera is not allowed to import fakepkg.core.gyro'),
+    ('core/timebase', 'from .scenario import Scenario', 'fakepkg.core.timebase is not allowed to import '
+                                                        'fakepkg.core.scenario'),
+    # inside the bag layer: metadata back to recovery (the old circle), recovery up to the reader, siblings
+    ('bag/metadata', 'from .recover import recover', 'fakepkg.bag.metadata is not allowed to import '
+                                                     'fakepkg.bag.recover'),
+    ('bag/recover', 'from .read import messages', 'fakepkg.bag.recover is not allowed to import fakepkg.bag.read'),
+    ('bag/read', 'from . import write', 'fakepkg.bag.read is not allowed to import fakepkg.bag.write'),
 ]
 
 
 @pytest.mark.parametrize('module,line,expected', VIOLATIONS, ids=[f'{m}:{l}' for m, l, _ in VIOLATIONS])
 def test_import_linter_catches_each_violation(fake_package, module, line, expected):
+    """Each injected import breaks its contract, and only that one."""
     root, cfg, env = fake_package
-    (root / 'fakepkg' / module / 'leaky.py').write_text(line + '\n')
+    _inject(root, module, line)
     r = _lint(cfg, root, env)
     out = ' '.join(r.stdout.split())
     assert r.returncode != 0 and 'BROKEN' in r.stdout and expected in out, r.stdout + r.stderr
+    assert f'Contracts: {_contract_count() - 1} kept, 1 broken.' in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize('package', sorted(_inner_layers()))
+def test_a_module_left_out_of_the_inner_layers_breaks_them(fake_package, package):
+    """A new module in core or bag must be placed in a layer (exhaustive)."""
+    root, cfg, env = fake_package
+    _inject(root, package, 'import math')
+    r = _lint(cfg, root, env)
+    out = ' '.join(r.stdout.split())
+    assert r.returncode != 0 and f'not listed as layers: - fakepkg.{package}.leaky' in out, r.stdout + r.stderr
+    assert f'Contracts: {_contract_count() - 1} kept, 1 broken.' in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize('package', ['graph', 'nodes/inner'])
+def test_an_import_circle_inside_any_package_breaks_the_acyclic_contract(fake_package, package):
+    """Two modules importing each other, in a package without layers of its own (and one level deeper)."""
+    root, cfg, env = fake_package
+    d = root / 'fakepkg' / package
+    d.mkdir(exist_ok=True)
+    (d / '__init__.py').touch()
+    (d / 'one.py').write_text('from . import two\n')
+    (d / 'two.py').write_text('from . import one\n')
+    r = _lint(cfg, root, env)
+    out = ' '.join(r.stdout.split())
+    name = 'fakepkg.' + package.replace('/', '.')
+    assert r.returncode != 0 and f'No cycles are allowed in {name}.' in out, r.stdout + r.stderr
+    assert f'Contracts: {_contract_count() - 1} kept, 1 broken.' in r.stdout, r.stdout
 
 
 def test_the_runtime_check_catches_an_indirect_ros_import(fake_package):

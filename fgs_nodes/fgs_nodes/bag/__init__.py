@@ -7,8 +7,9 @@ Below evaluation, replay and the nodes; imports nothing from ``rclpy``,
 * :mod:`.typestore` — the one rosbags Typestore (Jazzy + fgs_msgs) and the raw-CDR stamp.
 * :mod:`.metadata` — the one ``metadata.yaml`` parser (storage, custom data keys), ``BagError``.
 * :mod:`.read` — the one storage reader (and the seam for recovering truncated MCAP,
-  issue 10): raw and deserialised messages, counts, the recorded scenario, the
-  validated whole bag for replay with ``select`` / ``parse_remaps``, ``decoder``.
+  issue 10): the metadata (recovered without ``metadata.yaml``), raw and deserialised
+  messages, counts, the recorded scenario, the validated whole bag for replay with
+  ``select`` / ``parse_remaps``, ``decoder``.
 * :mod:`.arrays` — :func:`read_bag`: the FGS topics as numpy arrays (``BagData``); :func:`read_rejections`.
 * :mod:`.write` — :class:`BagWriter`, the one writer (recorder, HIL driver; ``flush_s`` bounds what
   a crash loses), and :func:`write_result` / :func:`record` for reference-engine runs.
@@ -22,11 +23,10 @@ from __future__ import annotations
 
 from .arrays import BagData, read_bag, read_rejections
 from .files import atomic_write_text
-from .metadata import (SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, BagMetadata, bag_folder, custom_data,
-                       parse_scenario, read_metadata)
+from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, BagMetadata, bag_folder, parse_scenario
 from .recover import Recovery, repair
-from .read import (BagContents, TopicInfo, bag_scenario, decoder, messages, open_bag, parse_remaps, raw_messages,
-                   read_messages, select, topic_counts, topic_infos)
+from .read import (BagContents, TopicInfo, bag_scenario, custom_data, decoder, messages, open_bag, parse_remaps,
+                   raw_messages, read_messages, read_metadata, select, topic_counts, topic_infos)
 from .typestore import (MSG_NAMES, StepAckView, msg_dir, stamp_ns, step_ack_fields, step_ack_restamped, typestore,
                         with_definitions)
 from .write import BagWriter, FgsMessages, record, write_result

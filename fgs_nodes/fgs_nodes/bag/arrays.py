@@ -22,8 +22,7 @@ from ..core.engine import CameraRecord
 from ..core.estimator import MODES
 from ..core.gate import GateState, check_sequence, parse_counts
 from ..core.timebase import stamp_s
-from .metadata import read_metadata
-from .read import decoder, messages, topic_infos
+from .read import decoder, messages, read_metadata, topic_infos
 from .recover import needs_recovery, one_warning, recover
 
 CENTROID_SUFFIX = '/centroid'

@@ -1,5 +1,8 @@
 """A rosbag2 folder's ``metadata.yaml``, parsed once: storage, counts and the FGS custom data.
 
+A pure parser: it imports no other module of the bag layer (a bag without ``metadata.yaml``
+is recovered by the reader, :func:`fgs_nodes.bag.read.read_metadata`).
+
 The recorder (and every :class:`~fgs_nodes.bag.write.BagWriter`) stores the
 resolved scenario YAML, the seed and the time mode under the keys below.
 """
@@ -85,24 +88,17 @@ def bag_folder(path) -> Path:
     return p
 
 
-def read_metadata(path) -> BagMetadata:
-    """Parse the ``metadata.yaml`` of the bag at ``path`` (folder or data file).
-
-    Without ``metadata.yaml`` (an MCAP recording cut short) the metadata is that of the recovered
-    messages (:func:`fgs_nodes.bag.recover.recover`, with its warning on stderr).
+def parse_metadata(folder) -> BagMetadata:
+    """Parse ``metadata.yaml`` of the rosbag2 folder ``folder`` (only this file: a bag without one is read by
+    :func:`fgs_nodes.bag.read.read_metadata`, which recovers it).
 
     Raises
     ------
     BagError
-        Not a bag (see :func:`bag_folder`), or ``metadata.yaml`` is not rosbag2 metadata.
+        ``metadata.yaml`` is missing or is not rosbag2 metadata.
     """
     import yaml
-    folder = bag_folder(path)
-    if not (folder / 'metadata.yaml').is_file():     # a cut-short MCAP recording: recovered in memory
-        from .recover import recover, warn
-        rec = recover(folder)
-        warn(rec)
-        return BagMetadata(folder, 'mcap', rec.total, dict(rec.custom))
+    folder = Path(folder)
     try:
         info = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
         return BagMetadata(folder, str(info.get('storage_identifier', '')), int(info.get('message_count') or 0),
@@ -112,11 +108,6 @@ def read_metadata(path) -> BagMetadata:
         raise BagError(f'{folder}: metadata.yaml unreadable ({type(exc).__name__}: {why})'
                        + ('; `fgs repair` rebuilds it from the MCAP data' if any(folder.glob('*.mcap')) else '')
                        ) from None
-
-
-def custom_data(path) -> dict[str, str]:
-    """The bag's custom metadata ``{key: value}`` (scenario YAML, seed, time mode)."""
-    return dict(read_metadata(path).custom)
 
 
 def parse_scenario(text: str):

@@ -5,6 +5,7 @@ storage in :func:`_records` — the one place a truncated bag is detected and
 recovered (:mod:`.recover`, issue 10: every complete message of an MCAP cut
 short, with a warning on stderr). On top of it:
 
+* :func:`read_metadata`, :func:`custom_data` — the metadata, recovered too when ``metadata.yaml`` is missing;
 * :func:`raw_messages`, :func:`read_messages`, :func:`topic_counts`, :func:`bag_scenario`;
 * :func:`open_bag` — the whole bag, validated against the metadata's counts,
   with each topic's type, definition and recorded QoS (for replay), and
@@ -21,11 +22,37 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core.timebase import NS_PER_S, ns_from_s
-from .metadata import BagError, bag_folder, parse_scenario, read_metadata
-from .recover import one_warning
+from .metadata import BagError, BagMetadata, bag_folder, parse_metadata, parse_scenario
+from .recover import one_warning, recover, warn
 from .typestore import with_definitions
 
 Message = tuple[int, str, bytes]   # (log time [ns], topic, raw CDR bytes)
+
+
+def read_metadata(path) -> BagMetadata:
+    """The metadata of the bag at ``path`` (folder or data file): its ``metadata.yaml`` parsed
+    (:func:`~fgs_nodes.bag.metadata.parse_metadata`).
+
+    Without ``metadata.yaml`` (an MCAP recording cut short) the metadata is that of the recovered
+    messages (:func:`fgs_nodes.bag.recover.recover`, with its warning on stderr).
+
+    Raises
+    ------
+    BagError
+        Not a bag (see :func:`~fgs_nodes.bag.metadata.bag_folder`), or ``metadata.yaml`` is not rosbag2
+        metadata.
+    """
+    folder = bag_folder(path)
+    if not (folder / 'metadata.yaml').is_file():     # a cut-short MCAP recording: recovered in memory
+        rec = recover(folder)
+        warn(rec)
+        return BagMetadata(folder, 'mcap', rec.total, dict(rec.custom))
+    return parse_metadata(folder)
+
+
+def custom_data(path) -> dict[str, str]:
+    """The bag's custom metadata ``{key: value}`` (scenario YAML, seed, time mode)."""
+    return dict(read_metadata(path).custom)
 
 
 @dataclass(frozen=True)

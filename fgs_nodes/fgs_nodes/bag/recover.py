@@ -30,7 +30,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError
+from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, bag_folder, parse_metadata
 
 MAGIC = b'\x89MCAP0\r\n'
 FOOTER_LEN = 37            # footer record (1 + 8 + 20) and the closing magic (8)
@@ -401,8 +401,7 @@ def _metadata_doc(folder: Path):
     p = folder / 'metadata.yaml'
     if not p.is_file():
         return None
-    from .metadata import read_metadata
-    read_metadata(folder)       # the one parser's errors
+    parse_metadata(folder)       # the one parser's errors
     import yaml
     return yaml.safe_load(p.read_text())['rosbag2_bagfile_information']
 
@@ -606,7 +605,6 @@ def repair(path, *, keep_backup: bool = True) -> RepairResult:
         Not a bag, nothing recoverable, a corrupt sqlite3 bag, or the rewrite failed.
     """
     from .files import fsync_dir
-    from .metadata import bag_folder
     folder = bag_folder(path)
     info = None
     try:

@@ -33,7 +33,8 @@ import math
 from typing import Mapping
 
 from .disturbance import AXES
-from .model import science_layout_mm
+from .gyro import MAX_SAMPLES_PER_STEP
+from .optics import science_layout_mm
 from .photometry import problems as photometric_problems
 
 Problem = tuple[str, str]  # (parameter name, what is wrong)
@@ -100,7 +101,6 @@ def _estimator(p: Mapping, cameras: Mapping[str, Mapping] | None) -> list[Proble
 
 
 def _gyro(p: Mapping) -> list[Problem]:
-    from .gyro import MAX_SAMPLES_PER_STEP
     n = p["rate_hz"] * p["dt_s"]
     if n > MAX_SAMPLES_PER_STEP * (1 + 1e-12):
         return [("rate_hz", f"{p['rate_hz']:g} Hz is {n:g} samples per plant step of dt_s = {p['dt_s']:g} s "

@@ -29,11 +29,11 @@ from numpy.typing import NDArray
 from . import camera as cam
 from . import estimator as est
 from .control import FsmState, PiState, fsm_update, pi_update
-from .gyro import GyroParams, samples_through, scenario_gyro_series
+from .gyro import GyroParams, samples_through
 from .kalman import Frame
 from .metrics import RunInfo, compute_metrics
 from .model import (camera_params, controller_params, disturbance_modes, estimator_params, kalman_filter,
-                    scenario_plant_model)
+                    scenario_gyro_series, scenario_plant_model)
 from .rng import stream
 from .scenario import Scenario
 

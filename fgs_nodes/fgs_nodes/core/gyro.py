@@ -235,16 +235,3 @@ def gyro_series(params: GyroParams, source: AttitudeSource, n_samples: int,
     walk = rng.standard_normal((J, 3)) * params.bias_step_sigma_rad_per_s
     bias = b0 + np.cumsum(walk, axis=0)
     return GyroSeries(j, t_ns[1:], true.reshape(J, 3), bias.reshape(J, 3), (true + bias + noise).reshape(J, 3))
-
-
-def scenario_gyro_series(scenario) -> GyroSeries | None:
-    """The gyro series of a scenario with a ``gyro`` block (None without one): its parameters, the
-    scenario's disturbance and the ``gyro`` stream of its seed, over the run's steps."""
-    from .model import disturbance_modes
-    from .rng import stream
-    block = scenario.nodes.get("gyro")
-    if block is None:
-        return None
-    gp = GyroParams.from_params(block)
-    return gyro_series(gp, disturbance_modes(scenario.nodes["disturbance"]),
-                       run_samples(gp, scenario.n_steps, scenario.dt_s), stream(scenario.seed, STREAM))

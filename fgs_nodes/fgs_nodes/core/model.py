@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,30 +11,11 @@ from .camera import CameraParams
 from .control import ControllerParams
 from .disturbance import ARCSEC_TO_RAD, AXES, AttitudeSource, AxisSpec, build_modes
 from .estimator import EstimatorParams
-from .optics import OpticsParams, OpticsPlant
+from .gyro import STREAM as GYRO_STREAM
+from .gyro import GyroParams, GyroSeries, gyro_series, run_samples
+from .optics import OpticsParams, OpticsPlant, science_layout_mm
 from .rng import stream
-
-if TYPE_CHECKING:  # the scenario loader checks geometry with science_layout_mm (core.checks)
-    from .scenario import Scenario
-
-
-def science_layout_mm(layout: str, extent_x_mm: float, extent_y_mm: float,
-                      custom_x_mm=(), custom_y_mm=()) -> NDArray[np.float64]:
-    """Science-star positions on the science detector, shape (S, 2) [mm].
-
-    ``border5x5``: the 16 border points of a 5 × 5 grid spanning the detector
-    (corners included); ``grid4x4``: a 4 × 4 grid spanning the detector (corners
-    included); ``custom``: the given lists. Rows are ordered by y then x.
-    """
-    if layout == "custom":
-        return np.column_stack([custom_x_mm, custom_y_mm]).astype(float)
-    n = {"border5x5": 5, "grid4x4": 4}[layout]
-    xs = np.linspace(-extent_x_mm / 2, extent_x_mm / 2, n)
-    ys = np.linspace(-extent_y_mm / 2, extent_y_mm / 2, n)
-    pts = [(x, y) for y in ys for x in xs]
-    if layout == "border5x5":
-        pts = [(x, y) for (x, y) in pts if x in (xs[0], xs[-1]) or y in (ys[0], ys[-1])]
-    return np.array(pts, dtype=float)
+from .scenario import Scenario
 
 
 def disturbance_modes(p: dict) -> AttitudeSource:
@@ -54,6 +35,17 @@ def disturbance_modes(p: dict) -> AttitudeSource:
                          tuple(p[f"{ax}_psd_arcsec2_per_hz"])) for ax in AXES}
     return build_modes(axes, random_phases=p["random_phases"], rng=stream(p["seed"], "disturbance"),
                        duration_s=max(p["duration_s"], p["dt_s"]), psd_resolution_hz=p["psd_resolution_hz"] or None)
+
+
+def scenario_gyro_series(scenario: Scenario) -> GyroSeries | None:
+    """The gyro series of a scenario with a ``gyro`` block (None without one): its parameters, the
+    scenario's disturbance and the ``gyro`` stream of its seed, over the run's steps."""
+    block = scenario.nodes.get("gyro")
+    if block is None:
+        return None
+    gp = GyroParams.from_params(block)
+    return gyro_series(gp, disturbance_modes(scenario.nodes["disturbance"]),
+                       run_samples(gp, scenario.n_steps, scenario.dt_s), stream(scenario.seed, GYRO_STREAM))
 
 
 @dataclass(frozen=True)

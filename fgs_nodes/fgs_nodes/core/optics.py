@@ -293,3 +293,22 @@ class OpticsPlant:
             sl = slice(i, i + chunk)
             out[sl] = self.displacement_mm(att[sl], tip[sl], tilt[sl])
         return out
+
+
+def science_layout_mm(layout: str, extent_x_mm: float, extent_y_mm: float,
+                      custom_x_mm=(), custom_y_mm=()) -> NDArray[np.float64]:
+    """Science-star positions on the science detector, shape (S, 2) [mm].
+
+    ``border5x5``: the 16 border points of a 5 × 5 grid spanning the detector
+    (corners included); ``grid4x4``: a 4 × 4 grid spanning the detector (corners
+    included); ``custom``: the given lists. Rows are ordered by y then x.
+    """
+    if layout == "custom":
+        return np.column_stack([custom_x_mm, custom_y_mm]).astype(float)
+    n = {"border5x5": 5, "grid4x4": 4}[layout]
+    xs = np.linspace(-extent_x_mm / 2, extent_x_mm / 2, n)
+    ys = np.linspace(-extent_y_mm / 2, extent_y_mm / 2, n)
+    pts = [(x, y) for y in ys for x in xs]
+    if layout == "border5x5":
+        pts = [(x, y) for (x, y) in pts if x in (xs[0], xs[-1]) or y in (ys[0], ys[-1])]
+    return np.array(pts, dtype=float)

@@ -15,6 +15,7 @@ from typing import Any
 
 import yaml
 
+from .checks import node_problems
 from .params import (FROM_SCENARIO, OPTIONAL_NODE_TYPES, SCENARIO_NODE_TYPES, SCENARIO_SETTINGS, ParamSpec,
                      own_table, spec_table)
 from .timebase import n_steps
@@ -283,7 +284,6 @@ def _finish(where: str, settings: dict[str, Any], blocks: dict[str, dict[str, An
 
 def _cross_check(where: str, settings: dict[str, Any], nodes: dict[str, dict[str, Any]],
                  node_types: dict[str, str]) -> None:
-    from .checks import node_problems
     cams = settings["cameras"]
     dt, steps = settings["dt_s"], n_steps(settings["duration_s"], settings["dt_s"])
     if steps < 2:
