@@ -396,11 +396,11 @@ def spin_node(node: Node | list, *, until=None) -> None:
 
     Loops ``spin_once`` with a timeout: the EventsExecutor runs no callbacks from a
     timeout-less ``spin_once`` (which is what ``rclpy.spin`` calls), and the timeout
-    lets shutdown be seen. A SIGINT/SIGTERM that lands inside a callback may
-    surface from ``spin_once`` as any exception (the EventsExecutor's pybind layer
-    turns the KeyboardInterrupt into a ``RuntimeError``), before or after rclpy's
-    handler has shut the context down: once a signal arrived (:func:`spin_main`'s
-    handler) or the context is down, that is the shutdown, not a fault.
+    lets shutdown be seen. A SIGINT/SIGTERM ends the loop at its next turn: rclpy's
+    handler shuts the context down (and wakes the executor), the node's own marks it
+    (:func:`watch_signals`; it raises nothing). An exception from ``spin_once`` once a
+    signal arrived or the context is down (a callback publishing on the shut-down
+    context) is that shutdown, not a fault.
     """
     nodes = list(node) if isinstance(node, (list, tuple)) else [node]
     context = nodes[0].context
@@ -413,7 +413,7 @@ def spin_node(node: Node | list, *, until=None) -> None:
     monotonic = time.monotonic
     next_ok = 0.0
     try:
-        while not (until is not None and until.done()):
+        while not (until is not None and until.done()) and not _Signalled.flag:
             now = monotonic()
             if now >= next_ok:   # rclpy.ok takes the context's lock: 5 % of a busy recorder's CPU, asked per message
                 if not rclpy.ok(context=context):
@@ -509,15 +509,21 @@ def signalled() -> bool:
 
 
 def _on_signal(signum, frame):
+    """Mark the signal, raise nothing. rclpy's handler (in C, chained in front of this one) has its thread
+    shut the context down at once; this one runs only when the main thread next runs Python code, which
+    may be much later (a C call such as a publisher's creation returns first). A ``KeyboardInterrupt`` raised here, as
+    Python does for SIGINT, then landed wherever that was: in the executor's destruction (an abort:
+    "Destroying callback manager with callbacks remaining", exit -6), in a node's teardown after the
+    start-up failed on the shut-down context (a traceback, exit -2), or after the process had
+    finished (exit -2). :func:`spin_node` and :func:`spin_main` end on the mark or the context instead."""
     _Signalled.flag = True
-    if signum == signal.SIGINT:
-        raise KeyboardInterrupt  # Python's own SIGINT behaviour; SIGTERM: rclpy shuts the context down
 
 
 def watch_signals() -> None:
-    """Install the handler that marks a signal for :func:`spin_node` (before ``rclpy.init``, which chains to it),
-    and SIGUSR1 to print every thread's Python stack to stderr (the node's log): ``kill -USR1 PID`` on a
-    node that hangs."""
+    """Install the handler that marks a SIGINT/SIGTERM for :func:`spin_node` (:func:`_on_signal`; before
+    ``rclpy.init``, whose handler chains to it), and SIGUSR1 to print every thread's Python stack to stderr
+    (the node's log): ``kill -USR1 PID`` on a node that hangs (the launcher does, before it escalates a
+    stop: ``fgs_nodes.graph.processes.stop``)."""
     import faulthandler
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _on_signal)
@@ -542,6 +548,9 @@ def spin_main(node_cls, args=None) -> None:
         spin_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:   # a signal during the start-up: the context was shut down under the node's creation
+        if rclpy.ok() and not signalled():
+            raise
     finally:
         if node is not None:
             node.stop_threads()
