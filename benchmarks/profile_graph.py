@@ -2,7 +2,7 @@
 
 Runs SuperBIT multi-star in lockstep twice, every node its own process and composed (``fgs run
 --compose``), with ``FGS_PROFILE_DIR`` set: each process profiles its spin with cProfile on its spinning
-thread's CPU clock (``fgs_nodes.nodes.base.spin_node``) and counts the messages it receives per topic.
+thread's CPU clock (``fgs_nodes.nodes.spin.spin_node``) and counts the messages it receives per topic.
 For each process it prints:
 
 * received / published: messages taken by its subscriptions / ``publish`` calls;
@@ -34,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'fgs_nodes'))
 
 from fgs_nodes.graph.run import run_scenario  # noqa: E402
-from fgs_nodes.nodes.base import PROFILE_ENV  # noqa: E402
+from fgs_nodes.nodes.profiling import PROFILE_ENV  # noqa: E402
 
 SCENARIO = REPO / 'scenarios' / 'superbit_multi.yaml'
 

@@ -5,7 +5,7 @@ composed process logs every node's start-up line; a bad node parameter stops it 
 from conftest import REPO_ROOT
 from engine_compare import assert_bag_equals_engine
 
-from fgs_nodes.graph.processes import node_command, write_params
+from fgs_nodes.graph.specs import node_command, write_params
 from fgs_nodes.graph.run import COMPOSED_NODE, graph_nodes, load_run_scenario
 
 DURATION_S = 10.0
@@ -52,7 +52,7 @@ def test_a_bad_node_parameter_stops_the_composed_process_with_its_message(tmp_pa
     bad = next(f for c, f in zip(comp.children, files) if c.name == 'estimator')
     bad.write_text(bad.read_text().replace('mode: multi', 'mode: psychic'))
     from conftest import allocate_domain_id
-    from fgs_nodes.graph.processes import ros_env
+    from fgs_nodes.graph.specs import ros_env
     lease = allocate_domain_id()
     try:
         r = subprocess.run(node_command(comp, files), env=ros_env(lease.domain_id), capture_output=True, text=True,

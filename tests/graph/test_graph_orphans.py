@@ -17,7 +17,7 @@ from conftest import REPO_ROOT, pids_with, wait_for
 from fgs_nodes import topics as T
 from fgs_nodes.graph import (DomainBusy, GraphEvents, NodeProcess, await_domain_clear, claim_domain,
                              conflict_message, domain_holder, lease_domain, supervise)
-from fgs_nodes.graph.processes import DOMAIN_MAX, DOMAIN_MIN
+from fgs_nodes.graph.domain import DOMAIN_MAX, DOMAIN_MIN
 
 SINGLE = f'{REPO_ROOT}/scenarios/superbit_single.yaml'
 MULTI = f'{REPO_ROOT}/scenarios/superbit_multi.yaml'
@@ -116,7 +116,7 @@ def test_node_outlives_the_thread_that_spawned_it(tmp_path, started):
 LAUNCHER = """
 import os, sys, time
 from pathlib import Path
-from fgs_nodes.graph import processes as P
+from fgs_nodes import graph as P
 out = Path(sys.argv[1])
 lease = P.claim_domain(7, info={'command': 'fgs run', 'scenario': 'toy', 'run_dir': str(out)})
 bodies = {'polite': 'echo ready; exec sleep 60', 'deaf': "trap '' TERM INT; echo ready; while :; do sleep 0.1; done"}

@@ -18,7 +18,7 @@ from conftest import REPO_ROOT, wait_for
 
 from fgs_nodes.graph import (GraphEvents, NodeSpec, domain_holder, graph_nodes, load_run_scenario, ros_env, spawn, stop,
                              supervise, uses_sim_time, write_params)
-from fgs_nodes.graph.processes import node_command, params_document
+from fgs_nodes.graph.specs import node_command, params_document
 
 LONG = 'exec sleep 30'  # a node that runs until stopped (sleep dies on SIGINT)
 

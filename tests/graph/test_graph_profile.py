@@ -11,7 +11,7 @@ from conftest import REPO_ROOT, allocate_domain_id
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
 from fgs_nodes.graph.run import COMPOSED_NODE, run_scenario
-from fgs_nodes.nodes.base import PROFILE_ENV
+from fgs_nodes.nodes.profiling import PROFILE_ENV
 
 
 def test_every_process_profiles_its_spin_and_counts_what_it_received(tmp_path):

@@ -1,6 +1,6 @@
 """A stand-in for a node that does not stop on SIGINT (nor SIGTERM): for the launcher's stop escalation.
 
-It installs the nodes' own signal machinery (:func:`fgs_nodes.nodes.base.watch_signals`: SIGUSR1 dumps every
+It installs the nodes' own signal machinery (:func:`fgs_nodes.nodes.signals.watch_signals`: SIGUSR1 dumps every
 thread's Python stack to stderr), then ignores SIGINT and SIGTERM, says ``ready`` and waits forever in
 :func:`wait_for_nothing` (the function a stack dump of it must name). Only SIGKILL ends it.
 
@@ -9,7 +9,7 @@ Run as ``python deaf_node.py [any arguments]`` (a node's ``--ros-args ...`` are 
 import signal
 import threading
 
-from fgs_nodes.nodes import base
+from fgs_nodes.nodes import signals
 
 
 def wait_for_nothing() -> None:
@@ -20,7 +20,7 @@ def wait_for_nothing() -> None:
 
 
 def main() -> None:
-    base.watch_signals()
+    signals.watch_signals()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     print('ready', flush=True)

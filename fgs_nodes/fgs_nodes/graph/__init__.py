@@ -1,17 +1,25 @@
 """Starting and supervising the FGS node graph (no rclpy: nodes are separate processes).
 
-- :mod:`.processes`: how a node process is started, supervised and stopped
-  (:func:`ros_env`, :func:`write_params`, :func:`spawn`, :func:`supervise`,
-  :func:`stop`, :func:`lease_domain`, :func:`claim_domain`), used by ``fgs run``,
-  ``fgs hil``, the ROS 2 launch file and the tests. Nodes die with their launcher
-  (parent-death signal) and hold its domain claim until the last one exits.
+How a node process is started, supervised and stopped, used by ``fgs run``, ``fgs hil``,
+the ROS 2 launch file and the tests:
+
+- :mod:`.domain`: the ROS_DOMAIN_ID lease and a graph's claim of it (:func:`lease_domain`,
+  :func:`claim_domain`, :func:`domain_holder`);
+- :mod:`.specs`: a node's spec, environment, run folder, params file and command line
+  (:class:`NodeSpec`, :func:`ros_env`, :func:`prepare_run_dir`, :func:`write_params`,
+  :func:`node_command`);
+- :mod:`.processes`: starting and stopping node processes (:func:`spawn`, :func:`start_nodes`,
+  :func:`stop`). Nodes die with their launcher (parent-death signal) and hold its domain claim
+  until the last one exits;
+- :mod:`.supervise`: when a run is over (:class:`GraphEvents`, :func:`supervise`,
+  :func:`await_domain_clear`);
 - :mod:`.run`: :func:`run_scenario`, the launcher behind ``fgs run``, and
   :func:`graph_nodes`, the node specs of a scenario's run.
 """
-from .processes import (DomainBusy, DomainLease, GraphEvents, NodeProcess, NodeSpec, Outcome, await_domain_clear,
-                        claim_domain, conflict_message, domain_holder, executable, lease_domain,
-                        node_command, prepare_run_dir, ros_env, spawn, start_nodes, stop, supervise, uses_sim_time,
-                        write_params)
+from .domain import DomainBusy, DomainLease, claim_domain, domain_holder, lease_domain
+from .processes import NodeProcess, spawn, start_nodes, stop
+from .specs import NodeSpec, executable, node_command, prepare_run_dir, ros_env, uses_sim_time, write_params
+from .supervise import GraphEvents, Outcome, await_domain_clear, conflict_message, supervise
 from .run import RunSummary, default_timeout_s, graph_nodes, load_run_scenario, run_scenario
 
 __all__ = ['DomainBusy', 'DomainLease', 'GraphEvents', 'NodeProcess', 'NodeSpec', 'Outcome', 'RunSummary',

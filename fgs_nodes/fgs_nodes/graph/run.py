@@ -6,9 +6,9 @@
 :func:`run_scenario` composes the steps: load the scenario
 (:func:`load_run_scenario`), prepare the run folder and the node specs
 (:func:`graph_nodes`), start the nodes, supervise them, stop them, summarise.
-How processes are started, supervised and stopped is :mod:`.processes`. The
+How processes are started and stopped is :mod:`.processes`; when a run is over, :mod:`.supervise`. The
 run gets its own ROS_DOMAIN_ID (flock lease, the scheme the tests use) unless
-one is given; either way it claims the id (:func:`~.processes.claim_domain`: a
+one is given; either way it claims the id (:func:`~.domain.claim_domain`: a
 second run given the same id is refused at once, naming this one) until every
 node has exited, and every node dies with the launcher (parent-death signal).
 The coordinator refuses a domain that already carries another FGS graph
@@ -30,9 +30,10 @@ from pathlib import Path
 
 from .. import topics as T
 from ..trace import TRACE_ENV, check_dir as check_trace_dir
-from .processes import (CLOCK_NODE, PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, NodeSpec, Outcome,
-                        await_domain_clear, claim_domain, lease_domain, prepare_run_dir, ros_env, start_nodes, stop,
-                        supervise)
+from .domain import claim_domain, lease_domain
+from .processes import start_nodes, stop
+from .specs import CLOCK_NODE, NodeSpec, prepare_run_dir, ros_env
+from .supervise import PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, Outcome, await_domain_clear, supervise
 
 CONFLICT_CODE = 3  # exit code of a run refused because its domain is taken (claimed, or carrying another graph)
 
@@ -73,7 +74,7 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     """Every process of the run, in start order: recorder, scenario nodes, coordinator.
 
     Scenario nodes get ``Scenario.ros_parameters`` (their ``params.SCHEMA``); the recorder and the
-    coordinator read the run's ``<run_dir>/scenario.yaml`` (:func:`~.processes.prepare_run_dir`).
+    coordinator read the run's ``<run_dir>/scenario.yaml`` (:func:`~.specs.prepare_run_dir`).
     ``namespace`` (keyword only) is every node's ROS namespace (the whole graph moves with it);
     ``record=False`` (keyword only; the launch file's ``record:=false``) leaves the recorder out and
     tells the coordinator not to wait for it. ``compose=True`` (keyword only; ``fgs run --compose``) puts
@@ -317,7 +318,7 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
         Default: the scenario's ``time_mode``.
     domain_id : int, optional
         ROS_DOMAIN_ID; default: a free one is leased for the run. Either way the run claims it
-        (:func:`~.processes.claim_domain`) until its last node has exited.
+        (:func:`~.domain.claim_domain`) until its last node has exited.
     duration_s : float, optional
         Override the run length [s].
     progress : bool
@@ -325,7 +326,7 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     timeout_s : float, optional
         Give up (non-zero exit) after this long [s]; default :func:`default_timeout_s`.
     extra_env : dict, optional
-        Added to every node's environment (:func:`fgs_nodes.graph.processes.ros_env`).
+        Added to every node's environment (:func:`fgs_nodes.graph.specs.ros_env`).
     share_domain : bool
         With ``domain_id``: run even if another fgs run claims the domain (a shared claim); the
         coordinator is then started alone first and watches the domain for ``SHARE_PROBE_S``

@@ -1,14 +1,10 @@
-"""Shared node plumbing: parameters declared from the schema, validated, read once; stamps; spinning."""
+"""The FGS node class: parameters declared from the schema, validated, read once; topics by canonical name."""
 from __future__ import annotations
 
 import json
-import math
-import signal
 
 import rclpy
-from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -18,13 +14,10 @@ from .. import trace as TR
 from ..blocks import BlockPublisher, block_reading
 from ..core.checks import node_problems
 from ..core.params import SCHEMA, ParamSpec
-from ..core.timebase import stamp_from_s
+from .messages import reading
+from .parameters import ParameterError, descriptor
+from .profiling import RECEIVED, _profiling
 
-_PTYPE = {
-    'float': ParameterType.PARAMETER_DOUBLE, 'int': ParameterType.PARAMETER_INTEGER,
-    'bool': ParameterType.PARAMETER_BOOL, 'str': ParameterType.PARAMETER_STRING,
-    'float_list': ParameterType.PARAMETER_DOUBLE_ARRAY, 'str_list': ParameterType.PARAMETER_STRING_ARRAY,
-}
 _UNSET = {
     'float': Parameter.Type.DOUBLE, 'int': Parameter.Type.INTEGER, 'bool': Parameter.Type.BOOL,
     'str': Parameter.Type.STRING, 'float_list': Parameter.Type.DOUBLE_ARRAY, 'str_list': Parameter.Type.STRING_ARRAY,
@@ -32,57 +25,6 @@ _UNSET = {
 
 
 CAMERA_PREFIX = 'camera.'  # a node's copy of each camera's block: parameters camera.<name>.<key>
-
-
-class ParameterError(SystemExit):
-    """A node parameter is missing or out of range (exits the process with the message)."""
-
-
-def descriptor(spec: ParamSpec, name: str | None = None, *, read_only: bool | None = None) -> ParameterDescriptor:
-    """The ROS parameter descriptor of ``spec`` (declared as ``name``, default ``spec.name``; ``read_only``
-    overrides the spec's, e.g. for a copy of another node's parameter)."""
-    ro = spec.read_only if read_only is None else read_only
-    d = ParameterDescriptor(name=name or spec.name, type=_PTYPE[spec.type], read_only=ro)
-    text = spec.description
-    if spec.choices:
-        text += f" (one of: {', '.join(spec.choices)})"
-    text += (' [read-only: structural, fixed for the run; set it in the scenario]' if ro else
-             ' [tunable: ros2 param set applies it at the next step]')
-    d.description = text
-    if spec.type == 'float' and (spec.min is not None or spec.max is not None):
-        d.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.min) if spec.min is not None else -math.inf,
-            to_value=float(spec.max) if spec.max is not None else math.inf, step=0.0)]
-    if spec.type == 'int' and (spec.min is not None or spec.max is not None):
-        d.integer_range = [IntegerRange(
-            from_value=int(spec.min) if spec.min is not None else -2 ** 63,
-            to_value=int(spec.max) if spec.max is not None else 2 ** 63 - 1, step=1)]
-    return d
-
-
-def to_time(t_s: float) -> Time:
-    """``builtin_interfaces/Time`` for ``t_s`` [s] (``core.timebase`` rounding)."""
-    return stamp_from_s(t_s, Time)
-
-
-def reading(read, callback, reject):
-    """A raw subscription's callback that reads each message in place with ``read`` (an ``fgs_nodes.cdr`` reader:
-    bytes -> view) and gives ``callback`` the view; bytes ``read`` refuses (``ValueError``: shorter than the
-    fields they claim, a publisher of raw bytes on the topic) go to ``reject(reason, detail)`` instead, as
-    ``'malformed'`` (counted and reported like every other bad input, :class:`~.inputs.InputChecks`)."""
-    def cb(raw: bytes) -> None:
-        try:
-            view = read(raw)
-        except ValueError as exc:   # fgs_nodes.cdr.CdrError, bag.step_ack_fields
-            reject('malformed', f'{len(raw)} bytes: {exc}')
-            return
-        callback(view)
-    return cb
-
-
-def view_stamp(view) -> Time:
-    """The ``header.stamp`` of a raw message read in place (an ``fgs_nodes.cdr`` view: ``sec``, ``nanosec``)."""
-    return Time(sec=view.sec, nanosec=view.nanosec)
 
 
 class FgsNode(Node):
@@ -373,186 +315,3 @@ class FgsNode(Node):
             v = s.check(list(prm.value) if s.type.endswith('_list') else prm.value)
             self.p[prm.name] = v
             self._changes.append((prm.name, v))
-
-
-def make_executor():
-    """The executor nodes spin in: rclpy's EventsExecutor by default (about 4.5x less CPU per
-    received message than the SingleThreadedExecutor here: 33 vs 148 us, measured with
-    benchmarks/executors.py); ``FGS_EXECUTOR=single`` selects the SingleThreadedExecutor."""
-    import os
-    if os.environ.get('FGS_EXECUTOR', 'events') == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor()
-
-
-OK_CHECK_S = 0.02   # [s] spin_node asks whether the context is still up at most this often (and after every idle wait)
-
-
-def spin_node(node: Node | list, *, until=None) -> None:
-    """Spin ``node`` (or a list of nodes, all on one executor: a composed process) on :func:`make_executor`
-    until shutdown, or until the future ``until`` is done.
-
-    Loops ``spin_once`` with a timeout: the EventsExecutor runs no callbacks from a
-    timeout-less ``spin_once`` (which is what ``rclpy.spin`` calls), and the timeout
-    lets shutdown be seen. A SIGINT/SIGTERM ends the loop at its next turn: rclpy's
-    handler shuts the context down (and wakes the executor), the node's own marks it
-    (:func:`watch_signals`; it raises nothing). An exception from ``spin_once`` once a
-    signal arrived or the context is down (a callback publishing on the shut-down
-    context) is that shutdown, not a fault.
-    """
-    nodes = list(node) if isinstance(node, (list, tuple)) else [node]
-    context = nodes[0].context
-    ex = make_executor()
-    for n in nodes:
-        ex.add_node(n)
-    profiler = _profiler()
-    cpu0 = _cpu_now() if profiler is not None else None
-    import time
-    monotonic = time.monotonic
-    next_ok = 0.0
-    try:
-        while not (until is not None and until.done()) and not _Signalled.flag:
-            now = monotonic()
-            if now >= next_ok:   # rclpy.ok takes the context's lock: 5 % of a busy recorder's CPU, asked per message
-                if not rclpy.ok(context=context):
-                    break
-                next_ok = now + OK_CHECK_S
-            try:
-                ex.spin_once(timeout_sec=0.1)
-            except (KeyboardInterrupt, ExternalShutdownException):
-                raise
-            except Exception:
-                if context.ok() and not _SIGNALLED.is_set():
-                    raise
-                return
-    finally:
-        if profiler is not None:
-            profiler.disable()
-            path = _profile_path(nodes)
-            profiler.dump_stats(str(path))
-            _dump_counts(path.with_suffix('.json'), cpu0)
-        for n in nodes:
-            ex.remove_node(n)
-
-
-PROFILE_ENV = 'FGS_PROFILE_DIR'   # set: every node profiles its spin (cProfile) into <dir>/<node>.prof
-
-
-RECEIVED: dict = {}   # profiling: {(node, topic): messages received}
-
-
-def _profiling() -> bool:
-    import os
-    return bool(os.environ.get(PROFILE_ENV))
-
-
-def _cpu_now() -> tuple[float, float]:
-    """(CPU seconds of the whole process, of this thread): the rest is the middleware's threads."""
-    import resource
-    import time
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime, time.thread_time()
-
-
-def _profiler():
-    """A running ``cProfile.Profile`` (timer: this thread's CPU time, so waiting costs nothing and the
-    middleware's own threads are left out) when ``$FGS_PROFILE_DIR`` is set (benchmarks/profile_graph.py),
-    else None."""
-    if not _profiling():
-        return None
-    import cProfile
-    import time
-    prof = cProfile.Profile(time.thread_time)
-    prof.enable()
-    return prof
-
-
-def _dump_counts(path, cpu0) -> None:
-    """Beside the profile: the messages each node received per topic and the CPU seconds of the process and
-    of the spinning thread over the spin."""
-    import json
-    cpu1 = _cpu_now()
-    path.write_text(json.dumps({'received': [[n, t, c] for (n, t), c in sorted(RECEIVED.items())],
-                                'process_cpu_s': cpu1[0] - cpu0[0], 'spin_thread_cpu_s': cpu1[1] - cpu0[1]}))
-
-
-def _profile_path(nodes):
-    """``<$FGS_PROFILE_DIR>/<node>.prof``; a composed process's is ``composed.prof``."""
-    import os
-    from pathlib import Path
-    d = Path(os.environ[PROFILE_ENV])
-    d.mkdir(parents=True, exist_ok=True)
-    return d / f"{nodes[0].get_name() if len(nodes) == 1 else 'composed'}.prof"
-
-
-class _Signalled:
-    """Set by the node's own SIGINT/SIGTERM handler (rclpy's handler chains to it). A plain attribute,
-    not a ``threading.Event``: ``Event.set`` takes a lock, and a second signal arriving inside it (the
-    parent-death SIGTERM right after another) would deadlock the handler on that lock; the node then
-    never exits (4 of 28 SIGKILLs of the launcher left a node running)."""
-
-    flag = False
-
-    @classmethod
-    def is_set(cls) -> bool:
-        return cls.flag
-
-
-_SIGNALLED = _Signalled
-
-
-def signalled() -> bool:
-    """A SIGINT/SIGTERM reached this node (its handler, :func:`watch_signals`, ran)."""
-    return _Signalled.is_set()
-
-
-def _on_signal(signum, frame):
-    """Mark the signal, raise nothing. rclpy's handler (in C, chained in front of this one) has its thread
-    shut the context down at once; this one runs only when the main thread next runs Python code, which
-    may be much later (a C call such as a publisher's creation returns first). A ``KeyboardInterrupt`` raised here, as
-    Python does for SIGINT, then landed wherever that was: in the executor's destruction (an abort:
-    "Destroying callback manager with callbacks remaining", exit -6), in a node's teardown after the
-    start-up failed on the shut-down context (a traceback, exit -2), or after the process had
-    finished (exit -2). :func:`spin_node` and :func:`spin_main` end on the mark or the context instead."""
-    _Signalled.flag = True
-
-
-def watch_signals() -> None:
-    """Install the handler that marks a SIGINT/SIGTERM for :func:`spin_node` (:func:`_on_signal`; before
-    ``rclpy.init``, whose handler chains to it), and SIGUSR1 to print every thread's Python stack to stderr
-    (the node's log): ``kill -USR1 PID`` on a node that hangs (the launcher does, before it escalates a
-    stop: ``fgs_nodes.graph.processes.stop``)."""
-    import faulthandler
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _on_signal)
-    faulthandler.register(signal.SIGUSR1, all_threads=True)
-
-
-
-def ignore_signals() -> None:
-    """While finalising (closing a bag): no further signal may interrupt it."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
-
-
-def spin_main(node_cls, args=None) -> None:
-    """The jazzy-style main: init, construct, spin until Ctrl-C / shutdown, clean up."""
-    watch_signals()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = node_cls()
-        node.announce()
-        spin_node(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:   # a signal during the start-up: the context was shut down under the node's creation
-        if rclpy.ok() and not signalled():
-            raise
-    finally:
-        if node is not None:
-            node.stop_threads()
-            node.destroy_node()
-        rclpy.try_shutdown()

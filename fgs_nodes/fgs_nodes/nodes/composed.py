@@ -2,7 +2,7 @@
 
 What ROS 2 components are in C++: each node is the same class a node process runs
 (:data:`NODE_CLASSES`), constructed with its own name, namespace and params file
-(rclpy ``cli_args``), and all of them spin on one executor (:func:`.base.spin_node`).
+(rclpy ``cli_args``), and all of them spin on one executor (:func:`.spin.spin_node`).
 The topics stay on the wire (rclpy has no intra-process transport), so
 ``ros2 topic`` sees the same graph and the recorder, which stays a process of its
 own (a crash here loses no recorded data), records the same messages.
@@ -24,7 +24,9 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 from .. import topics as T
-from .base import ParameterError, spin_node, watch_signals
+from .parameters import ParameterError
+from .signals import watch_signals
+from .spin import spin_node
 
 NODE_CLASSES = {
     'disturbance': 'fgs_nodes.nodes.disturbance:Disturbance',

@@ -20,7 +20,8 @@ from .. import cdr
 from .. import topics as T
 from ..core.model import disturbance_modes
 from ..core.timebase import n_steps, ns_from_s, sec_nanosec, stamp_s, step_of_stamp
-from .base import FgsNode, spin_main
+from .base import FgsNode
+from .spin import spin_main
 
 
 class Disturbance(FgsNode):

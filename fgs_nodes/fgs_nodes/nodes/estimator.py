@@ -52,8 +52,10 @@ from ..core import gyro as G
 from ..core.kalman import Frame, filter_from_blocks
 from ..core.params import OWN
 from ..core.timebase import n_steps, stamp_from_ns, stamp_ns, stamp_s, step_of_stamp
-from .base import FgsNode, spin_main, to_time
+from .base import FgsNode
 from .inputs import InputChecks
+from .messages import to_time
+from .spin import spin_main
 from .stepbuffer import StepBuffer
 
 RT_SKIP_STEPS = 5

@@ -36,8 +36,10 @@ from .. import topics as T
 from ..core import camera as cam
 from ..core.rng import stream
 from ..core.timebase import n_steps, stamp_s, step_of_stamp
-from .base import FgsNode, spin_main, to_time, view_stamp
+from .base import FgsNode
 from .inputs import InputChecks
+from .messages import to_time, view_stamp
+from .spin import spin_main
 from .stepbuffer import StepBuffer
 
 

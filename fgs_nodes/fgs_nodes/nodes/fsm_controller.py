@@ -24,8 +24,10 @@ from .. import cdr
 from .. import topics as T
 from ..core.control import ControllerParams, FsmState, PiState, fsm_update, pi_update
 from ..core.timebase import n_steps, ns_from_s, sec_nanosec, stamp_s
-from .base import FgsNode, spin_main, view_stamp
+from .base import FgsNode
 from .inputs import InputChecks
+from .messages import view_stamp
+from .spin import spin_main
 from .stepbuffer import StepBuffer
 
 

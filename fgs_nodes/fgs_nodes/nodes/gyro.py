@@ -33,7 +33,8 @@ from ..core.model import disturbance_modes
 from ..core.params import OWN
 from ..core.rng import stream
 from ..core.timebase import n_steps, stamp_from_ns, step_of_stamp
-from .base import FgsNode, spin_main
+from .base import FgsNode
+from .spin import spin_main
 
 DISTURBANCE_PREFIX = 'disturbance.'
 

@@ -47,12 +47,15 @@ from std_msgs.msg import String
 from fgs_msgs.msg import FsmState, StepAck
 
 from .. import topics as T
-from .base import FgsNode, signalled, spin_node, to_time, watch_signals
+from .base import FgsNode
+from .messages import to_time
+from .signals import signalled, watch_signals
+from .spin import spin_node
 
 REALTIME_START_DELAY_S = 0.5
 REALTIME_CLOCK_PERIOD_S = 0.1  # [s] realtime: /clock carries the wall time from t0 on at 10 Hz (the first
 #                                message, t0 itself, is the start signal the nodes take their epoch from)
-CONFLICT_EXIT = 4            # = graph.processes.CONFLICT_EXIT
+CONFLICT_EXIT = 4            # = graph.supervise.CONFLICT_EXIT
 PROBE_ENV = 'FGS_DOMAIN_PROBE_S'
 NAME_WAIT_S = 10.0           # [s] how long a conflict waits for the other run's /fgs/scenario (to name it):
 #                              discovery of a busy graph took up to 2.1 s on 2 cores, longer under a full test run;

@@ -30,8 +30,10 @@ from .. import cdr
 from .. import topics as T
 from ..core.model import plant_model
 from ..core.timebase import n_steps
-from .base import FgsNode, spin_main, view_stamp
+from .base import FgsNode
 from .inputs import InputChecks
+from .messages import view_stamp
+from .spin import spin_main
 from .stepbuffer import StepBuffer
 
 

@@ -43,7 +43,10 @@ from .. import bag as B
 from .. import topics as T
 from ..core.timebase import ns_from_s
 from ..msgtypes import message_class
-from .base import FgsNode, ignore_signals, spin_node, to_time, watch_signals
+from .base import FgsNode
+from .messages import to_time
+from .signals import ignore_signals, watch_signals
+from .spin import spin_node
 
 FLUSH_S = 1.0          # [s] at most this much log time / wall time of messages is unflushed
 FLUSH_CHECK_S = 0.25   # [s] steady-clock timer period checking the wall-time bound

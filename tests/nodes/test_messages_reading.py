@@ -1,4 +1,4 @@
-"""nodes.base.reading: a raw subscription's bytes read in place; bytes the reader refuses are counted, not raised."""
+"""nodes.messages.reading: a raw subscription's bytes read in place; bytes the reader refuses are counted, not raised."""
 import pytest
 from rclpy.serialization import serialize_message
 
@@ -6,7 +6,7 @@ from fgs_msgs import msg as M
 from fgs_nodes import bag as B
 from fgs_nodes import cdr
 from fgs_nodes.core.gate import REASONS
-from fgs_nodes.nodes.base import reading
+from fgs_nodes.nodes.messages import reading
 
 
 def _raw(msg):

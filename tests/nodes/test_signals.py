@@ -1,4 +1,4 @@
-"""nodes.base signal handling: a burst of SIGTERM/SIGINT never deadlocks a node's handler.
+"""nodes.signals: a burst of SIGTERM/SIGINT never deadlocks a node's handler.
 
 The handler once set a ``threading.Event``; ``Event.set`` takes a lock, and a second signal landing
 inside it re-entered the handler, which then waited for that lock forever: a node that got the
@@ -14,13 +14,13 @@ import pytest
 
 CHILD = r'''
 import time
-from fgs_nodes.nodes import base
-base.watch_signals()
+from fgs_nodes.nodes import signals
+signals.watch_signals()
 print("ready", flush=True)
 t_end = time.monotonic() + 0.5
 while time.monotonic() < t_end:
     pass
-print("signalled" if base._SIGNALLED.is_set() else "not signalled", flush=True)
+print("signalled" if signals._SIGNALLED.is_set() else "not signalled", flush=True)
 '''
 
 
