@@ -1,4 +1,4 @@
-"""fgs_nodes.bag.recover and the flushing writer (issue 10).
+"""fgs_nodes.bag.mcap, .recover, .repair and the flushing writer (issue 10).
 
 * The truncation table: an engine-recorded bag cut at 10 / 50 / 90 % of its bytes, with and
   without metadata.yaml: every reader recovers at least what a sequential MCAP reader (``mcap``'s

@@ -13,8 +13,9 @@ Below evaluation, replay and the nodes; imports nothing from ``rclpy``,
 * :mod:`.arrays` — :func:`read_bag`: the FGS topics as numpy arrays (``BagData``); :func:`read_rejections`.
 * :mod:`.write` — :class:`BagWriter`, the one writer (recorder, HIL driver; ``flush_s`` bounds what
   a crash loses), and :func:`write_result` / :func:`record` for reference-engine runs.
-* :mod:`.recover` — a cut-short MCAP read sequentially (every complete message), the warning,
-  and :func:`repair` (``fgs repair``).
+* :mod:`.mcap` — the MCAP byte scanner: every complete record of a file, up to the first cut.
+* :mod:`.recover` — a cut-short MCAP read sequentially (every complete message), and the warning.
+* :mod:`.repair` — :func:`repair` (``fgs repair``): the recovered messages rewritten as a complete bag.
 * :mod:`.files` — :func:`atomic_write_text`, the one way result files are written.
 * :mod:`.logmap`, :mod:`.logs` — ``fgs import`` / ``fgs export``: CSV / Parquet logs and a column mapping
   file to a bag (built with :class:`~.write.FgsMessages`, as :func:`write_result`) and a scenario stub; back.
@@ -24,7 +25,8 @@ from __future__ import annotations
 from .arrays import BagData, read_bag, read_rejections
 from .files import atomic_write_text
 from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, BagMetadata, bag_folder, parse_scenario
-from .recover import Recovery, repair
+from .recover import Recovery
+from .repair import repair
 from .read import (BagContents, TopicInfo, bag_scenario, custom_data, decoder, messages, open_bag, parse_remaps,
                    raw_messages, read_messages, read_metadata, select, topic_counts, topic_infos)
 from .typestore import (MSG_NAMES, StepAckView, msg_dir, stamp_ns, step_ack_fields, step_ack_restamped, typestore,

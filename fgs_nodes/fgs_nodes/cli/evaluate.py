@@ -31,8 +31,8 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_repair(args) -> int:
-    from ..bag import recover
-    res = recover.repair(args.bag, keep_backup=not args.no_backup)
+    from ..bag.repair import repair
+    res = repair(args.bag, keep_backup=not args.no_backup)
     if res.action != "repaired":
         print(res.message)
         return 0
