@@ -73,10 +73,24 @@ def test_plan_product_zip_links_and_modes():
     (['fsc1.rate_hz=8,500'], 'rate_hz'),
     (['fsc9.rate_hz=8'], "no block 'fsc9'|not a parameter"),
     (['fsc1.colour=1'], 'not a parameter'),
+    (['estimator.decay_s=0.5,fast'], r"decay_s=fast, seed 1, single: estimator.decay_s: expected a number, got 'fast'"),
+    (['estimator.duration_s=2'], 'estimator.duration_s: a scenario setting, set once for every node: '
+                                 'scenario.duration_s'),
 ])
 def test_a_bad_point_is_refused_before_anything_runs(axes, fragment):
     with pytest.raises(S.SweepError, match=fragment):
         S.plan(BASE, [S.parse_set(a) for a in axes], seeds=(1,), duration_s=2.0)
+
+
+def test_a_point_is_the_base_with_its_overrides():
+    """``--set`` paths are ``Scenario.with_overrides``'s: a point is the base with them (and its seed and name)."""
+    from fgs_nodes.core.scenario import load_scenario
+    (point,) = S.plan(BASE, [S.parse_set('estimator.decay_s=0.5'), S.parse_set('fsc1.noise_px=0.3'),
+                             S.parse_set('duration_s=2')], seeds=(4,), modes=('multi',))
+    base = load_scenario(BASE)
+    want = base.with_overrides({'estimator.decay_s': 0.5, 'fsc1.noise_px': 0.3, 'duration_s': 2, 'seed': 4,
+                                'name': f'{base.name}_sweep'})
+    assert point.scenario_yaml == want.to_yaml()
 
 
 def test_zip_needs_equal_lengths():

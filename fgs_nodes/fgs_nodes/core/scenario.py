@@ -4,11 +4,19 @@ block per node, validated on load against :mod:`.params`.
 A file may ``extends:`` another (a path relative to itself); its blocks are
 merged key by key over the base. Every error names the file and the key and
 says what was expected, before anything runs.
+
+Overrides name a parameter by its path, ``block.key`` (``estimator.decay_s``,
+``fsc1.noise_px``, ``scenario.duration_s``) or a bare ``key`` of the scenario
+block (``duration_s``): :meth:`Scenario.with_overrides`, :func:`load_scenario`
+and ``fgs sweep --set`` all resolve and check them here (:func:`set_value`,
+:func:`get_value`).
 """
 from __future__ import annotations
 
 import copy
+import difflib
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -81,11 +89,47 @@ class Scenario:
         """Plant steps of the run, ``round(duration_s / dt_s)``; step k is at ``t = k dt_s``."""
         return n_steps(self.duration_s, self.dt_s)
 
-    def with_overrides(self, **settings: Any) -> "Scenario":
-        """A copy with ``scenario:`` settings replaced (e.g. ``duration_s``, ``seed``), re-validated."""
+    def with_overrides(self, values: Mapping[str, Any] | None = None, /, **settings: Any) -> "Scenario":
+        """A copy with parameters replaced by path, re-validated as a whole.
+
+        Parameters
+        ----------
+        values : mapping of str to value, optional
+            ``{path: value}``; a path is ``block.key`` (``"estimator.decay_s"``, ``"fsc1.noise_px"``,
+            ``"scenario.seed"``) or a bare key of the ``scenario:`` block (``"duration_s"``), the paths
+            of ``fgs sweep --set``. Applied in order.
+        **settings
+            ``scenario:`` settings by name (``duration_s=30.0``), applied after ``values``.
+
+        Returns
+        -------
+        Scenario
+            The new scenario; this one is unchanged.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the path and what was expected: an unknown block or key, a value of the wrong type,
+            NaN or inf, out of range (:func:`set_value`); or a rule across keys the new values break.
+
+        Examples
+        --------
+        >>> sc = load_scenario("scenarios/superbit_multi.yaml")             # doctest: +SKIP
+        >>> sc.with_overrides({"estimator.decay_s": 0.5, "duration_s": 30})  # doctest: +SKIP
+        """
         doc = self.to_document()
-        doc["scenario"].update(settings)
+        apply_overrides(doc, values, **settings)
         return from_document(doc, source=self.source)
+
+    def value(self, path: str) -> Any:
+        """The value at ``path`` (``"estimator.decay_s"``, ``"duration_s"``; see :meth:`with_overrides`).
+
+        Raises
+        ------
+        ScenarioError
+            An unknown block or key, naming the path.
+        """
+        return get_value(self.to_document(), path)
 
     def to_document(self) -> dict[str, Any]:
         """The resolved scenario as a YAML-ready document (no ``extends``)."""
@@ -183,6 +227,104 @@ def _check_block(where: str, block: Any, table: dict[str, ParamSpec]) -> dict[st
     return out
 
 
+def _block_type(node: str) -> str:
+    """The node type of a scenario block named ``node`` (any name not a fixed or optional node is a camera)."""
+    return node if node in FIXED_NODES or node in OPTIONAL_NODES else "fsc_camera"
+
+
+def split_path(path: str) -> tuple[str, str]:
+    """``"block.key"`` -> ``(block, key)``; a bare ``"key"`` is the scenario block's: ``("scenario", key)``.
+
+    Raises
+    ------
+    ScenarioError
+        ``path`` is not a string of one or two dot-separated names.
+    """
+    parts = path.split(".") if isinstance(path, str) else []
+    if not 1 <= len(parts) <= 2 or not all(p.isidentifier() for p in parts):
+        raise ScenarioError(f"{path!r}: expected a parameter path block.key (estimator.decay_s) or a scenario "
+                            "key (duration_s)")
+    return ("scenario", parts[0]) if len(parts) == 1 else (parts[0], parts[1])
+
+
+def path_spec(doc: Mapping[str, Any], path: str) -> ParamSpec:
+    """The :class:`~.params.ParamSpec` a scenario document ``doc`` has at ``path`` (see :func:`split_path`).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the path: no such block in ``doc``, or no such key in the block's type.
+    """
+    block, key = split_path(path)
+    if block == "scenario":
+        table, what, kind = SCENARIO_KEYS, "the scenario block", ""
+    elif block in doc:
+        kind = _block_type(block)
+        table, what, kind = own_table(kind), f"block {block!r}", (f"an {kind}; " if kind != block else "")
+    else:
+        raise ScenarioError(f"{path}: no block {block!r} in the scenario (blocks: scenario, "
+                            f"{', '.join(b for b in doc if b != 'scenario')})")
+    if key == "extends":
+        raise ScenarioError(f"{path}: not an override (extends is read when a file is loaded)")
+    if key not in table:
+        if key in FROM_SCENARIO_KEYS:
+            raise ScenarioError(f"{path}: a scenario setting, set once for every node: scenario.{key}")
+        near = difflib.get_close_matches(key, list(table), n=3)
+        hint = f"did you mean {' or '.join(near)}?" if near else f"known: {', '.join(sorted(table))}"
+        raise ScenarioError(f"{path}: not a parameter of {what} ({kind}{hint})")
+    return table[key]
+
+
+def get_value(doc: Mapping[str, Any], path: str) -> Any:
+    """The value at ``path`` in a resolved scenario document (:meth:`Scenario.to_document`).
+
+    Raises
+    ------
+    ScenarioError
+        An unknown block or key (:func:`path_spec`), or a key the document does not hold.
+    """
+    path_spec(doc, path)
+    block, key = split_path(path)
+    src = doc.get("scenario", {}) if block == "scenario" else doc[block].get("ros__parameters") or {}
+    if key not in src:
+        raise ScenarioError(f"{path}: not set in the scenario")
+    return src[key]
+
+
+def set_value(doc: dict[str, Any], path: str, value: Any) -> None:
+    """Set ``path`` in scenario document ``doc`` to ``value``, checked against the schema first.
+
+    The value is checked alone (type, finite, range, choices: :meth:`~.params.ParamSpec.check`); rules
+    across keys are :func:`from_document`'s.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the path and what was expected (``estimator.decay_s: expected a number, got 'fast'``).
+    """
+    spec = path_spec(doc, path)
+    try:
+        checked = spec.check(value)
+    except ValueError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
+    block, key = split_path(path)
+    if block == "scenario":
+        doc.setdefault("scenario", {})[key] = checked
+    else:
+        if not isinstance(doc[block].get("ros__parameters"), dict):
+            doc[block]["ros__parameters"] = {}
+        doc[block]["ros__parameters"][key] = checked
+
+
+def apply_overrides(doc: dict[str, Any], values: Mapping[str, Any] | None = None, /, **settings: Any) -> None:
+    """:func:`set_value` for each ``{path: value}`` of ``values`` in order, then each ``scenario:`` setting of
+    ``settings`` (``ScenarioError`` at the first bad one)."""
+    if values is not None and not isinstance(values, Mapping):
+        raise ScenarioError(f"overrides: expected a mapping of path to value, got {values!r}")
+    for path, value in [*(values or {}).items(), *settings.items()]:
+        set_value(doc, path, value)
+
+
 def _blocks_of(where: str, doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """Node blocks of one document, each key checked against its node type's schema."""
     blocks: dict[str, dict[str, Any]] = {}
@@ -191,7 +333,7 @@ def _blocks_of(where: str, doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
             continue
         if not isinstance(body, dict) or set(body) != {"ros__parameters"}:
             raise ScenarioError(f"{where}: {node}: expected a block with exactly one key 'ros__parameters'")
-        table = own_table(node if node in FIXED_NODES or node in OPTIONAL_NODES else "fsc_camera")
+        table = own_table(_block_type(node))
         params = body["ros__parameters"] or {}
         for key in params if isinstance(params, dict) else ():
             if key in FROM_SCENARIO_KEYS:
@@ -222,26 +364,30 @@ def from_document(doc: dict[str, Any], *, source: Path | None = None) -> Scenari
     return _finish(where, settings, _blocks_of(where, doc), source)
 
 
-def load_scenario(path: str | Path, **overrides: Any) -> Scenario:
+def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None, /, **settings: Any) -> Scenario:
     """Load, merge and validate a scenario file.
 
     Parameters
     ----------
     path : str or pathlib.Path
-    **overrides
-        ``scenario:`` settings to replace after loading (``duration_s=30.0``).
+    overrides : mapping of str to value, optional
+        ``{path: value}`` to replace after merging, before validation (``{"estimator.decay_s": 0.5}``;
+        the paths of :meth:`Scenario.with_overrides`).
+    **settings
+        ``scenario:`` settings to replace (``duration_s=30.0``), after ``overrides``.
 
     Raises
     ------
     ScenarioError
-        Naming the file, the block and key, and what was expected.
+        Naming the file, the block and key (or the override's path), and what was expected.
     """
     path = Path(path)
-    settings, blocks = _load_layers(path, ())
+    settings_, blocks = _load_layers(path, ())
     where = str(path.resolve())
-    for key, value in overrides.items():
-        settings[key] = _check_block("override", {key: value}, SCENARIO_KEYS)[key]
-    return _finish(where, settings, blocks, path.resolve())
+    doc: dict[str, Any] = {"scenario": settings_, **{n: {"ros__parameters": b} for n, b in blocks.items()}}
+    apply_overrides(doc, overrides, **settings)
+    blocks = {n: b["ros__parameters"] for n, b in doc.items() if n != "scenario"}
+    return _finish(where, doc["scenario"], blocks, path.resolve())
 
 
 def _finish(where: str, settings: dict[str, Any], blocks: dict[str, dict[str, Any]], source: Path | None) -> Scenario:

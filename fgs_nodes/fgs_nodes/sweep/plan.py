@@ -7,7 +7,8 @@ from pathlib import Path
 from typing import Iterable
 
 from ..core.params import ESTIMATOR_MODES
-from ..core.scenario import Scenario, ScenarioError, from_document, load_scenario
+from ..core.scenario import (Scenario, ScenarioError, apply_overrides, from_document, get_value, load_scenario,
+                             set_value)
 from ..study import with_estimator_mode  # a point's mode, as fgs estimators sets it
 from .spec import Axis, Link, SweepError
 
@@ -27,22 +28,12 @@ class Point:
         return ", ".join(f"{k}={v}" for k, v in self.params.items()) + f", seed {self.seed}, {self.mode}"
 
 
-def _set_path(doc: dict, path: str, value) -> None:
-    block, key = path.split(".", 1)
-    if block == "scenario":
-        doc["scenario"][key] = value
-        return
-    if block not in doc:
-        raise SweepError(f"{path}: no block {block!r} in the scenario (blocks: {', '.join(doc)})")
-    doc[block]["ros__parameters"][key] = value
-
-
 def _get_path(doc: dict, path: str):
-    block, key = path.split(".", 1)
-    src = doc["scenario"] if block == "scenario" else doc.get(block, {}).get("ros__parameters", {})
-    if key not in src:
-        raise SweepError(f"{path}: not a parameter of the scenario")
-    return src[key]
+    """:func:`~fgs_nodes.core.scenario.get_value`, its error a SweepError."""
+    try:
+        return get_value(doc, path)
+    except ScenarioError as exc:
+        raise SweepError(str(exc)) from None
 
 
 def plan(base: str | Path | Scenario, axes: Iterable[Axis] = (), links: Iterable[Link] = (), *,
@@ -91,17 +82,13 @@ def plan(base: str | Path | Scenario, axes: Iterable[Axis] = (), links: Iterable
         for seed in seeds:
             for mode in modes:
                 doc = sc.to_document()
-                for path, v in params.items():
-                    _set_path(doc, path, v)
-                for link in links:
-                    v = link.factor * _get_path(doc, link.source)
-                    _set_path(doc, link.target, v)
-                with_estimator_mode(doc, mode)
-                doc["scenario"]["seed"] = int(seed)
-                if duration_s is not None:
-                    doc["scenario"]["duration_s"] = float(duration_s)
-                doc["scenario"]["name"] = f"{sc.name}_sweep"
-                try:
+                try:   # the paths and checks of Scenario.with_overrides (core.scenario.set_value)
+                    apply_overrides(doc, params)
+                    for link in links:
+                        set_value(doc, link.target, link.factor * get_value(doc, link.source))
+                    with_estimator_mode(doc, mode)
+                    apply_overrides(doc, {"seed": int(seed), "name": f"{sc.name}_sweep",
+                                          **({} if duration_s is None else {"duration_s": float(duration_s)})})
                     point_sc = from_document(doc, source=sc.source)
                 except ScenarioError as exc:
                     label = ", ".join(f"{k}={v}" for k, v in params.items())

@@ -75,9 +75,10 @@ def parse_values(text: str) -> tuple:
 
 
 def parse_set(text: str) -> Axis:
-    """``block.key=SPEC`` -> :class:`Axis`."""
+    """``block.key=SPEC`` (or ``key=SPEC``, a ``scenario:`` setting) -> :class:`Axis`; the path is
+    :meth:`~fgs_nodes.core.scenario.Scenario.with_overrides`'s, resolved and checked by :func:`~.plan.plan`."""
     path, sep, spec = text.partition("=")
-    if not sep or "." not in path:
+    if not sep or not path.strip():
         raise SweepError(f"--set {text!r}: expected block.key=SPEC (e.g. optics_plant.science_extent_x_mm=24:72:8)")
     return Axis(path.strip(), parse_values(spec))
 
