@@ -1,5 +1,5 @@
-"""fgs import / fgs export (fgs_nodes.bag.logmap, .logs): bag -> CSV -> bag round trips with units converted,
-the shipped example log (what tools/make_example_log.py writes; importing it gives the engine run back and
+"""fgs import / fgs export (fgs_nodes.bag.logmap, .logtables, .logimport, .logexport): bag -> CSV -> bag round
+trips with units converted, the shipped example log (what tools/make_example_log.py writes; importing it gives the engine run back and
 evaluates with the flight-style rho / k_fit analysis), the scenario stub and putting it in the bag, and the
 refusals of bad mapping files and tables, each naming the file, the key or column, the row and what was
 expected, with nothing written.
@@ -19,8 +19,10 @@ import yaml
 
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
-from fgs_nodes.bag.logmap import LogMappingError, read_log
-from fgs_nodes.bag.logs import export_log, import_log
+from fgs_nodes.bag.logexport import export_log
+from fgs_nodes.bag.logimport import import_log
+from fgs_nodes.bag.logmap import LogMappingError
+from fgs_nodes.bag.logtables import read_log
 from fgs_nodes.core.attitude_series import ANGLE_UNITS, load_attitude_csv
 from fgs_nodes.core.scenario import from_document, load_scenario, parse_yaml
 from fgs_nodes.core.timebase import ns_from_s, stamp_ns

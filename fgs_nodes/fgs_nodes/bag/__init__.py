@@ -17,8 +17,9 @@ Below evaluation, replay and the nodes; imports nothing from ``rclpy``,
 * :mod:`.recover` — a cut-short MCAP read sequentially (every complete message), and the warning.
 * :mod:`.repair` — :func:`repair` (``fgs repair``): the recovered messages rewritten as a complete bag.
 * :mod:`.files` — :func:`atomic_write_text`, the one way result files are written.
-* :mod:`.logmap`, :mod:`.logs` — ``fgs import`` / ``fgs export``: CSV / Parquet logs and a column mapping
-  file to a bag (built with :class:`~.write.FgsMessages`, as :func:`write_result`) and a scenario stub; back.
+* :mod:`.logmap`, :mod:`.logtables`, :mod:`.logimport`, :mod:`.logexport` — ``fgs import`` / ``fgs export``:
+  the column mapping file (its format), the CSV / Parquet logs it names read into the bag's units, those logs
+  to a bag (built with :class:`~.write.FgsMessages`, as :func:`write_result`) and a scenario stub; back.
 """
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
 """``fgs import`` and ``fgs export``: a bench's or a flight's logs (CSV / Parquet + a column mapping file) to a bag
-and a scenario stub, and a bag back to that CSV layout (:mod:`fgs_nodes.bag.logs`).
+and a scenario stub, and a bag back to that CSV layout (:mod:`fgs_nodes.bag.logimport`,
+:mod:`fgs_nodes.bag.logexport`).
 
 Every bad input (the mapping, a table, the scenario, the out folder) ends the command with one line on stderr
 naming the file, the key or column, the row and what was expected, exit 2, before anything is written.
@@ -13,7 +14,7 @@ from .args import one_line_errors
 
 
 def cmd_import(args) -> int:
-    from ..bag.logs import import_log
+    from ..bag.logimport import import_log
     rep = import_log(args.mapping, args.out, scenario=args.scenario, like=args.like, force=args.force)
     for key, s in rep['streams'].items():
         print(f"{key}: {s['rows']} rows from {Path(s['file']).name} -> {s['topic']} ({s['type']}), "
@@ -33,7 +34,7 @@ def cmd_import(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from ..bag.logs import MAPPING_NAME, export_log
+    from ..bag.logexport import MAPPING_NAME, export_log
     files = export_log(args.bag, args.out, angle_unit=args.angle_unit, length_unit=args.length_unit,
                        force=args.force)
     for key, (path, n) in files.items():
