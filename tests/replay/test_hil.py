@@ -22,7 +22,9 @@ from fgs_nodes.graph import ros_env
 from fgs_nodes.bag import BagError
 from fgs_nodes.evaluate import bagmetrics
 from fgs_nodes.replay import ReplayError
-from fgs_nodes.replay.hil import compare, plan, run_hil
+from fgs_nodes.replay.hil import run_hil
+from fgs_nodes.replay.hilcompare import compare
+from fgs_nodes.replay.hilplan import plan
 
 SCEN = Path(REPO_ROOT) / 'scenarios'
 

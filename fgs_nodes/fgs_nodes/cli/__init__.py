@@ -31,7 +31,7 @@ def _known_errors() -> tuple[type[BaseException], ...]:
     from ..bag import BagError
     from ..core.attitude_series import AttitudeSeriesError
     from ..core.scenario import ScenarioError
-    from ..replay.hil import HilError
+    from ..replay.hildriver import HilError
     return (ScenarioError, AttitudeSeriesError, BagError, HilError, OSError)
 
 

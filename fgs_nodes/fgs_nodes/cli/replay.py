@@ -122,7 +122,8 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_hil(args) -> int:
-    from ..replay.hil import HilError, run_hil
+    from ..replay.hil import run_hil
+    from ..replay.hildriver import HilError
     try:
         report = run_hil(args.bag, replace=args.replace, estimator=args.estimator, out_dir=args.out,
                          tolerance_rad=args.tolerance_rad, timeout_s=args.timeout_s, progress=not args.quiet,

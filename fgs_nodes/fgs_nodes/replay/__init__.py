@@ -22,8 +22,9 @@ or from a bag topic via ``fgs attitude-csv BAG --out att.csv``.
 
 Reading and validating the bag (``open_bag``, ``select``, ``parse_remaps``,
 ``decoder``) is the bag layer's (:mod:`fgs_nodes.bag`, ROS-free). Modules:
-``player`` (realtime replay, rclpy), ``hil`` (lockstep driver + comparison),
-``attitude`` (bag topic -> CSV); the commands are in :mod:`fgs_nodes.cli.replay`.
+``player`` (realtime replay, rclpy), ``hil`` (``fgs hil``: :func:`~.hil.run_hil`), ``hilplan``
+(its per-step plan from the bag), ``hildriver`` (its driver node, rclpy), ``hilcompare`` (its
+comparison with the recorded commands), ``attitude`` (bag topic -> CSV); the commands are in :mod:`fgs_nodes.cli.replay`.
 """
 from __future__ import annotations
 
