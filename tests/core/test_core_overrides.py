@@ -1,11 +1,13 @@
 """Overrides by path (``Scenario.with_overrides``, ``load_scenario``, ``fgs sweep --set``): one resolution and
-one check, every bad path or value refused with an error naming the path and what was expected."""
+one check, every bad path or value refused with an error naming the path and what was expected; and the
+command line's PATH=VALUE text (``fgs run --set``, ``fgs sweep --set``)."""
 import math
 from pathlib import Path
 
 import pytest
 
-from fgs_nodes.core.scenario import ScenarioError, get_value, load_scenario, set_value, split_path
+from fgs_nodes.core.scenario import (ScenarioError, get_value, load_scenario, parse_override, parse_value, set_value,
+                                     split_path)
 
 SCEN = Path(__file__).resolve().parents[2] / "scenarios"
 BASE = load_scenario(SCEN / "superbit_multi.yaml")
@@ -101,3 +103,46 @@ def test_set_and_get_on_a_document():
     with pytest.raises(ScenarioError, match=r"^fsc2.position_y_mm: expected a finite number, got nan$"):
         set_value(doc, "fsc2.position_y_mm", math.nan)
     assert get_value(doc, "fsc2.position_y_mm") == -12.0, "a refused value leaves the document as it was"
+
+
+@pytest.mark.parametrize("text,value", [
+    ("7", 7), ("-2", -2), ("0.5", 0.5), ("1e-3", 0.001), (" 2.5 ", 2.5), ("true", True), ("false", False),
+    ("uniform", "uniform"), ("[1, 2.5]", [1, 2.5]), ("[fsc1, fsc2]", ["fsc1", "fsc2"]), ("[]", []),
+])
+def test_parse_value(text, value):
+    got = parse_value(text)
+    assert got == value and type(got) is type(value)
+
+
+@pytest.mark.parametrize("text,message", [
+    ("nan", "'nan': expected a finite number"), ("-inf", "'-inf': expected a finite number"),
+    (".inf", "'.inf': expected a finite number"), ("[1, .nan]", "'[1, .nan]': expected a finite number"),
+    ("[1, 2", "'[1, 2': not a value"),
+])
+def test_parse_value_refuses(text, message):
+    with pytest.raises(ScenarioError) as exc:
+        parse_value(text)
+    assert message in str(exc.value)
+
+
+@pytest.mark.parametrize("text,parsed", [
+    ("estimator.decay_s=0.5", ("estimator.decay_s", 0.5)),
+    ("duration_s = 30", ("duration_s", 30)),
+    ("estimator.weights=[2, 1]", ("estimator.weights", [2, 1])),
+    ("optics_plant.projection=uniform", ("optics_plant.projection", "uniform")),
+])
+def test_parse_override(text, parsed):
+    assert parse_override(text) == parsed
+    assert BASE.with_overrides(dict([parse_override(text)])).value(parsed[0]) == parsed[1]
+
+
+@pytest.mark.parametrize("text,message", [
+    ("estimator.decay_s", "'estimator.decay_s': expected PATH=VALUE (e.g. estimator.decay_s=0.5)"),
+    ("estimator..decay_s=1", "'estimator..decay_s': expected a parameter path"),
+    ("=1", "'': expected a parameter path"),
+    ("estimator.decay_s=inf", "'inf': expected a finite number"),
+])
+def test_parse_override_refuses(text, message):
+    with pytest.raises(ScenarioError) as exc:
+        parse_override(text)
+    assert message in str(exc.value)

@@ -85,6 +85,21 @@ def seed_list(text: str) -> tuple[int, ...]:
     return seeds
 
 
+def override(text: str) -> tuple:
+    """``--set PATH=VALUE``: a parameter override by path (``estimator.decay_s=0.5``, ``duration_s=30``), as
+    ``Scenario.with_overrides`` takes it (:func:`fgs_nodes.core.scenario.parse_override`); the path and the
+    value's type and range are checked when the scenario loads."""
+    from ..core.scenario import ScenarioError, parse_override
+    try:
+        return parse_override(text)
+    except ScenarioError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+SET_HELP = ("override a parameter by path, block.key=VALUE (estimator.decay_s=0.5, fsc1.noise_px=0.2) or a "
+            "scenario key (seed=3); repeatable")
+
+
 def one_line_errors(parser: argparse.ArgumentParser, command: str) -> None:
     """Make ``parser``'s errors one line on stderr (not argparse's usage block), naming the option, exit 2."""
     def error(message: str):

@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .args import nonneg_float, nonneg_int, positive_float, positive_int
+from .args import SET_HELP, nonneg_float, nonneg_int, override, positive_float, positive_int
 
 from ..evaluate.bagmetrics import DEFAULT_PLATE_SCALE_ARCSEC_PER_UM
 
@@ -69,7 +69,7 @@ def cmd_record(args) -> int:
     from ..core.scenario import load_scenario
     from ..bag import write_result
     over = {k: v for k, v in (("duration_s", args.duration_s), ("seed", args.seed)) if v is not None}
-    sc = load_scenario(args.scenario, **over)
+    sc = load_scenario(args.scenario, dict(args.set), **over)
     print(f"running {sc.name} in the reference engine ({sc.duration_s:g} s)", file=sys.stderr)
     result = run(sc, progress=print_progress("engine"))
     write_result(result, args.out, overwrite=args.overwrite, progress=print_progress("bag"))
@@ -123,6 +123,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="bag folder to write")
     p.add_argument("--duration-s", type=positive_float)
     p.add_argument("--seed", type=nonneg_int)
+    p.add_argument("--set", action="append", default=[], type=override, metavar="PATH=VALUE", help=SET_HELP)
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=cmd_record)
 

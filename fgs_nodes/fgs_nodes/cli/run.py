@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..core.params import TIME_MODES
-from .args import domain_id, positive_float, ros_namespace
+from .args import SET_HELP, domain_id, override, positive_float, ros_namespace
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -22,13 +22,16 @@ def cmd_run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 2
     scenario, allow_non_empty = args.scenario, args.force
+    if args.set:   # checked here, before anything starts (ScenarioError: one line, exit 2)
+        from ..core.scenario import load_scenario
+        scenario = load_scenario(args.scenario, dict(args.set))
     if args.attitude_bag is not None:
         from ..graph import load_run_scenario
         from ..replay import ReplayError
         from ..replay.attitude import with_bag_attitude
         from ..bag import BagError
         try:
-            sc = load_run_scenario(args.scenario, args.duration_s, time_mode=args.time_mode)
+            sc = load_run_scenario(scenario, args.duration_s, time_mode=args.time_mode)
             if args.out.is_dir() and any(args.out.iterdir()) and not args.force:
                 raise FileExistsError(f'{args.out} exists and is not empty; choose a new --out folder, or pass --force')
             if (args.out / 'bag').exists():
@@ -76,6 +79,7 @@ def add_run_parser(sub) -> None:
     p.add_argument('--out', type=Path, required=True, help='run folder (bag, logs, summary.json)')
     p.add_argument('--time-mode', choices=TIME_MODES, help="default: the scenario's time_mode")
     p.add_argument('--duration-s', type=positive_float, help='override the run length [s]')
+    p.add_argument('--set', action='append', default=[], type=override, metavar='PATH=VALUE', help=SET_HELP)
     p.add_argument('--domain-id', type=domain_id, help='ROS_DOMAIN_ID (default: an exported ROS_DOMAIN_ID, else a free one is leased)')
     p.add_argument('--share-domain', action='store_true',
                    help='with --domain-id: run even if another fgs run holds it (a 3 s probe still refuses a '

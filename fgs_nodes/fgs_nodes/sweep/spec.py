@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import yaml
 
+from ..core.scenario import ScenarioError, parse_value
+
 
 class SweepError(ValueError):
     """A sweep specification or one of its points is not valid (named)."""
@@ -44,13 +46,12 @@ def _finite(v, text: str):
 
 
 def _scalar(text: str):
+    """One value of a SPEC: :func:`~fgs_nodes.core.scenario.parse_value` (``fgs run --set``'s), its error a
+    SweepError."""
     try:
-        number = float(text)   # 'nan', 'inf', '-Infinity': YAML would read them as strings
-    except ValueError:
-        number = 0.0
-    if not math.isfinite(number):
-        raise SweepError(f"{text!r}: expected a finite number")
-    return _finite(yaml.safe_load(text), text)
+        return parse_value(text)
+    except ScenarioError as exc:
+        raise SweepError(str(exc)) from None
 
 
 def parse_values(text: str) -> tuple:
