@@ -16,6 +16,11 @@
 - ``ros_env`` fixture: ``fgs_nodes.graph.ros_env`` for the test's ROS_DOMAIN_ID
   (the launcher's environment: localhost-only discovery, Fast DDS by default);
   call ``fgs_nodes.graph.ros_env(domain_id)`` directly for another id.
+- ``study_runs`` fixture (session, no ROS): ``study_runs[geom, mode, proj]`` is the reference
+  engine's run of ``scenarios/<geom>_<mode>.yaml`` (300 s, its seed) with that FSM projection, its
+  metrics in ``.extra["metrics"]``, run once a session when first asked for (the study rows of
+  tests/core/test_core_engine.py and the N-camera runs of test_core_engine_rigid.py share them).
+  Tests only read them.
 """
 import os
 import subprocess
@@ -207,3 +212,22 @@ def started():
     stop(procs, sigint_timeout_s=1.0, sigterm_timeout_s=1.0)
     for p in procs:
         p.close()
+
+
+class StudyRuns(dict):
+    """``{(geom, mode, proj): engine Result}``, each run on first access (``study_runs``)."""
+
+    def __missing__(self, key):
+        from fgs_nodes.core.engine import run
+        from fgs_nodes.core.scenario import load_scenario
+        from fgs_nodes.study import with_projection
+        geom, mode, proj = key
+        r = run(with_projection(load_scenario(os.path.join(REPO_ROOT, 'scenarios', f'{geom}_{mode}.yaml')), proj))
+        r.extra['metrics'] = r.metrics()
+        self[key] = r
+        return r
+
+
+@pytest.fixture(scope='session')
+def study_runs():
+    return StudyRuns()

@@ -8,22 +8,26 @@ from numpy.testing import assert_allclose
 
 from fgs_nodes.core.engine import run
 from fgs_nodes.core.scenario import load_scenario
-from fgs_nodes.study import with_projection
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCEN = REPO_ROOT / "scenarios"
 REF = yaml.safe_load((SCEN / "study_reference.yaml").read_text())["superbit"]
 
 
+class _Metrics:
+    """``study[geom, mode, proj]``: the metrics of that study run (tests/conftest.py: run once a session)."""
+
+    def __init__(self, runs):
+        self._runs = runs
+
+    def __getitem__(self, key):
+        return self._runs[key].extra["metrics"]
+
+
 @pytest.fixture(scope="module")
-def study():
-    out = {}
-    for geom in ("superbit", "gigabit", "gigabit_imx811_field"):
-        for mode in ("single", "multi"):
-            s = load_scenario(SCEN / f"{geom}_{mode}.yaml")
-            for proj in ("exact", "uniform"):
-                out[geom, mode, proj] = run(with_projection(s, proj)).metrics()
-    return out
+def study(study_runs):
+    """The study's runs: superbit, gigabit, gigabit_imx811_field x single, multi x exact, uniform (300 s each)."""
+    return _Metrics(study_runs)
 
 
 def test_open_loop_roll_fsc_x_equal_and_opposite_y_negligible():

@@ -1,30 +1,17 @@
 """Reference engine with N guide cameras and the rigid-body estimator (issue 12): the 3- and 4-camera
 GigaBIT scenarios run end to end; rigid equals multi on the symmetric SuperBIT layout and beats it on
 the one-sided GigaBIT layout (300 s, seed 1, both projections: about 1 s per run)."""
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from fgs_nodes.core.engine import run
-from fgs_nodes.core.scenario import load_scenario
-from fgs_nodes.study import with_projection
-
-SCEN = Path(__file__).resolve().parents[2] / "scenarios"
 MODES = ("single", "multi", "rigid")
 
 
 @pytest.fixture(scope="module")
-def results():
-    out = {}
-    for geom in ("superbit", "gigabit", "gigabit_4cam", "gigabit_asym"):
-        for mode in MODES:
-            s = load_scenario(SCEN / f"{geom}_{mode}.yaml")
-            for proj in ("exact", "uniform"):
-                r = run(with_projection(s, proj))
-                r.extra["metrics"] = r.metrics()
-                out[geom, mode, proj] = r
-    return out
+def results(study_runs):
+    """``results[geom, mode, proj]``: superbit, gigabit, gigabit_4cam, gigabit_asym x single, multi, rigid x exact,
+    uniform, each run when first used (tests/conftest.py: once a session, shared with test_core_engine.py)."""
+    return study_runs
 
 
 def _sigma(results, geom, mode, proj):

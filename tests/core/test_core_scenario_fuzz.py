@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 
 from fgs_nodes.core.attitude_series import AttitudeSeriesError
@@ -150,7 +150,9 @@ def test_a_mutated_scenario_is_refused_clearly_or_runs_finite(tmp_path, mutant):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_every_kind_of_mutation_is_drawn(kind):
-    """The strategy reaches every kind (else the property above would test less than it says)."""
+    """The strategy reaches every kind (else the property above would test less than it says). The first example
+    found is the answer: not shrunk (that took ~90 % of the time and proves nothing more)."""
     from hypothesis import find
-    found = find(mutants(), lambda m: m[1][0] == kind, settings=settings(max_examples=2000, database=None))
+    found = find(mutants(), lambda m: m[1][0] == kind,
+                 settings=settings(max_examples=2000, database=None, phases=[Phase.generate]))
     assert found[1][0] == kind

@@ -49,16 +49,23 @@ def test_nodes_start_ros2_run_style_and_talk(tmp_path, procs, ros_env):
         assert p.popen.wait(timeout=15) == 0, f'{name}\n' + p.describe()
 
 
-@pytest.mark.parametrize('mode,node', [('lockstep', n) for n in ('disturbance', 'optics_plant', 'fsc1', 'estimator',
-                                                                 'fsm_controller', 'lockstep_clock')]
-                         + [('realtime', 'fsc1'), ('realtime', 'estimator')])
+# one real kill per path: a lockstep participant (a camera: the one the coordinator waits for), the coordinator
+# itself (its own rule in supervise), a realtime node; that a SIGKILL of every other node ends the run naming it
+# is supervise's table without a graph (test_graph_processes.py::test_supervise_sigkill_of_any_node_fails_the_run_naming_it)
+# [s] simulated: far longer than the run lasts before the kill; the first PROGRESS line comes at 10 % of it (in
+# realtime: 3 s of wall time)
+KILL_RUN_S = {'lockstep': 120.0, 'realtime': 30.0}
+
+
+@pytest.mark.parametrize('mode,node', [('lockstep', 'fsc1'), ('lockstep', 'lockstep_clock'), ('realtime', 'estimator')])
 def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, node, capsys):
-    """SIGKILL of any node but the recorder: the run ends non-zero naming it, no orphan is left, and the
+    """SIGKILL of a node but the recorder: the run ends non-zero naming it, no orphan is left, and the
     bag is finalised with everything recorded up to the kill. (SIGKILL of the recorder itself:
     tests/graph/test_graph_crash.py; of the launcher: tests/graph/test_graph_orphans.py.)"""
     run_dir = tmp_path / 'run'
+    duration_s = KILL_RUN_S[mode]
     p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', f'{REPO_ROOT}/scenarios/superbit_single.yaml',
-                     '--out', run_dir, '--duration-s', '120', '--time-mode', mode,
+                     '--out', run_dir, '--duration-s', duration_s, '--time-mode', mode,
                      '--domain-id', ros_env['ROS_DOMAIN_ID']], env=ros_env, name='fgs_run')
     log = run_dir / 'logs' / 'lockstep_clock.log'
     wait_for(lambda: log.is_file() and 'PROGRESS' in log.read_text(), 60, 'the run to make progress\n' + procs.describe())
@@ -77,7 +84,7 @@ def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, node, ca
     capsys.readouterr()
     d = read_bag(run_dir / 'bag')
     assert 'fgs: warning' not in capsys.readouterr().err
-    assert 0 < len(d.truth_step) < 12000
+    assert 0 < len(d.truth_step) < duration_s / 0.01
     print(f'SIGKILL of {node} ({mode}): {sum(summary["topics"][t]["count"] for t in summary["topics"])} messages '
           f'recorded, {len(d.truth_step)} steps', file=sys.__stderr__)
     if mode == 'lockstep':
@@ -85,7 +92,7 @@ def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, node, ca
         assert (d.command_step[:len(d.truth_step) - 1] == range(len(d.truth_step) - 1)).all()
     from fgs_nodes.evaluate import bagmetrics
     part = bagmetrics.evaluate(d)[0]['partial']
-    assert part['planned_s'] == 120.0 and 0 < part['recorded_s'] < 120.0 and part['bag_recovered'] is None
+    assert part['planned_s'] == duration_s and 0 < part['recorded_s'] < duration_s and part['bag_recovered'] is None
     # no orphan node processes of this run
     wait_for(lambda: not pids_with(str(run_dir / 'params')), 10, 'nodes to be stopped')
 

@@ -242,15 +242,19 @@ def test_second_run_on_a_claimed_domain_is_refused_at_once(tmp_path, procs, ros_
     assert first.popen.poll() is None
 
 
-def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_clean(tmp_path, procs, ros_env):
+@pytest.mark.timeout(240)
+def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_clean(tmp_path, procs, ros_env,
+                                                                                     capsys):
     """`--share-domain` skips the claim; the coordinator (started alone, before the other nodes) sees the
-    first run's traffic and refuses naming it; the first run's bag is exactly a solo run's."""
+    first run's traffic and refuses naming it; the first run's bag holds only its own graph's messages, each
+    step once, bit for bit the reference engine's (the first run is then stopped by SIGINT, not waited for)."""
+    import numpy as np
     from fgs_nodes import bag as B
+    from fgs_nodes.core.engine import run as engine_run
     first_dir = tmp_path / 'first'
-    # the first run: 60000 lockstep steps (~26 s alone at 23x real time), so that it still runs when the second is
-    # refused: that takes the second's start-up, its 3 s probe and the reading of the first's /fgs/scenario (12.5 s
-    # once in CI), and in CI 3000 steps and then, at stop 25's 20x, 6000 steps had ended by then (the refusal
-    # could name neither the run nor its pid)
+    # the first run: 60000 lockstep steps (~26 s alone at 23x real time), far more than it runs: it must still run
+    # when the second is refused (the second's start-up, its 3 s probe and the reading of the first's
+    # /fgs/scenario: 12.5 s once in CI), then it is interrupted; it never runs to its end
     first = _fgs_run(procs, ros_env, SINGLE, first_dir, '--duration-s', '600')
     _wait_progress(procs, first, first_dir)
     second = _fgs_run(procs, ros_env, MULTI, tmp_path / 'second', '--duration-s', '1', '--share-domain',
@@ -268,11 +272,37 @@ def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_c
     assert summary['conflict']['scenario'] == 'superbit_single'
     assert set(summary['exit_status']) == {'lockstep_clock'}   # no other node of the second run was started
     assert not (tmp_path / 'second' / 'bag').exists()          # no recording
-    wait_for(lambda: first.popen.poll() is not None, 300, 'the first run to finish\n' + procs.describe())
-    assert first.popen.returncode == 0, procs.describe()
+    first.popen.send_signal(signal.SIGINT)
+    wait_for(lambda: first.popen.poll() is not None, 60, 'the first run to stop on SIGINT\n' + procs.describe())
+    assert first.popen.returncode == 130, procs.describe()
+    assert json.loads((first_dir / 'summary.json').read_text())['recorder']['why'] == 'interrupted'
+    # the bag is finalised and readable as it is (no recovery), and holds only the first graph's messages
+    assert (first_dir / 'bag' / 'metadata.yaml').is_file()
+    capsys.readouterr()
     counts = B.topic_counts(first_dir / 'bag')
-    K = 60000
-    assert counts[T.PLANT_TRUTH] == K and counts[T.ATTITUDE] == K and counts[T.FSM_COMMAND] == K
-    assert counts[T.CLOCK] == len(T.clock_ticks(K)) and counts[T.SCENARIO] == 1
-    assert counts[T.LOCKSTEP_ACK] == 2 * K
-    assert set(counts) == set(T.all_topics(['fsc1', 'fsc2']))
+    msgs = B.read_messages(first_dir / 'bag')
+    assert 'fgs: warning' not in capsys.readouterr().err
+    assert set(counts) <= set(T.all_topics(['fsc1', 'fsc2']))
+    assert counts[T.SCENARIO] == 1 and 'superbit_single' in msgs[T.SCENARIO][0].data
+    K = counts[T.PLANT_TRUTH]
+    assert K > 100, counts
+    for topic in (T.PLANT_TRUTH, T.ATTITUDE, T.ESTIMATE, T.FSM_COMMAND):   # each step once, in order: one graph
+        steps = [m.step for m in msgs[topic]]        # (the disturbance runs blocks ahead: up to where each stopped)
+        assert steps == list(range(len(steps))) and len(steps) > 100, topic
+    sc = B.bag_scenario(first_dir / 'bag')
+    clock_steps = [int(round((m.clock.sec + m.clock.nanosec * 1e-9) / sc.dt_s)) for m in msgs[T.CLOCK]]
+    assert clock_steps == T.clock_ticks(sc.n_steps)[:len(clock_steps)] and clock_steps
+    acks = {}
+    for a in msgs[T.LOCKSTEP_ACK]:
+        acks.setdefault(a.node_name, []).append(a.step)
+    assert set(acks) == {'fsc1', 'fsc2'}
+    for cam, steps in acks.items():
+        assert steps == list(range(len(steps))) and len(steps) > 100, cam
+    # a solo run's (the lockstep tolerance, engine_compare): the engine's run of the bag's own scenario, up to the interruption
+    ref = engine_run(sc)
+    d = B.read_bag(first_dir / 'bag')
+    n = min(len(d.truth_step), len(d.command_step), len(d.estimate_step))
+    assert n > 100
+    assert np.abs(d.truth_fsm_rad[:n] - ref.fsm_rad[:n]).max() <= 1e-12
+    assert np.abs(d.command_rad[:n] - ref.command_rad[:n]).max() <= 1e-12
+    assert np.abs(d.estimate_mm[:n] - ref.estimate_mm[:n]).max() * 1e-3 <= 1e-12

@@ -219,6 +219,25 @@ def test_supervise_outcomes(tmp_path, started, mode, bodies, status, failed, mes
     assert out.ok is (status == 'complete')
 
 
+# the nodes of superbit_single's graph (checked against graph_nodes below): a SIGKILL of any one ends the run naming
+# it. The graph runs of tests/graph/test_graph_nodes.py kill one node of each kind of path for real (a lockstep
+# camera, the coordinator, a realtime node); the crash of the recorder: tests/graph/test_graph_crash.py
+GRAPH = ('recorder', 'disturbance', 'optics_plant', 'estimator', 'fsm_controller', 'fsc1', 'fsc2', 'lockstep_clock')
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+@pytest.mark.parametrize('node', GRAPH)
+def test_supervise_sigkill_of_any_node_fails_the_run_naming_it(tmp_path, started, mode, node):
+    sc = load_run_scenario(Path(REPO_ROOT) / 'scenarios' / 'superbit_single.yaml', 1.0, time_mode=mode)
+    assert tuple(s.name for s in graph_nodes(sc, tmp_path / 'out')) == GRAPH
+    events = GraphEvents()
+    started += _start(tmp_path, {n: 'sleep 0.2; kill -9 $$' if n == node else LONG for n in GRAPH}, events=events)
+    out = supervise(started, events, time_mode=mode, timeout_s=20.0, poll_s=0.02)
+    said = 'exited with code -9' if node == 'lockstep_clock' else 'exited unexpectedly with code -9'
+    assert (out.status, out.failed, out.message) == ('failed', (node,), f'node {node} {said}')
+    assert all(p.poll() is None for p in started if p.name != node)   # supervise only watches
+
+
 def test_supervise_lockstep_recorder_must_finish_the_bag(tmp_path, started):
     events = GraphEvents()
     started += _start(tmp_path, {'recorder': LONG, 'estimator': LONG, 'lockstep_clock': CLOCK_DONE}, events=events)
@@ -328,6 +347,11 @@ def test_launch_file_uses_graph_nodes_and_write_params(tmp_path, monkeypatch):
 
 # ---------------------------------------------------------------- run_scenario's shutdown
 
+# [s] simulated: far longer than the run lasts before the signal; the first PROGRESS line comes at 10 % of it (in
+# realtime: 3 s of wall time, not 12 s of waiting at 120 s)
+SIGNAL_RUN_S = {'lockstep': '120', 'realtime': '30'}
+
+
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
 def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig, mode):
@@ -337,8 +361,8 @@ def test_signal_to_fgs_run_is_an_orderly_shutdown(tmp_path, procs, ros_env, sig,
     from fgs_nodes import bag as B
     run_dir = tmp_path / 'run'
     p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', f'{REPO_ROOT}/scenarios/superbit_single.yaml',
-                     '--out', run_dir, '--duration-s', '120', '--domain-id', ros_env['ROS_DOMAIN_ID'], '--quiet',
-                     '--time-mode', mode], env=ros_env, name='fgs_run')
+                     '--out', run_dir, '--duration-s', SIGNAL_RUN_S[mode], '--domain-id', ros_env['ROS_DOMAIN_ID'],
+                     '--quiet', '--time-mode', mode], env=ros_env, name='fgs_run')
     log = run_dir / 'logs' / 'lockstep_clock.log'
     wait_for(lambda: (log.is_file() and 'PROGRESS' in log.read_text()) or p.popen.poll() is not None, 90,
              'the run to make progress')
