@@ -21,6 +21,9 @@
   metrics in ``.extra["metrics"]``, run once a session when first asked for (the study rows of
   tests/core/test_core_engine.py and the N-camera runs of test_core_engine_rigid.py share them).
   Tests only read them.
+- ``superbit_single_bag`` fixture (session): the bag of one 5 s superbit_single lockstep run on the
+  node graph (its own leased domain), recorded once a session for the tests that only read it
+  (tests/replay: HIL, attitude replay, the player). Read only.
 """
 import os
 import subprocess
@@ -231,3 +234,18 @@ class StudyRuns(dict):
 @pytest.fixture(scope='session')
 def study_runs():
     return StudyRuns()
+
+
+@pytest.fixture(scope='session')
+def superbit_single_bag(tmp_path_factory):
+    """A 5 s SuperBIT single-star lockstep run on the node graph (own leased domain): its bag path."""
+    from fgs_nodes.graph.run import run_scenario
+    out = tmp_path_factory.mktemp('superbit_single_lockstep') / 'run'
+    lease = allocate_domain_id()
+    try:
+        s = run_scenario(os.path.join(REPO_ROOT, 'scenarios', 'superbit_single.yaml'), out_dir=out, duration_s=5.0,
+                         progress=False, time_mode='lockstep', domain_id=lease.domain_id)
+    finally:
+        lease.release()
+    assert s.ok, s.message
+    return s.bag_path

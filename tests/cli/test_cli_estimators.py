@@ -18,7 +18,7 @@ from fgs_nodes.study import ESTIMATOR_GEOMETRIES, mode_scenarios, requirement
 
 REPO = Path(__file__).resolve().parents[2]
 SCEN = REPO / "scenarios"
-DURATION_S = 20.0
+DURATION_S = 10.0   # [s] the table is the engine's run whatever the length; rigid beats multi by far at any length
 
 
 def _fgs(*argv):

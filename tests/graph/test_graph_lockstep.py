@@ -1,6 +1,7 @@
 """The node graph in lockstep: every recorded centroid, estimate (its roll included) and FSM command
-equals the reference engine's (<= 1e-12 abs, SI units), bags are deterministic, and no message is
-lost (counts == published, sequence numbers contiguous). Single, multi, multi with a lost star, and
+equals the reference engine's (<= 1e-12 abs, SI units), bags are deterministic (the same seed run
+twice: alone and in a namespace), and no message is lost (counts == published, sequence numbers
+contiguous). Single, multi, multi with a lost star, and
 the rigid-body estimator on three guide cameras (``gigabit_asym_rigid``, issue 12)."""
 import numpy as np
 import pytest
@@ -80,11 +81,6 @@ def test_no_message_lost(runs, name):
         assert {m.camera_id for m in msgs[T.centroid_topic('fsc3')]} == {4}   # 3 is the RSC's
 
 
-def test_same_seed_identical_bag(runs, tmp_path):
-    again = _run('superbit_multi', tmp_path / 'again')
-    _same_bag(runs['superbit_multi'].bag_path, again.bag_path)
-
-
 def _same_bag(a_path, b_path):
     a, b = B.raw_messages(a_path), B.raw_messages(b_path)
     assert set(a) == set(b)
@@ -98,7 +94,9 @@ def _same_bag(a_path, b_path):
 def test_two_graphs_on_one_domain_in_two_namespaces(runs, tmp_path):
     """Issue 15: superbit_single under /bench_a and superbit_multi under /bench_b, at the same time on one
     ROS domain, record the same bags (canonical topic names) as the two runs made alone in the root
-    namespace: nothing of one graph reaches the other."""
+    namespace: nothing of one graph reaches the other. So the same seed gives the identical bag (every
+    message's bytes, in order; only the interleaving of several publishers' topics is delivery order), run
+    again: two runs of each scenario, not one of them alone."""
     import threading
     lease = allocate_domain_id()
     out = {}

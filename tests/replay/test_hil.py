@@ -30,13 +30,9 @@ SCEN = Path(REPO_ROOT) / 'scenarios'
 
 
 @pytest.fixture(scope='module')
-def recorded(tmp_path_factory):
-    """A 5 s SuperBIT single-star lockstep run on the node graph (own leased domain)."""
-    from fgs_nodes.graph.run import run_scenario
-    out = tmp_path_factory.mktemp('rec') / 'run'
-    s = run_scenario(SCEN / 'superbit_single.yaml', out_dir=out, duration_s=5.0, progress=False, time_mode='lockstep')
-    assert s.ok, s.message
-    return s.bag_path
+def recorded(superbit_single_bag):
+    """A 5 s SuperBIT single-star lockstep run on the node graph (tests/conftest.py: recorded once a session)."""
+    return superbit_single_bag
 
 
 def test_round_trip_commands_exact(recorded, tmp_path, ros_domain):

@@ -336,21 +336,20 @@ def test_not_a_bag(tmp_path):
 
 # --- our recorder's bags, bag-defined types ----------------------------------------------------
 
-def test_recorder_bag_replays_with_graph_qos(tmp_path, procs, ros_domain, listener_factory):
-    """A lockstep run of our recorder: the centroid topic is played with the graph's QoS for the bag's
-    time mode (reliable, transient-local), so a graph-QoS subscriber gets every frame, in order."""
+def test_recorder_bag_replays_with_graph_qos(procs, ros_domain, listener_factory, superbit_single_bag):
+    """A lockstep run of our recorder (a 5 s superbit_single bag, tests/conftest.py): the centroid topic is played
+    with the graph's QoS for the bag's time mode (reliable, transient-local), so a graph-QoS subscriber gets every
+    frame, in order."""
     from fgs_nodes import bag as B
     from fgs_nodes import qos as Q
     from fgs_nodes import topics as T
-    from fgs_nodes.graph.run import run_scenario
     from fgs_msgs.msg import Centroid
-    s = run_scenario(Path(REPO_ROOT) / 'scenarios' / 'superbit_single.yaml', out_dir=tmp_path / 'run',
-                     duration_s=2.0, progress=False, domain_id=ros_domain)
-    assert s.ok, s.message
+    assert B.read_metadata(superbit_single_bag).time_mode == 'lockstep'
     topic = T.centroid_topic('fsc2')
-    rec = [m.frame_seq for m in B.read_messages(s.bag_path)[topic]]
+    rec = [m.frame_seq for m in B.read_messages(superbit_single_bag)[topic]]
+    assert rec
     lst = listener_factory([topic], msg_type=Centroid, qos=Q.qos_for(topic, 'lockstep'))
-    p = start_replay(procs, ros_domain, s.bag_path, '--topics', topic, '--rate', 4)
+    p = start_replay(procs, ros_domain, superbit_single_bag, '--topics', topic, '--rate', 4)
     wait_for(lambda: p.popen.poll() is not None, 30, 'replay to exit')
     assert p.popen.returncode == 0, procs.describe()
     wait_for(lambda: lst.count(topic) >= len(rec), 5, 'every recorded frame')
