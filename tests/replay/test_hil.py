@@ -35,8 +35,31 @@ def recorded(superbit_single_bag):
     return superbit_single_bag
 
 
-def test_round_trip_commands_exact(recorded, tmp_path, ros_domain):
-    r = run_hil(recorded, replace=['fsc1', 'fsc2'], out_dir=tmp_path / 'hil', progress=False, domain_id=ros_domain)
+@pytest.fixture(scope='module')
+def hil_runs(recorded, tmp_path_factory):
+    """The two HIL runs of the recorded bag, through ``fgs hil --quiet --expect-identical`` (each on its own leased
+    domain): the round trip (the recorded units again) and a multi-star estimator as the unit under test.
+    ``{name: (CompletedProcess, out folder, report.json)}``; run_hil's report is report.json."""
+    from conftest import allocate_domain_id
+    base = tmp_path_factory.mktemp('hil')
+    out = {}
+    for name, extra in (('round_trip', []), ('multi', ['--estimator', 'multi'])):
+        lease = allocate_domain_id()
+        try:
+            r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'hil', str(recorded), '--replace', 'fsc1,fsc2',
+                                *extra, '--out', str(base / name), '--quiet', '--expect-identical', '--domain-id',
+                                str(lease.domain_id)], capture_output=True, text=True, timeout=180,
+                               env=ros_env(lease.domain_id))
+        finally:
+            lease.release()
+        report = base / name / 'report.json'
+        out[name] = (r, base / name, json.loads(report.read_text()) if report.is_file() else None)
+    return out
+
+
+def test_round_trip_commands_exact(recorded, hil_runs):
+    proc, out, r = hil_runs['round_trip']
+    assert r is not None, proc.stderr[-3000:]
     c = r['comparison']
     print(f"HIL round trip: {r['steps']} steps, tip max |diff| {c['axes']['tip']['max_abs_diff_rad']:.3e} rad, "
           f"tilt {c['axes']['tilt']['max_abs_diff_rad']:.3e} rad, identical {c['identical']}, "
@@ -46,7 +69,7 @@ def test_round_trip_commands_exact(recorded, tmp_path, ros_domain):
     assert c['axes']['tip']['max_abs_diff_rad'] == 0.0 and c['axes']['tilt']['max_abs_diff_rad'] == 0.0
     # the new bag holds the units' outputs; its commands are bit-identical to the recorded ones
     old = B.read_messages(recorded)[T.FSM_COMMAND]
-    new = B.read_messages(tmp_path / 'hil' / 'bag')
+    new = B.read_messages(out / 'bag')
     oc = {m.step: (m.tip_rad, m.tilt_rad, m.integral_x_mm_s, m.integral_y_mm_s) for m in old}
     nc = {m.step: (m.tip_rad, m.tilt_rad, m.integral_x_mm_s, m.integral_y_mm_s) for m in new[T.FSM_COMMAND]}
     assert nc == oc
@@ -56,12 +79,11 @@ def test_round_trip_commands_exact(recorded, tmp_path, ros_domain):
     for cam in ('fsc1', 'fsc2'):
         rec_c = [(m.frame_seq, m.x_mm, m.y_mm) for m in B.read_messages(recorded)[T.centroid_topic(cam)]]
         assert sorted((m.frame_seq, m.x_mm, m.y_mm) for m in new[T.centroid_topic(cam)]) == sorted(rec_c)
-    assert json.loads((tmp_path / 'hil' / 'report.json').read_text())['comparison']['identical']
 
 
-def test_multi_star_unit_under_test_diverges_and_is_reported(recorded, tmp_path, ros_domain):
-    r = run_hil(recorded, replace=['fsc1', 'fsc2'], estimator='multi', out_dir=tmp_path / 'hil',
-                progress=False, domain_id=ros_domain)
+def test_multi_star_unit_under_test_diverges_and_is_reported(hil_runs):
+    proc, _out, r = hil_runs['multi']
+    assert r is not None, proc.stderr[-3000:]
     c = r['comparison']
     print(f"HIL multi on single-star data: first divergence {c['first_divergence_s']} s, "
           + ', '.join(f"{a} rms {v['rms_diff_rad']:.3e} max {v['max_abs_diff_rad']:.3e} rad"
@@ -133,18 +155,16 @@ def test_study_roll_csv_on_the_graph(recorded, tmp_path, ros_domain):
     assert abs(m1 - m0) / m0 < 0.01
 
 
-def test_fgs_hil_cli(recorded, tmp_path):
-    r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'hil', str(recorded), '--replace', 'fsc1,fsc2',
-                        '--out', str(tmp_path / 'hil'), '--quiet', '--expect-identical'],
-                       capture_output=True, text=True, timeout=180, env=ros_env(0))
+def test_fgs_hil_cli(hil_runs):
+    """The CLI of the two runs above: stdout is the comparison of report.json, --expect-identical is the exit code."""
+    r, out, report = hil_runs['round_trip']
     assert r.returncode == 0, r.stderr[-3000:]
-    assert json.loads(r.stdout)['identical'] is True
+    assert json.loads(r.stdout)['identical'] is True and json.loads(r.stdout) == report['comparison']
     assert 'commands identical to the recorded ones' in r.stderr
-    assert (tmp_path / 'hil' / 'bag' / 'metadata.yaml').is_file()
-    r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'hil', str(recorded), '--replace', 'fsc1,fsc2',
-                        '--estimator', 'multi', '--out', str(tmp_path / 'hil2'), '--quiet', '--expect-identical'],
-                       capture_output=True, text=True, timeout=180, env=ros_env(0))
+    assert (out / 'bag' / 'metadata.yaml').is_file()
+    r, out, report = hil_runs['multi']
     assert r.returncode == 1 and 'differ from 0.0 s' in r.stderr, r.stderr[-3000:]
+    assert json.loads(r.stdout) == report['comparison']
 
 
 def test_plan_without_recorded_acks_counts_frames_from_stamps(recorded, tmp_path):
