@@ -23,21 +23,42 @@ Below evaluation, replay and the nodes; imports nothing from ``rclpy``,
 """
 from __future__ import annotations
 
-from .arrays import BagData, read_bag, read_rejections
-from .files import atomic_write_text
-from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, BagMetadata, bag_folder, parse_scenario
-from .recover import Recovery
-from .repair import repair
-from .read import (BagContents, TopicInfo, bag_scenario, custom_data, decoder, messages, open_bag, parse_remaps,
-                   raw_messages, read_messages, read_metadata, select, topic_counts, topic_infos)
-from .typestore import (MSG_NAMES, StepAckView, msg_dir, stamp_ns, step_ack_fields, step_ack_restamped, typestore,
-                        with_definitions)
-from .write import BagWriter, FgsMessages, record, write_result
+import importlib
 
-__all__ = [
-    'BagContents', 'BagData', 'BagError', 'BagMetadata', 'BagWriter', 'FgsMessages', 'MSG_NAMES', 'Recovery', 'SCENARIO_KEY',
-    'SEED_KEY', 'TIME_MODE_KEY', 'TopicInfo', 'atomic_write_text', 'bag_folder', 'bag_scenario', 'custom_data',
-    'decoder', 'messages', 'msg_dir', 'open_bag', 'parse_remaps', 'parse_scenario', 'raw_messages', 'read_bag',
-    'read_messages', 'read_metadata', 'read_rejections', 'record', 'repair', 'select', 'stamp_ns', 'step_ack_fields',
-    'step_ack_restamped', 'StepAckView', 'topic_counts', 'topic_infos', 'typestore', 'with_definitions', 'write_result',
-]
+_WHERE = {   # name -> the module of this package that defines it (imported on first use: PEP 562)
+    'arrays': ('BagData', 'read_bag', 'read_rejections'),
+    'files': ('atomic_write_text',),
+    'metadata': ('SCENARIO_KEY', 'SEED_KEY', 'TIME_MODE_KEY', 'BagError', 'BagMetadata', 'bag_folder', 'parse_scenario'),
+    'recover': ('Recovery',),
+    'repair': ('repair',),
+    'read': ('BagContents', 'TopicInfo', 'bag_scenario', 'custom_data', 'decoder', 'messages', 'open_bag',
+             'parse_remaps', 'raw_messages', 'read_messages', 'read_metadata', 'select', 'topic_counts',
+             'topic_infos'),
+    'typestore': ('MSG_NAMES', 'StepAckView', 'msg_dir', 'stamp_ns', 'step_ack_fields', 'step_ack_restamped',
+                  'typestore', 'with_definitions'),
+    'write': ('BagWriter', 'FgsMessages', 'record', 'write_result'),
+}
+_MODULE_OF = {name: module for module, names in _WHERE.items() for name in names}
+
+# A name that is also a module's name is bound now: the first import of the module ``bag.repair`` (or
+# ``bag.typestore``) sets the package's attribute of that name to the module, so it cannot wait for first use.
+from .repair import repair  # noqa: E402  (light: no numpy, no rosbags)
+from .typestore import typestore  # noqa: E402
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str):
+    """The package's names come from their modules on first use, so that a process importing one module
+    (the recorder: the writer; the launcher: a file helper) does not import every reader, numpy array
+    builder and the reference engine with it."""
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(importlib.import_module(f'{__name__}.{module}'), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULE_OF))

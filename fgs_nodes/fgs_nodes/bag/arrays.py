@@ -20,13 +20,12 @@ from .. import topics as T
 from ..core.camera import ROLES
 from ..core.engine import CameraRecord
 from ..core.estimator import MODES
-from ..core.gate import GateState, check_sequence, parse_counts
+from ..core.gate import GateState, LatestRejections, check_sequence
 from ..core.timebase import stamp_s
 from .read import decoder, messages, read_metadata, topic_infos
 from .recover import needs_recovery, one_warning, recover
 
 CENTROID_SUFFIX = '/centroid'
-DIAGNOSTICS_PREFIX = 'fgs/'  # our DiagnosticStatus names: fgs/<node> (nodes.inputs)
 PER_STEP = T.STEP_TOPICS + (T.SCENARIO,)
 
 
@@ -210,7 +209,7 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     cams: dict[str, list] = {}
     cam_meta: dict[str, str] = {}  # camera -> role
     scenario_yaml = None
-    diag: dict[str, tuple[float, dict]] = {}
+    diag = LatestRejections()
     wanted = [t for t in infos if (t.startswith(T.NS + '/') and (t in PER_STEP or t.endswith(CENTROID_SUFFIX)))
               or t in (T.DIAGNOSTICS, T.APPLIED_PARAMETERS, T.GYRO)]
     gyro: list[tuple] = []
@@ -239,7 +238,7 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         elif topic == T.SCENARIO:
             scenario_yaml = m.data
         elif topic == T.DIAGNOSTICS:
-            _take_diagnostics(diag, m)
+            diag.take(stamp_s(m.header.stamp), m.status)
         elif topic == T.GYRO:
             w = m.angular_velocity
             gyro.append((stamp_s(m.header.stamp), w.x, w.y, w.z))
@@ -287,7 +286,7 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         command_step=c_step, command_t_s=c_t, command_rad=c_ang, integral_mm_s=c_int,
         state_step=s_step, state_t_s=s_t, fsm_rad=s_ang,
         cameras={n: _camera(n, cam_meta[n], rows) for n, rows in cams.items()}, recovered=recovered,
-        rejections=_rejections(diag) if T.DIAGNOSTICS in infos else None, skipped=skipped,
+        rejections=diag.counts() if T.DIAGNOSTICS in infos else None, skipped=skipped,
         parameter_changes=sorted(changes, key=lambda c: c["t_s"]),
         estimate_roll_rad=e_roll.astype(float), estimate_roll_valid=e_roll_valid.astype(bool),
         gyro_t_s=np.array([g[0] for g in sorted(gyro)], dtype=float),
@@ -353,18 +352,6 @@ def _screen(topic: str, rows: list, skipped: dict, *, key=None, finite=()) -> li
     return kept
 
 
-def _take_diagnostics(diag: dict, m) -> None:
-    """Keep the latest (by stamp) of each of our ``DiagnosticStatus`` in ``diag``: name -> (t, counts)."""
-    t = stamp_s(m.header.stamp)
-    for status in m.status:
-        if status.name.startswith(DIAGNOSTICS_PREFIX) and t >= diag.get(status.name, (-np.inf,))[0]:
-            diag[status.name] = (t, parse_counts((v.key, v.value) for v in status.values))
-
-
-def _rejections(diag: dict) -> dict:
-    return {name[len(DIAGNOSTICS_PREFIX):]: counts for name, (_t, counts) in sorted(diag.items())}
-
-
 @one_warning
 def read_rejections(path: str | os.PathLike) -> dict[str, dict[str, dict[str, int]]] | None:
     """Only :attr:`BagData.rejections` of the bag at ``path`` (reads /diagnostics alone: cheap on a long run)."""
@@ -376,7 +363,8 @@ def read_rejections(path: str | os.PathLike) -> dict[str, dict[str, dict[str, in
     if T.DIAGNOSTICS not in infos:
         return None
     ts = decoder(infos)
-    diag: dict = {}
+    diag = LatestRejections()
     for _t, _topic, raw in messages(meta.folder, topics=[T.DIAGNOSTICS]):
-        _take_diagnostics(diag, ts.deserialize_cdr(raw, infos[T.DIAGNOSTICS].msgtype))
-    return _rejections(diag)
+        m = ts.deserialize_cdr(raw, infos[T.DIAGNOSTICS].msgtype)
+        diag.take(stamp_s(m.header.stamp), m.status)
+    return diag.counts()

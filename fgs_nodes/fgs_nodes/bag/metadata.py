@@ -88,26 +88,54 @@ def bag_folder(path) -> Path:
     return p
 
 
-def parse_metadata(folder) -> BagMetadata:
-    """Parse ``metadata.yaml`` of the rosbag2 folder ``folder`` (only this file: a bag without one is read by
-    :func:`fgs_nodes.bag.read.read_metadata`, which recovers it).
+def load_yaml(text: str):
+    """A YAML document the bag's writers made (``metadata.yaml``, its custom data): ``yaml.safe_load``'s
+    result, through libyaml's parser when PyYAML has it (ten times faster; same safe types)."""
+    import yaml
+    return yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
+
+
+def _unreadable(folder: Path, exc: Exception) -> BagError:
+    why = ' '.join(str(exc).split())      # one line (YAML errors span several)
+    return BagError(f'{folder}: metadata.yaml unreadable ({type(exc).__name__}: {why})'
+                    + ('; `fgs repair` rebuilds it from the MCAP data' if any(folder.glob('*.mcap')) else ''))
+
+
+def metadata_info(folder) -> dict:
+    """``rosbag2_bagfile_information`` of ``metadata.yaml`` of the rosbag2 folder ``folder``.
 
     Raises
     ------
     BagError
         ``metadata.yaml`` is missing or is not rosbag2 metadata.
     """
-    import yaml
     folder = Path(folder)
     try:
-        info = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        info = load_yaml((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        if not isinstance(info, dict):
+            raise TypeError(f'rosbag2_bagfile_information is a {type(info).__name__}, not a mapping')
+        return info
+    except Exception as exc:  # noqa: BLE001 - YAML errors, a missing key, a wrong type
+        raise _unreadable(folder, exc) from None
+
+
+def parse_metadata(folder, info: dict | None = None) -> BagMetadata:
+    """Parse ``metadata.yaml`` of the rosbag2 folder ``folder`` (only this file: a bag without one is read by
+    :func:`fgs_nodes.bag.read.read_metadata`, which recovers it); ``info``: its
+    :func:`metadata_info`, when the caller has read it already.
+
+    Raises
+    ------
+    BagError
+        ``metadata.yaml`` is missing or is not rosbag2 metadata.
+    """
+    folder = Path(folder)
+    info = metadata_info(folder) if info is None else info
+    try:
         return BagMetadata(folder, str(info.get('storage_identifier', '')), int(info.get('message_count') or 0),
                            {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()})
-    except Exception as exc:  # noqa: BLE001 - YAML errors, a missing key, a wrong type
-        why = ' '.join(str(exc).split())      # one line (YAML errors span several)
-        raise BagError(f'{folder}: metadata.yaml unreadable ({type(exc).__name__}: {why})'
-                       + ('; `fgs repair` rebuilds it from the MCAP data' if any(folder.glob('*.mcap')) else '')
-                       ) from None
+    except Exception as exc:  # noqa: BLE001 - a wrong type
+        raise _unreadable(folder, exc) from None
 
 
 def parse_scenario(text: str):

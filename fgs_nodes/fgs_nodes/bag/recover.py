@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .mcap import has_footer, scan_mcap
-from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, parse_metadata
+from .metadata import SCENARIO_KEY, SEED_KEY, TIME_MODE_KEY, BagError, metadata_info, parse_metadata
 
 
 @dataclass
@@ -140,9 +140,9 @@ def _metadata_doc(folder: Path):
     p = folder / 'metadata.yaml'
     if not p.is_file():
         return None
-    parse_metadata(folder)       # the one parser's errors
-    import yaml
-    return yaml.safe_load(p.read_text())['rosbag2_bagfile_information']
+    info = metadata_info(folder)
+    parse_metadata(folder, info)    # the one parser's errors
+    return info
 
 
 def data_files(folder: Path, info=None) -> list[Path]:

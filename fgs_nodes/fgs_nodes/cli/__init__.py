@@ -10,20 +10,35 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import data, estimators, evaluate, replay, run, study, sweep
+import importlib
+
+GROUPS = (   # (module, its add-parsers function, the commands it adds), in ``fgs --help`` order
+    ('study', 'add_study_parser', ('study',)),
+    ('estimators', 'add_estimators_parser', ('estimators',)),
+    ('run', 'add_run_parser', ('run',)),
+    ('evaluate', 'add_parsers', ('evaluate', 'repair', 'compare', 'engine-record', 'batch')),
+    ('replay', 'add_parsers', ('replay', 'hil', 'attitude-csv')),
+    ('data', 'add_parsers', ('import', 'export')),
+    ('sweep', 'add_sweep_parser', ('sweep',)),
+)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``fgs`` parser; with ``command`` (a command name of :data:`GROUPS`), only that command's group is
+    imported and added: ``fgs run`` does not import what evaluation, replay or the sweeps need (a
+    graph run's launcher starts its nodes that much sooner). Otherwise every group (``fgs --help``)."""
     parser = argparse.ArgumentParser(prog="fgs", description="Fine-guidance system emulator for balloon-borne telescopes")
     sub = parser.add_subparsers(dest="command", required=True)
-    study.add_study_parser(sub)
-    estimators.add_estimators_parser(sub)
-    run.add_run_parser(sub)
-    evaluate.add_parsers(sub)
-    replay.add_parsers(sub)
-    data.add_parsers(sub)
-    sweep.add_sweep_parser(sub)
+    groups = [g for g in GROUPS if command in g[2]] or GROUPS
+    for module, add, _commands in groups:
+        getattr(importlib.import_module(f'{__name__}.{module}'), add)(sub)
     return parser
+
+
+def _command(argv: list[str]) -> str | None:
+    """The command word of ``argv`` (its first argument), when it is one of :data:`GROUPS`."""
+    known = {c for g in GROUPS for c in g[2]}
+    return argv[0] if argv and argv[0] in known else None
 
 
 def _known_errors() -> tuple[type[BaseException], ...]:
@@ -38,7 +53,8 @@ def _known_errors() -> tuple[type[BaseException], ...]:
 def main(argv: list[str] | None = None) -> int:
     """Run one ``fgs`` command; bad input or a machine problem (missing file, full disk, ...) is one
     line on stderr naming the command, and exit code 2 — never a traceback."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(_command(argv)).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except _known_errors() as exc:

@@ -197,3 +197,28 @@ def parse_counts(pairs) -> dict[str, dict[str, int]]:
         if len(parts) == 3 and parts[0] == "rejected" and parts[1] in REASONS and n >= 0:
             out.setdefault(parts[2], {})[parts[1]] = n
     return out
+
+
+DIAGNOSTICS_PREFIX = "fgs/"   # our DiagnosticStatus names: fgs/<node> (fgs_nodes.nodes.inputs)
+
+
+class LatestRejections:
+    """The rejection counts of each FGS node, from the latest (by stamp) of its ``DiagnosticStatus`` on
+    /diagnostics (the counts only grow, so the latest holds the run's totals): what ``summary.json``
+    (``input_rejections``) and :attr:`fgs_nodes.bag.BagData.rejections` report.
+
+    Fed with :meth:`take` (any object with a status's ``name`` and ``values`` of ``key``/``value``: an rclpy
+    message or a rosbags one); :meth:`counts` is ``{node: {topic: {reason: n}}}``, sorted by node.
+    """
+
+    def __init__(self) -> None:
+        self._latest: dict[str, tuple[float, dict[str, dict[str, int]]]] = {}
+
+    def take(self, t_s: float, statuses) -> None:
+        """One /diagnostics message stamped ``t_s`` [s] with ``statuses`` (its ``status`` list)."""
+        for status in statuses:
+            if status.name.startswith(DIAGNOSTICS_PREFIX) and t_s >= self._latest.get(status.name, (-math.inf,))[0]:
+                self._latest[status.name] = (t_s, parse_counts((v.key, v.value) for v in status.values))
+
+    def counts(self) -> dict[str, dict[str, dict[str, int]]]:
+        return {name[len(DIAGNOSTICS_PREFIX):]: c for name, (_t, c) in sorted(self._latest.items())}

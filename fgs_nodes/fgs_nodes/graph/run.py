@@ -33,7 +33,8 @@ from ..trace import TRACE_ENV, check_dir as check_trace_dir
 from .domain import claim_domain, lease_domain
 from .processes import start_nodes, stop
 from .specs import CLOCK_NODE, NodeSpec, prepare_run_dir, ros_env
-from .supervise import PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, Outcome, await_domain_clear, supervise
+from .supervise import (PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, Outcome, await_domain_clear,
+                        bag_complete, supervise)
 
 CONFLICT_CODE = 3  # exit code of a run refused because its domain is taken (claimed, or carrying another graph)
 
@@ -225,13 +226,17 @@ def _progress_printer(sc, mode):
     return show
 
 
-def _stop_graph(procs, stacks=None) -> dict:
-    """Stop every node, the recorder last (it records the others' last messages and finalises the bag);
+def _stop_graph(procs, stacks=None, *, bag_closed: bool = False) -> dict:
+    """Stop every node, the recorder last (it records the others' last messages and finalises the bag),
+    or with the others when its bag is already closed (``bag_closed``: a complete lockstep bag);
     returns once each has exited and is reaped (the caller then releases the domain), or after a
     last SIGKILL wait for one that is stuck (it keeps the domain claimed through its inherited fd).
     ``stacks`` (a dict) gets the nodes that did not stop on SIGINT and where their stacks are (:func:`stop`)."""
-    how = stop([p for p in procs if p.name != RECORDER_NODE], stacks=stacks)
-    how.update(stop([p for p in procs if p.name == RECORDER_NODE], stacks=stacks))
+    if bag_closed:
+        how = stop(procs, stacks=stacks)
+    else:
+        how = stop([p for p in procs if p.name != RECORDER_NODE], stacks=stacks)
+        how.update(stop([p for p in procs if p.name == RECORDER_NODE], stacks=stacks))
     for p in procs:
         if p.poll() is None:
             how.update(stop([p], sigint_timeout_s=0.0, sigterm_timeout_s=0.0, sigkill_timeout_s=10.0, stacks=stacks))
@@ -239,9 +244,21 @@ def _stop_graph(procs, stacks=None) -> dict:
     return how
 
 
+def _recorder_report(events, procs) -> tuple[dict, dict] | None:
+    """``(counts, rejections)`` from the recorder's ``RECORDER_DONE`` when it closed the bag (``complete`` or
+    ``interrupted``, exit 0) and said both; else None (the bag is then read)."""
+    done = events.get('recorder_done') or {}
+    rec = next((p for p in procs if p.name == RECORDER_NODE), None)
+    if (rec is None or rec.poll() != 0 or done.get('why') not in ('complete', 'interrupted')
+            or not isinstance(done.get('counts'), dict) or not isinstance(done.get('rejections'), dict)):
+        return None
+    return {str(t): int(n) for t, n in done['counts'].items()}, done['rejections']
+
+
 def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message, interrupted, wall,
                progress, conflict=False, namespace='/', stacks=None) -> RunSummary:
-    """Read the bag's topic counts, write ``summary.json``, print the one-line result. A run refused
+    """The bag's topic counts and rejected messages (from the recorder's last report, else read from the bag),
+    written to ``summary.json``; print the one-line result. A run refused
     for a domain conflict has no bag (its recorder never started, or its bag, which may hold the other
     graph's messages, is removed)."""
     import shutil
@@ -260,6 +277,8 @@ def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message
         if bag_path.exists():
             shutil.rmtree(bag_path, ignore_errors=True)
             message += '; its bag, which may hold the other graph\'s messages, was removed'
+    elif _recorder_report(events, procs) is not None:   # what the recorder wrote, as it said when it closed the bag
+        counts, rejections = _recorder_report(events, procs)
     else:
         try:
             counts = B.topic_counts(bag_path)
@@ -429,7 +448,7 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
                 interrupted = True
             finally:
                 interrupts.ignore()
-                how = _stop_graph(procs, stacks)
+                how = _stop_graph(procs, stacks, bag_closed=bag_complete(events))
     finally:
         lease.release()  # after _stop_graph: every node has exited (a stuck one keeps the claim itself)
     message = interrupts.message() if interrupted else outcome.message

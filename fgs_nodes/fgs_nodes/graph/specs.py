@@ -25,6 +25,11 @@ REPO = Path(__file__).resolve().parents[3]
 CLOCK_NODE = 'lockstep_clock'
 
 
+PROFILES_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'   # Fast DDS 2.x (Jazzy)
+LOCAL_PARTICIPANTS = 32   # participant ids 0..31 on this host get every node's discovery announcements
+HEARTBEAT_PERIOD_NS = 100_000_000   # [ns] a reliable writer's periodic heartbeat (Fast DDS: 3 s)
+
+
 def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
     """The environment of a node process: ``os.environ`` plus the run's ROS settings.
 
@@ -41,14 +46,52 @@ def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
         A new dict (``os.environ`` is not changed): ``ROS_DOMAIN_ID``,
         ``PYTHONUNBUFFERED=1`` (output is line by line), and, unless already
         set, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
-        ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``.
+        ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``; with those two (and no
+        ``FASTRTPS_DEFAULT_PROFILES_FILE`` of the user's), the profile of
+        :func:`localhost_peers_profile`.
     """
     env = dict(os.environ)
     env.update({'ROS_DOMAIN_ID': str(int(domain_id)), 'PYTHONUNBUFFERED': '1'})
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env.update({k: str(v) for k, v in (extra or {}).items()})
+    if (env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['RMW_IMPLEMENTATION'] == 'rmw_fastrtps_cpp'
+            and not env.get(PROFILES_ENV)):
+        env[PROFILES_ENV] = str(localhost_peers_profile(int(domain_id)))
     return env
+
+
+def localhost_peers_profile(domain_id: int, *, participants: int = LOCAL_PARTICIPANTS) -> Path:
+    """The Fast DDS profile of a localhost run on ``domain_id`` (``FASTRTPS_DEFAULT_PROFILES_FILE``), written
+    once per domain (atomically) in the temporary directory. Two settings, each worth seconds per run:
+
+    * initial peers: the discovery ports of this host's first ``participants`` participants. Localhost-only
+      discovery has no multicast where ``lo`` carries none, and Fast DDS then announces a participant to
+      ``127.0.0.1`` at the ports of participant ids 0-3 only (its default initial-peers range): of a run's
+      eight node processes, those with ids 4-7 do not hear of each other from their first announcements and
+      meet at the next periodic one, up to 3 s later. The ports are the RTPS well-known metatraffic unicast
+      ports, ``7400 + 250 * domain + 10 + 2 * id``.
+    * every data writer's heartbeat period, :data:`HEARTBEAT_PERIOD_NS` (Fast DDS: 3 s): a reliable reader
+      acknowledges on a heartbeat, so a writer waiting for its last sample to be acknowledged (the
+      coordinator's last /clock tick, ``wait_for_all_acked``) waited up to 3 s.
+    """
+    from tempfile import gettempdir
+    path = Path(gettempdir()) / 'fgs-fastdds' / f'localhost-domain{int(domain_id)}-{participants}-hb{HEARTBEAT_PERIOD_NS}.xml'
+    if path.is_file():
+        return path
+    locators = ''.join(f'<locator><udpv4><address>127.0.0.1</address><port>{7400 + 250 * int(domain_id) + 10 + 2 * i}'
+                       f'</port></udpv4></locator>' for i in range(participants))
+    text = ('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.eprosima.com"><profiles>'
+            '<participant profile_name="fgs_localhost_peers" is_default_profile="true"><rtps><builtin>'
+            f'<initialPeersList>{locators}</initialPeersList></builtin></rtps></participant>'
+            '<data_writer profile_name="fgs_writer" is_default_profile="true"><times><heartbeatPeriod>'
+            f'<sec>0</sec><nanosec>{HEARTBEAT_PERIOD_NS}</nanosec></heartbeatPeriod></times></data_writer>'
+            '</profiles></dds>\n')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f'{path.name}.{os.getpid()}.tmp')
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
 
 
 def prepare_run_dir(out_dir, scenario, *, allow_non_empty: bool = True) -> Path:
@@ -210,7 +253,8 @@ def write_params(run_dir, spec: NodeSpec, *, time_mode: str) -> Path:
     sim = uses_sim_time(spec.name, time_mode)
     pf = Path(run_dir) / 'params' / f'{spec.name}.yaml'
     pf.parent.mkdir(parents=True, exist_ok=True)
-    pf.write_text(yaml.safe_dump(params_document(spec.name, spec.params, use_sim_time=sim), sort_keys=False))
+    pf.write_text(yaml.dump(params_document(spec.name, spec.params, use_sim_time=sim), sort_keys=False,
+                            Dumper=getattr(yaml, 'CSafeDumper', yaml.SafeDumper)))   # libyaml: 5x faster
     return pf
 
 

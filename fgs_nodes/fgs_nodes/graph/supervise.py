@@ -152,6 +152,12 @@ def await_domain_clear(clock: NodeProcess, events: GraphEvents, *, timeout_s: fl
         time.sleep(poll_s)
 
 
+def bag_complete(events: GraphEvents) -> bool:
+    """The recorder said it closed a complete bag (``RECORDER_DONE {"why": "complete"}``, lockstep): it has
+    nothing more to record (and exits on its own)."""
+    return (events.get('recorder_done') or {}).get('why') == 'complete'
+
+
 def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, since: Optional[float] = None,
               poll_s: float = 0.05, recorder_grace_s: float = RECORDER_GRACE_S, domain_id=None) -> Outcome:
     """Wait until the run is over; the caller then stops the processes (:func:`~.processes.stop`).
@@ -203,7 +209,7 @@ def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, s
                            ', '.join(f'node {p.name} exited unexpectedly with code {p.poll()}' for p in dead))
         if rec.poll() is not None:
             rec.wait_output(2.0)  # its RECORDER_DONE line may still be in the pipe
-            if not ((events.get('recorder_done') or {}).get('why') == 'complete' and rec.poll() == 0):
+            if not (bag_complete(events) and rec.poll() == 0):
                 return Outcome('failed', (RECORDER_NODE,), f'node recorder exited unexpectedly with code {rec.poll()}')
         if out is not None:
             return out

@@ -26,7 +26,7 @@ from rclpy.executors import ExternalShutdownException
 from .. import topics as T
 from .parameters import ParameterError
 from .signals import watch_signals
-from .spin import spin_node
+from .spin import exit_process, spin_node
 
 NODE_CLASSES = {
     'disturbance': 'fgs_nodes.nodes.disturbance:Disturbance',
@@ -87,7 +87,7 @@ def main(args=None) -> int:
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
-    return rc
+    exit_process(rc)
 
 
 if __name__ == '__main__':

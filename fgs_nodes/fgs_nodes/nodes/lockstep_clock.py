@@ -50,7 +50,7 @@ from .. import topics as T
 from .base import FgsNode
 from .messages import to_time
 from .signals import signalled, watch_signals
-from .spin import spin_node
+from .spin import exit_process, spin_node
 
 REALTIME_START_DELAY_S = 0.5
 REALTIME_CLOCK_PERIOD_S = 0.1  # [s] realtime: /clock carries the wall time from t0 on at 10 Hz (the first
@@ -376,7 +376,7 @@ def main(args=None):
             rc = 1
         node.destroy_node()
         rclpy.try_shutdown()
-    return rc
+    exit_process(rc)
 
 
 if __name__ == '__main__':

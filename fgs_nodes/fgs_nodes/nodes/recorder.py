@@ -25,6 +25,10 @@ both time modes), so a SIGKILL loses at most about FLUSH_S of messages and the
 rest is recovered by every reader (``fgs repair`` rewrites the index). A write
 error (full disk, read-only folder) stops the recording: the bag keeps what was
 flushed, ``RECORDER_DONE {"why": "write_error", "error": ...}`` says why, exit 1.
+
+``RECORDER_DONE`` also carries the message count of every topic (``counts``, as the bag's metadata) and what
+each node's latest /diagnostics says it rejected (``rejections``, :class:`fgs_nodes.core.gate.LatestRejections`,
+as :func:`fgs_nodes.bag.read_rejections` of the bag): the launcher's ``summary.json`` without reading the bag.
 """
 from __future__ import annotations
 
@@ -37,16 +41,19 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.task import Future
 
+from diagnostic_msgs.msg import DiagnosticArray
 from fgs_msgs.msg import StepAck
+from rclpy.serialization import deserialize_message
 
 from .. import bag as B
 from .. import topics as T
-from ..core.timebase import ns_from_s
+from ..core.gate import LatestRejections
+from ..core.timebase import ns_from_s, stamp_s
 from ..msgtypes import message_class
 from .base import FgsNode
 from .messages import to_time
 from .signals import ignore_signals, watch_signals
-from .spin import spin_node
+from .spin import exit_process, spin_node
 
 FLUSH_S = 1.0          # [s] at most this much log time / wall time of messages is unflushed
 FLUSH_CHECK_S = 0.25   # [s] steady-clock timer period checking the wall-time bound
@@ -72,6 +79,7 @@ class Recorder(FgsNode):
                                   time_mode=self.time_mode,
                                   flush_s=FLUSH_S)
         self.error = None
+        self.rejections, self.rejections_ok = LatestRejections(), True   # what /diagnostics says each node rejected
         self.last_frames = {}
         self.acked_steps = {}   # lockstep: camera -> the last step its acks covered (_fill_acks)
         self.dt = sc.dt_s
@@ -106,6 +114,7 @@ class Recorder(FgsNode):
         is_ack = topic == T.LOCKSTEP_ACK
         no_header = topic == T.SCENARIO
         is_clock = topic == T.CLOCK
+        is_diagnostics = topic == T.DIAGNOSTICS
         per_step = topic in T.STEP_TOPICS
 
         def cb(raw: bytes) -> None:
@@ -135,6 +144,8 @@ class Recorder(FgsNode):
             except OSError as exc:
                 self._write_failed(exc)
                 return
+            if is_diagnostics:   # the nodes' rejection counts, for RECORDER_DONE (the launcher's summary.json)
+                self._take_diagnostics(raw)
             if per_step:   # progress (the least count of STEP_TOPICS) can only have moved when this count passed it
                 n = self.writer.counts[topic]
                 if n >= self.acked + T.RECORDER_ACK_EVERY or n == self.K:
@@ -142,6 +153,15 @@ class Recorder(FgsNode):
             elif is_ack or self.acked == self.K:
                 self._progress()
         return cb
+
+    def _take_diagnostics(self, raw: bytes) -> None:
+        try:
+            m = deserialize_message(raw, DiagnosticArray)
+        except Exception as exc:  # noqa: BLE001 - recorded as it came; the count is then the bag's to give
+            self.get_logger().warning(f'{T.DIAGNOSTICS}: a message that does not deserialise ({exc})')
+            self.rejections_ok = False
+            return
+        self.rejections.take(stamp_s(m.header.stamp), m.status)
 
     def _fill_acks(self, v, raw: bytes) -> bool:
         """lockstep: a camera's StepAck(k) acks every step since its previous ack, with the same frame count; the
@@ -195,6 +215,8 @@ class Recorder(FgsNode):
                 why = 'write_error'
         if report:
             done = {'why': why, 'counts': self.writer.counts, 'flushes': self.writer.flushes}
+            if self.rejections_ok:
+                done['rejections'] = self.rejections.counts()
             if self.error:
                 done['error'] = self.error
             print('RECORDER_DONE ' + json.dumps(done), flush=True)
@@ -221,7 +243,7 @@ def main(args=None):
         node.finish('interrupted')
         node.destroy_node()
         rclpy.try_shutdown()
-    return 1 if node.error else 0
+    exit_process(1 if node.error else 0)
 
 
 if __name__ == '__main__':

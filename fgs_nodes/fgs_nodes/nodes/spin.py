@@ -1,6 +1,8 @@
 """Spinning nodes: the executor, the spin loop, and the jazzy-style main of a node executable."""
 from __future__ import annotations
 
+from typing import NoReturn
+
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -90,3 +92,21 @@ def spin_main(node_cls, args=None) -> None:
             node.stop_threads()
             node.destroy_node()
         rclpy.try_shutdown()
+    exit_process(0)
+
+
+def exit_process(code: int = 0) -> NoReturn:
+    """End a node process with exit ``code``, its nodes destroyed and rclpy shut down: stdout and stderr
+    flushed, then ``os._exit`` — without the interpreter's teardown of every module, which took about
+    0.2 s of each node's stop. Under coverage or a profiler or tracer (whose data an ``atexit`` handler
+    writes) it is ``sys.exit`` instead."""
+    import os
+    import sys
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed or broken pipe: nothing more to say
+            pass
+    if 'coverage' in sys.modules or sys.gettrace() is not None or sys.getprofile() is not None:
+        sys.exit(code)
+    os._exit(code)
