@@ -72,6 +72,25 @@ def test_ros_env_keeps_users_choice_and_extra_wins(monkeypatch):
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     assert env['ROS_DOMAIN_ID'] == '3'               # the run's id, not the shell's
     assert env['FGS_X'] == '5' and env['PYTHONUNBUFFERED'] == '0'
+    assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env   # not Fast DDS: no profile
+
+
+@pytest.mark.parametrize('extra, localhost', [({}, True), ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, False)])
+def test_ros_env_gives_fast_dds_its_profile(monkeypatch, extra, localhost):
+    """Fast DDS nodes get the run's profile: a 100 ms writer heartbeat; on localhost, initial peers at the
+    discovery ports of participant ids 0-31 (7400 + 250 domain + 10 + 2 id); a user's own profile wins."""
+    import xml.etree.ElementTree as ET
+    monkeypatch.delenv('RMW_IMPLEMENTATION', raising=False)
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
+    doc = ET.parse(ros_env(41, extra=extra)['FASTRTPS_DEFAULT_PROFILES_FILE']).getroot()
+    ns = {'d': 'http://www.eprosima.com'}
+    ports = [int(p.text) for p in doc.findall('.//d:initialPeersList/d:locator/d:udpv4/d:port', ns)]
+    assert ports == ([7400 + 250 * 41 + 10 + 2 * i for i in range(32)] if localhost else [])
+    hb = doc.find('.//d:data_writer[@is_default_profile="true"]/d:times/d:heartbeatPeriod', ns)
+    assert (int(hb.find('d:sec', ns).text), int(hb.find('d:nanosec', ns).text)) == (0, 100_000_000)
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/my/profile.xml')
+    assert ros_env(41, extra=extra)['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/my/profile.xml'
 
 
 # ---------------------------------------------------------------- write_params

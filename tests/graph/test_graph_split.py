@@ -79,14 +79,18 @@ def test_realtime_split_across_two_hosts(tmp_path, ros_domain, netns_link):
     assert s.ok, f'{s.message}\n{s.data.get("exit_status")}'
     gm, em, t = _report('two network namespaces, 0 ms added', s)
     # the flight side commands (nearly) every step from the start: once in CI its data started 2.5 s late under
-    # load (616 of 800 commands), which the first-to-last rate had shown as a 111 Hz loop; and the loop's rate,
-    # commands per second of receive time over the middle 80 % of the run, is 100 Hz
-    stamps = np.array([x[0] for x in B.raw_messages(s.bag_path)[T.FSM_COMMAND]], float) * 1e-9
+    # load (616 of 800 commands), which the first-to-last rate had shown as a 111 Hz loop; and the loop runs at
+    # 100 Hz: commands per second of receive time, from a straight-line fit of receive time against command
+    # number over the middle 80 % of the run (a rate from two receive times alone moves by 3 % when the recorder
+    # is 0.2 s late to one of them, as it can be with both cores busy) and over the whole run
+    ns = np.array([x[0] for x in B.raw_messages(s.bag_path)[T.FSM_COMMAND]], np.int64)
+    stamps = (ns - ns[0]) * 1e-9   # [s] from the first command's receive time
     n = len(stamps)
     assert n >= 0.97 * REALTIME_S * 100, f'{n} of {REALTIME_S * 100:.0f} steps commanded across the link'
     lo, hi = int(0.1 * n), int(0.9 * n)
-    assert (hi - lo) / (stamps[hi] - stamps[lo]) == pytest.approx(100.0, rel=0.03)
-    assert t['rates'][T.FSM_COMMAND]['rate_hz'] == pytest.approx(100.0, rel=0.03)
+    assert 1.0 / np.polyfit(np.arange(lo, hi), stamps[lo:hi], 1)[0] == pytest.approx(100.0, rel=0.03)
+    assert 1.0 / np.polyfit(np.arange(n), stamps, 1)[0] == pytest.approx(100.0, rel=0.03)
+    assert t['rates'][T.FSM_COMMAND]['count'] == n
     assert gm['sigma_sci_arcsec'] == pytest.approx(em['sigma_sci_arcsec'], rel=0.25)
     assert t['centroid_to_command']['p50_ms'] < 15.0
 
