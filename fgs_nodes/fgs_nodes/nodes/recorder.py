@@ -75,9 +75,6 @@ class Recorder(FgsNode):
         if 'gyro' in sc.nodes:
             from ..core.gyro import GyroParams, run_samples
             self.n_gyro = run_samples(GyroParams.from_params(sc.nodes['gyro']), self.K, sc.dt_s)
-        self.writer = B.BagWriter(self.bag_path, self.topics, scenario_yaml=self.scenario_text, seed=seed,
-                                  time_mode=self.time_mode,
-                                  flush_s=FLUSH_S)
         self.error = None
         self.rejections, self.rejections_ok = LatestRejections(), True   # what /diagnostics says each node rejected
         self.last_frames = {}
@@ -91,6 +88,10 @@ class Recorder(FgsNode):
                      for topic, ty in self.topics.items()]
         self.flush_timer = self.create_timer(FLUSH_CHECK_S, self._flush_tick,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # the bag last: its typestore takes a few tenths of a second, during which DDS already matches the
+        # subscriptions above (their callbacks run only once the node spins, after this)
+        self.writer = B.BagWriter(self.bag_path, self.topics, scenario_yaml=self.scenario_text, seed=seed,
+                                  time_mode=self.time_mode, flush_s=FLUSH_S)
 
     def describe(self) -> str:
         return f'recording {len(self.topics)} topics to {self.bag_path} (flushed every {FLUSH_S:g} s)'
