@@ -531,3 +531,39 @@ def test_fgs_run_split_refuses_a_bad_group_before_anything_starts(tmp_path):
     assert r.returncode == 2 and 'Traceback' not in r.stderr
     assert r.stderr.strip().splitlines()[-1].startswith("fgs run: --split 'estimater@ip netns exec a': 'estimater' is not")
     assert not (tmp_path / 'run').exists()
+
+
+# ---------------------------------------------------------------- summary.json from the recorder's report
+
+class _Exited:
+    name = 'recorder'
+
+    def __init__(self, code):
+        self.code = code
+
+    def poll(self):
+        return self.code
+
+
+REPORT = {'why': 'complete', 'counts': {'/fgs/fsm/command': 100, '/clock': 3},
+          'rejections': {'estimator': {'/fgs/fsc1/centroid': {'non_finite': 2}}}}
+
+
+@pytest.mark.parametrize('change, code, used', [
+    ({}, 0, True),
+    ({'why': 'interrupted'}, 0, True),
+    ({'why': 'write_error'}, 0, False),            # the bag may be cut: read it (recovered)
+    ({}, 1, False),                                # the recorder failed after its report
+    ({'counts': {'/clock': 'x'}}, 0, False),       # not what the recorder writes: the bag is read instead
+    ({'counts': {'/clock': 1.5}}, 0, False),
+    ({'counts': {'/clock': -1}}, 0, False),
+    ({'rejections': {'estimator': {'/t': {'non_finite': float('nan')}}}}, 0, False),
+    ({'rejections': []}, 0, False),
+    ({'rejections': None}, 0, False),
+])
+def test_the_summary_takes_the_recorder_s_report_only_when_it_is_whole(change, code, used):
+    from fgs_nodes.graph.run import _recorder_report
+    events = GraphEvents()
+    events.on_line(_Exited(code), 'RECORDER_DONE ' + json.dumps({**REPORT, **change}))
+    got = _recorder_report(events, [_Exited(code)])
+    assert got == ((REPORT['counts'], REPORT['rejections']) if used else None)

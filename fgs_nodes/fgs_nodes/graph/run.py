@@ -244,15 +244,23 @@ def _stop_graph(procs, stacks=None, *, bag_closed: bool = False) -> dict:
     return how
 
 
+def _counts(d) -> bool:
+    """``d`` is ``{name: count}``, every count a non-negative int."""
+    return isinstance(d, dict) and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in d.values())
+
+
 def _recorder_report(events, procs) -> tuple[dict, dict] | None:
     """``(counts, rejections)`` from the recorder's ``RECORDER_DONE`` when it closed the bag (``complete`` or
     ``interrupted``, exit 0) and said both; else None (the bag is then read)."""
     done = events.get('recorder_done') or {}
     rec = next((p for p in procs if p.name == RECORDER_NODE), None)
-    if (rec is None or rec.poll() != 0 or done.get('why') not in ('complete', 'interrupted')
-            or not isinstance(done.get('counts'), dict) or not isinstance(done.get('rejections'), dict)):
+    if rec is None or rec.poll() != 0 or done.get('why') not in ('complete', 'interrupted'):
         return None
-    return {str(t): int(n) for t, n in done['counts'].items()}, done['rejections']
+    counts, rejections = done.get('counts'), done.get('rejections')
+    if not (_counts(counts) and isinstance(rejections, dict)   # {node: {topic: {reason: n}}}
+            and all(isinstance(by_topic, dict) and all(map(_counts, by_topic.values())) for by_topic in rejections.values())):
+        return None   # not the report the recorder writes: the bag is read instead
+    return counts, rejections
 
 
 def _summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message, interrupted, wall,
