@@ -30,7 +30,7 @@ LANGS = SHELL_LANGS | {'python'}
 NOT_RUN = re.compile(r'^<!--\s*not run:\s*(?P<reason>.*?)\s*-->\s*$')
 FENCE = re.compile(r'^(?P<fence>```+)\s*(?P<lang>[\w+-]*)\s*$')
 #: read-only parts of the repository a documented command may name (relative to the repository root)
-LINKED = ('.venv', 'bin', 'benchmarks', 'fgs_msgs', 'fgs_nodes', 'ros2_ws', 'scenarios', 'tests', 'tools',
+LINKED = ('.venv', 'bin', 'benchmarks', 'examples', 'fgs_msgs', 'fgs_nodes', 'ros2_ws', 'scenarios', 'tests', 'tools',
           'Makefile', 'requirements.txt', 'constraints.txt')
 #: at most this many blocks of all the documents are skipped
 MAX_SKIPPED = 12

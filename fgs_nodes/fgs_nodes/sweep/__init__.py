@@ -25,8 +25,9 @@ The modules: :mod:`.spec` (axes, links, seeds from the command line), :mod:`.pla
 trade, with its own table and figure).
 
 SPEC: ``a:b:step`` (a to b inclusive), ``v1,v2,...`` (a list), ``[v1, v2]`` (a
-YAML list), or one value. ``block`` is a node block (``optics_plant``,
-``fsc1``, ...) or ``scenario``.
+YAML list), or one value. ``block.key`` is a path of
+:meth:`~fgs_nodes.core.scenario.Scenario.with_overrides`: ``block`` a node block
+(``optics_plant``, ``fsc1``, ...) or ``scenario``, or a bare ``scenario:`` key.
 """
 from .focal_plane import focal_plane_size
 from .outputs import summarise, tidy, write_outputs, write_parquet
