@@ -290,6 +290,7 @@ def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_c
         steps = [m.step for m in msgs[topic]]        # (the disturbance runs blocks ahead: up to where each stopped)
         assert steps == list(range(len(steps))) and len(steps) > 100, topic
     sc = B.bag_scenario(first_dir / 'bag')
+    assert sc.name == 'superbit_single' and sc.duration_s == 600.0
     clock_steps = [int(round((m.clock.sec + m.clock.nanosec * 1e-9) / sc.dt_s)) for m in msgs[T.CLOCK]]
     assert clock_steps == T.clock_ticks(sc.n_steps)[:len(clock_steps)] and clock_steps
     acks = {}
