@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from fgs_nodes.core.scenario import (ScenarioError, get_value, load_scenario, parse_override, parse_value, set_value,
-                                     split_path)
+from fgs_nodes.core.scenario import ScenarioError, get_value, load_scenario, set_value, split_path
+from fgs_nodes.core.value_text import parse_override, parse_value
 
 SCEN = Path(__file__).resolve().parents[2] / "scenarios"
 BASE = load_scenario(SCEN / "superbit_multi.yaml")

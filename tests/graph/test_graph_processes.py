@@ -562,8 +562,8 @@ REPORT = {'why': 'complete', 'counts': {'/fgs/fsm/command': 100, '/clock': 3},
     ({'rejections': None}, 0, False),
 ])
 def test_the_summary_takes_the_recorder_s_report_only_when_it_is_whole(change, code, used):
-    from fgs_nodes.graph.run import _recorder_report
+    from fgs_nodes.graph.summary import recorder_report
     events = GraphEvents()
     events.on_line(_Exited(code), 'RECORDER_DONE ' + json.dumps({**REPORT, **change}))
-    got = _recorder_report(events, [_Exited(code)])
+    got = recorder_report(events, [_Exited(code)])
     assert got == ((REPORT['counts'], REPORT['rejections']) if used else None)

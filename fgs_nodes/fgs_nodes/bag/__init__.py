@@ -42,8 +42,8 @@ _MODULE_OF = {name: module for module, names in _WHERE.items() for name in names
 
 # A name that is also a module's name is bound now: the first import of the module ``bag.repair`` (or
 # ``bag.typestore``) sets the package's attribute of that name to the module, so it cannot wait for first use.
-from .repair import repair  # noqa: E402  (light: no numpy, no rosbags)
-from .typestore import typestore  # noqa: E402
+from .repair import repair  # noqa: E402,F401  (light: no numpy, no rosbags)
+from .typestore import typestore  # noqa: E402,F401
 
 __all__ = sorted(_MODULE_OF)
 

@@ -87,9 +87,10 @@ def seed_list(text: str) -> tuple[int, ...]:
 
 def override(text: str) -> tuple:
     """``--set PATH=VALUE``: a parameter override by path (``estimator.decay_s=0.5``, ``duration_s=30``), as
-    ``Scenario.with_overrides`` takes it (:func:`fgs_nodes.core.scenario.parse_override`); the path and the
+    ``Scenario.with_overrides`` takes it (:func:`fgs_nodes.core.value_text.parse_override`); the path and the
     value's type and range are checked when the scenario loads."""
-    from ..core.scenario import ScenarioError, parse_override
+    from ..core.scenario import ScenarioError
+    from ..core.value_text import parse_override
     try:
         return parse_override(text)
     except ScenarioError as exc:

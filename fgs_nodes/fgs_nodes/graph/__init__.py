@@ -14,7 +14,8 @@ the ROS 2 launch file and the tests:
 - :mod:`.supervise`: when a run is over (:class:`GraphEvents`, :func:`supervise`,
   :func:`await_domain_clear`);
 - :mod:`.run`: :func:`run_scenario`, the launcher behind ``fgs run``, and
-  :func:`graph_nodes`, the node specs of a scenario's run.
+  :func:`graph_nodes`, the node specs of a scenario's run;
+- :mod:`.summary`: its result, :class:`RunSummary` and ``summary.json``.
 """
 from .domain import DomainBusy, DomainLease, claim_domain, domain_holder, lease_domain
 from .processes import NodeProcess, spawn, start_nodes, stop

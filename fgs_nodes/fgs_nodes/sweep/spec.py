@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import yaml
 
-from ..core.scenario import ScenarioError, parse_value
+from ..core.scenario import ScenarioError
+from ..core.value_text import parse_value
 
 
 class SweepError(ValueError):
@@ -46,7 +47,7 @@ def _finite(v, text: str):
 
 
 def _scalar(text: str):
-    """One value of a SPEC: :func:`~fgs_nodes.core.scenario.parse_value` (``fgs run --set``'s), its error a
+    """One value of a SPEC: :func:`~fgs_nodes.core.value_text.parse_value` (``fgs run --set``'s), its error a
     SweepError."""
     try:
         return parse_value(text)
