@@ -7,6 +7,7 @@ import json
 import os
 import re
 import signal
+import subprocess
 import sys
 import types
 from pathlib import Path
@@ -75,18 +76,20 @@ def test_ros_env_keeps_users_choice_and_extra_wins(monkeypatch):
     assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env   # not Fast DDS: no profile
 
 
-@pytest.mark.parametrize('extra, localhost', [({}, True), ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, False)])
-def test_ros_env_gives_fast_dds_its_profile(monkeypatch, extra, localhost):
-    """Fast DDS nodes get the run's profile: a 100 ms writer heartbeat; on localhost, initial peers at the
-    discovery ports of participant ids 0-31 (7400 + 250 domain + 10 + 2 id); a user's own profile wins."""
+@pytest.mark.parametrize('extra', [{}, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}])
+def test_ros_env_gives_fast_dds_its_profile(monkeypatch, extra):
+    """Fast DDS nodes get the run's profile, a 100 ms writer heartbeat and nothing tied to a domain (no
+    initial peers: a bridge joining a second domain with it must not announce itself on the first);
+    a user's own profile wins."""
     import xml.etree.ElementTree as ET
     monkeypatch.delenv('RMW_IMPLEMENTATION', raising=False)
     monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
-    doc = ET.parse(ros_env(41, extra=extra)['FASTRTPS_DEFAULT_PROFILES_FILE']).getroot()
+    path = ros_env(41, extra=extra)['FASTRTPS_DEFAULT_PROFILES_FILE']
+    assert path == ros_env(42)['FASTRTPS_DEFAULT_PROFILES_FILE']
+    doc = ET.parse(path).getroot()
     ns = {'d': 'http://www.eprosima.com'}
-    ports = [int(p.text) for p in doc.findall('.//d:initialPeersList/d:locator/d:udpv4/d:port', ns)]
-    assert ports == ([7400 + 250 * 41 + 10 + 2 * i for i in range(32)] if localhost else [])
+    assert doc.findall('.//d:participant', ns) == [] and doc.findall('.//d:initialPeersList', ns) == []
     hb = doc.find('.//d:data_writer[@is_default_profile="true"]/d:times/d:heartbeatPeriod', ns)
     assert (int(hb.find('d:sec', ns).text), int(hb.find('d:nanosec', ns).text)) == (0, 100_000_000)
     monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/my/profile.xml')
@@ -567,3 +570,31 @@ def test_the_summary_takes_the_recorder_s_report_only_when_it_is_whole(change, c
     events.on_line(_Exited(code), 'RECORDER_DONE ' + json.dumps({**REPORT, **change}))
     got = recorder_report(events, [_Exited(code)])
     assert got == ((REPORT['counts'], REPORT['rejections']) if used else None)
+
+
+def test_a_node_starts_with_no_signal_blocked_or_ignored():
+    """The launcher's state is not the node's: spawned from a thread that blocks SIGINT, by a process that
+    ignores it (both survive exec), a node still dies of SIGINT (here a ``sleep``, which has no handler)."""
+    code = r'''
+import os, signal, subprocess, threading
+from fgs_nodes.graph.processes import _die_with_launcher
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+out = {}
+def run():
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    p = subprocess.Popen(['sh', '-c', 'echo up; exec sleep 30'], stdout=subprocess.PIPE, text=True,
+                         preexec_fn=_die_with_launcher(os.getpid()))
+    p.stdout.readline()
+    p.send_signal(signal.SIGINT)
+    try:
+        out['rc'] = p.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out['rc'] = 'still running 10 s after SIGINT'
+t = threading.Thread(target=run)
+t.start()
+t.join()
+print(out['rc'])
+'''
+    r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == str(-signal.SIGINT), r.stdout + r.stderr

@@ -43,17 +43,27 @@ def _signal_group(popen: subprocess.Popen, sig: int) -> None:
 
 PR_SET_PDEATHSIG = 1
 try:
-    _prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
+    _libc = ctypes.CDLL(None, use_errno=True)
+    _prctl, _c_signal = _libc.prctl, _libc.signal  # resolved here, not in the forked child
+    _c_signal.restype = ctypes.c_void_p
+    _c_signal.argtypes = (ctypes.c_int, ctypes.c_void_p)
 except (OSError, AttributeError):  # pragma: no cover - not Linux
-    _prctl = None
+    _prctl = _c_signal = None
 
 
 def _die_with_launcher(launcher_pid: int, cpus=()) -> Callable[[], None]:
     """A ``preexec_fn``: in the forked child, before exec, ask for SIGTERM when the parent dies
     (``prctl(PR_SET_PDEATHSIG)``, kept across exec), then close the race with a launcher that died
     between the fork and the prctl (the child was already re-parented: do not start the node); with
-    ``cpus``, restrict the child to them (``sched_setaffinity``, kept across exec)."""
+    ``cpus``, restrict the child to them (``sched_setaffinity``, kept across exec). The child starts with
+    no signal blocked and SIGINT / SIGTERM at their default action (a blocked mask and an ignored
+    disposition survive exec): the forking thread's mask, and what the launcher ignores, are not the node's
+    (a shell stand-in could not be stopped by SIGINT otherwise)."""
     def preexec() -> None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, ())
+        if _c_signal is not None:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                _c_signal(int(sig), 0)   # SIG_DFL
         if _prctl is not None:
             _prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
         if os.getppid() != launcher_pid:

@@ -26,7 +26,6 @@ CLOCK_NODE = 'lockstep_clock'
 
 
 PROFILES_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'   # Fast DDS 2.x (Jazzy)
-LOCAL_PARTICIPANTS = 32   # participant ids 0..31 on this host get every node's discovery announcements
 HEARTBEAT_PERIOD_NS = 100_000_000   # [ns] a reliable writer's periodic heartbeat (Fast DDS: 3 s)
 
 
@@ -56,38 +55,24 @@ def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env.update({k: str(v) for k, v in (extra or {}).items()})
     if env['RMW_IMPLEMENTATION'] == 'rmw_fastrtps_cpp' and not env.get(PROFILES_ENV):
-        env[PROFILES_ENV] = str(fastdds_profile(int(domain_id),
-                                                localhost=env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'))
+        env[PROFILES_ENV] = str(fastdds_profile())
     return env
 
 
-def fastdds_profile(domain_id: int, *, localhost: bool, participants: int = LOCAL_PARTICIPANTS) -> Path:
-    """The Fast DDS profile of a run's nodes on ``domain_id`` (``FASTRTPS_DEFAULT_PROFILES_FILE``), written
-    once (atomically) in the temporary directory. Each setting is worth seconds of a run:
-
-    * every data writer's heartbeat period, :data:`HEARTBEAT_PERIOD_NS` (Fast DDS: 3 s). A reliable reader
-      acknowledges, and asks for what it missed, on a heartbeat: a writer waiting for its last sample to be
-      acknowledged (the coordinator's last /clock tick, ``wait_for_all_acked``) waited up to 3 s, and a
-      sample lost on the way (a loaded machine, a real link between hosts) came up to 3 s late.
-    * ``localhost`` (the default discovery range, not a split run): initial peers at the discovery ports of
-      this host's first ``participants`` participants. Localhost-only discovery has no multicast where ``lo``
-      carries none, and Fast DDS then announces a participant to ``127.0.0.1`` at the ports of participant
-      ids 0-3 only (its default initial-peers range): of a run's eight node processes, those with ids 4-7 did
-      not hear of each other from their first announcements and met at the next periodic one, up to 3 s
-      later. The ports are the RTPS well-known metatraffic unicast ports, ``7400 + 250 * domain + 10 + 2 * id``.
+def fastdds_profile() -> Path:
+    """The Fast DDS profile of a run's nodes (``FASTRTPS_DEFAULT_PROFILES_FILE``), written once (atomically) in
+    the temporary directory: every data writer's heartbeat period is :data:`HEARTBEAT_PERIOD_NS` (Fast DDS:
+    3 s). A reliable reader acknowledges, and asks for what it missed, on a heartbeat: a writer waiting for
+    its last sample to be acknowledged (the coordinator's last /clock tick, ``wait_for_all_acked``) waited up
+    to 3 s, and a sample lost on the way (a loaded machine, a link between hosts) came up to 3 s late. It
+    holds nothing that depends on the domain, so a process that also joins another domain (a bridge) may
+    keep it.
     """
     from tempfile import gettempdir
-    name = (f'localhost-domain{int(domain_id)}-{participants}' if localhost else 'network') + f'-hb{HEARTBEAT_PERIOD_NS}'
-    path = Path(gettempdir()) / 'fgs-fastdds' / f'{name}.xml'
+    path = Path(gettempdir()) / 'fgs-fastdds' / f'writers-hb{HEARTBEAT_PERIOD_NS}.xml'
     if path.is_file():
         return path
-    peers = ''
-    if localhost:
-        locators = ''.join(f'<locator><udpv4><address>127.0.0.1</address><port>{7400 + 250 * int(domain_id) + 10 + 2 * i}'
-                           f'</port></udpv4></locator>' for i in range(participants))
-        peers = ('<participant profile_name="fgs_localhost_peers" is_default_profile="true"><rtps><builtin>'
-                 f'<initialPeersList>{locators}</initialPeersList></builtin></rtps></participant>')
-    text = ('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.eprosima.com"><profiles>' + peers +
+    text = ('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.eprosima.com"><profiles>'
             '<data_writer profile_name="fgs_writer" is_default_profile="true"><times><heartbeatPeriod>'
             f'<sec>0</sec><nanosec>{HEARTBEAT_PERIOD_NS}</nanosec></heartbeatPeriod></times></data_writer>'
             '</profiles></dds>\n')

@@ -96,17 +96,17 @@ def spin_main(node_cls, args=None) -> None:
 
 
 def exit_process(code: int = 0) -> NoReturn:
-    """End a node process with exit ``code``, its nodes destroyed and rclpy shut down: stdout and stderr
-    flushed, then ``os._exit`` — without the interpreter's teardown of every module, which took about
-    0.2 s of each node's stop. Under coverage or a profiler or tracer (whose data an ``atexit`` handler
-    writes) it is ``sys.exit`` instead."""
+    """End a node process with exit ``code``, its nodes destroyed and rclpy shut down: the ``atexit``
+    handlers run (the event traces of ``FGS_TRACE_DIR`` are written there, a coverage run's data too),
+    stdout and stderr are flushed, then ``os._exit`` — without the interpreter's teardown of every
+    module, which took about 0.2 s of each node's stop."""
+    import atexit
     import os
     import sys
+    atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):   # a closed or broken pipe: nothing more to say
             pass
-    if 'coverage' in sys.modules or sys.gettrace() is not None or sys.getprofile() is not None:
-        sys.exit(code)
     os._exit(code)
