@@ -96,6 +96,26 @@ def test_ros_env_gives_fast_dds_its_profile(monkeypatch, extra):
     assert ros_env(41, extra=extra)['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/my/profile.xml'
 
 
+def test_a_local_node_also_gets_initial_peers_on_its_domain_alone(monkeypatch):
+    """A node the launcher starts here (no prefix) on a localhost run: the heartbeat and initial peers at the
+    discovery ports of participant ids 0-31 of its domain (7400 + 250 domain + 10 + 2 id); not with
+    another discovery range or a user's profile."""
+    import xml.etree.ElementTree as ET
+    from fgs_nodes.graph.specs import local_node_env
+    monkeypatch.delenv('RMW_IMPLEMENTATION', raising=False)
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
+    ns = {'d': 'http://www.eprosima.com'}
+    doc = ET.parse(local_node_env(ros_env(41))['FASTRTPS_DEFAULT_PROFILES_FILE']).getroot()
+    ports = [int(p.text) for p in doc.findall('.//d:initialPeersList/d:locator/d:udpv4/d:port', ns)]
+    assert ports == [7400 + 250 * 41 + 10 + 2 * i for i in range(32)]
+    assert doc.find('.//d:data_writer/d:times/d:heartbeatPeriod/d:nanosec', ns).text == '100000000'
+    subnet = ros_env(41, extra={'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'})
+    assert local_node_env(subnet) == subnet
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/my/profile.xml')
+    assert local_node_env(ros_env(41))['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/my/profile.xml'
+
+
 # ---------------------------------------------------------------- write_params
 
 @pytest.mark.parametrize('node,mode,sim', [

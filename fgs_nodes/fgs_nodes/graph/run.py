@@ -31,7 +31,7 @@ from .. import topics as T
 from ..trace import TRACE_ENV, check_dir as check_trace_dir
 from .domain import claim_domain, lease_domain
 from .processes import start_nodes, stop
-from .specs import CLOCK_NODE, NodeSpec, prepare_run_dir, ros_env
+from .specs import CLOCK_NODE, NodeSpec, local_node_env, prepare_run_dir, ros_env
 from .summary import RunSummary, summarise
 from .supervise import (PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, Outcome, await_domain_clear,
                         bag_complete, supervise)
@@ -335,7 +335,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     interrupts = _Interrupts()
     env = ros_env(domain_id, extra=extra_env)
     probe_s = float(env.pop(PROBE_ENV, SHARE_PROBE_S))  # only the coordinator of a shared run probes
-    start = dict(run_dir=run_dir, time_mode=mode, echo=progress, on_line=events.on_line, started=procs, lease=lease)
+    local = local_node_env(env)   # a node started here, on this domain alone: discovery's initial peers too
+    start = dict(run_dir=run_dir, time_mode=mode, echo=progress, on_line=events.on_line, started=procs, lease=lease,
+                 env_for=lambda name: env if prefixes.get(name) else local)
     t0 = time.monotonic()
     try:
         with interrupts.raising():
@@ -343,7 +345,8 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
                 if share_domain:  # the coordinator alone first: its probe must not share the domain with our nodes
                     clock = [s for s in specs if s.name == CLOCK_NODE]
                     specs = [s for s in specs if s.name != CLOCK_NODE]
-                    start_nodes(clock, env={**env, PROBE_ENV: str(probe_s)}, **start)
+                    start_nodes(clock, env=env, **{**start, 'env_for': lambda name: {**start['env_for'](name),
+                                                                                      PROBE_ENV: str(probe_s)}})
                     outcome = await_domain_clear(procs[0], events, timeout_s=60.0 + probe_s,
                                                  domain_id=domain_id) or outcome
                 if outcome.ok:

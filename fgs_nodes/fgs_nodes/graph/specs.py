@@ -27,6 +27,7 @@ CLOCK_NODE = 'lockstep_clock'
 
 PROFILES_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'   # Fast DDS 2.x (Jazzy)
 HEARTBEAT_PERIOD_NS = 100_000_000   # [ns] a reliable writer's periodic heartbeat (Fast DDS: 3 s)
+LOCAL_PARTICIPANTS = 32   # a local node announces itself to this host's participant ids 0..31 on its domain
 
 
 def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
@@ -59,20 +60,35 @@ def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
     return env
 
 
-def fastdds_profile() -> Path:
+def fastdds_profile(domain_id: int | None = None, *, participants: int = LOCAL_PARTICIPANTS) -> Path:
     """The Fast DDS profile of a run's nodes (``FASTRTPS_DEFAULT_PROFILES_FILE``), written once (atomically) in
-    the temporary directory: every data writer's heartbeat period is :data:`HEARTBEAT_PERIOD_NS` (Fast DDS:
-    3 s). A reliable reader acknowledges, and asks for what it missed, on a heartbeat: a writer waiting for
-    its last sample to be acknowledged (the coordinator's last /clock tick, ``wait_for_all_acked``) waited up
-    to 3 s, and a sample lost on the way (a loaded machine, a link between hosts) came up to 3 s late. It
-    holds nothing that depends on the domain, so a process that also joins another domain (a bridge) may
-    keep it.
+    the temporary directory.
+
+    * Every data writer's heartbeat period is :data:`HEARTBEAT_PERIOD_NS` (Fast DDS: 3 s). A reliable reader
+      acknowledges, and asks for what it missed, on a heartbeat: a writer waiting for its last sample to be
+      acknowledged (the coordinator's last /clock tick, ``wait_for_all_acked``) waited up to 3 s, and a sample
+      lost on the way (a loaded machine, a link between hosts) came up to 3 s late.
+    * With ``domain_id`` (:func:`local_node_env`: a node the launcher starts on this host, on that domain and
+      no other), initial peers at the discovery ports of this host's first ``participants`` participants on
+      that domain. Localhost-only discovery has no multicast where ``lo`` carries none, and Fast DDS then
+      announces a participant to ``127.0.0.1`` at the ports of participant ids 0-3 only (its default
+      initial-peers range): of a run's eight node processes, those with ids 4-7 did not hear of each other
+      from their first announcements and met at the next periodic one, up to 3 s later. The ports are the
+      RTPS well-known metatraffic unicast ports, ``7400 + 250 * domain + 10 + 2 * id``: they belong to one
+      domain, so a process that joins another domain too (a bridge) must not have them.
     """
     from tempfile import gettempdir
-    path = Path(gettempdir()) / 'fgs-fastdds' / f'writers-hb{HEARTBEAT_PERIOD_NS}.xml'
+    name = (f'domain{int(domain_id)}-peers{participants}-' if domain_id is not None else '') + f'hb{HEARTBEAT_PERIOD_NS}'
+    path = Path(gettempdir()) / 'fgs-fastdds' / f'{name}.xml'
     if path.is_file():
         return path
-    text = ('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.eprosima.com"><profiles>'
+    peers = ''
+    if domain_id is not None:
+        locators = ''.join(f'<locator><udpv4><address>127.0.0.1</address><port>{7400 + 250 * int(domain_id) + 10 + 2 * i}'
+                           f'</port></udpv4></locator>' for i in range(participants))
+        peers = ('<participant profile_name="fgs_local_node" is_default_profile="true"><rtps><builtin>'
+                 f'<initialPeersList>{locators}</initialPeersList></builtin></rtps></participant>')
+    text = ('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.eprosima.com"><profiles>' + peers +
             '<data_writer profile_name="fgs_writer" is_default_profile="true"><times><heartbeatPeriod>'
             f'<sec>0</sec><nanosec>{HEARTBEAT_PERIOD_NS}</nanosec></heartbeatPeriod></times></data_writer>'
             '</profiles></dds>\n')
@@ -81,6 +97,16 @@ def fastdds_profile() -> Path:
     tmp.write_text(text)
     os.replace(tmp, path)
     return path
+
+
+def local_node_env(env: dict) -> dict:
+    """``env`` (:func:`ros_env`) for a node the launcher starts on this host with no prefix command, on the
+    run's domain and no other: with localhost discovery and the launcher's own profile, the profile with
+    initial peers (:func:`fastdds_profile`); otherwise ``env`` itself."""
+    if (env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST' and env.get('RMW_IMPLEMENTATION') == 'rmw_fastrtps_cpp'
+            and env.get(PROFILES_ENV) == str(fastdds_profile())):
+        return {**env, PROFILES_ENV: str(fastdds_profile(int(env['ROS_DOMAIN_ID'])))}
+    return env
 
 
 def prepare_run_dir(out_dir, scenario, *, allow_non_empty: bool = True) -> Path:
