@@ -618,3 +618,25 @@ print(out['rc'])
 '''
     r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
     assert r.stdout.strip() == str(-signal.SIGINT), r.stdout + r.stderr
+
+
+def test_the_profile_is_written_once_by_concurrent_runs(tmp_path, monkeypatch):
+    """Two runs of one process (threads: two graphs at once) writing the same new profile: neither fails."""
+    import tempfile
+    import threading
+    from fgs_nodes.graph.specs import fastdds_profile
+    monkeypatch.setattr(tempfile, 'tempdir', str(tmp_path))
+    errors, paths = [], []
+
+    def write():
+        try:
+            paths.append(fastdds_profile(77))
+        except Exception as exc:  # noqa: BLE001 - the test reports it
+            errors.append(exc)
+    threads = [threading.Thread(target=write) for _ in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [] and len(set(paths)) == 1
+    assert sorted(p.name for p in (tmp_path / 'fgs-fastdds').iterdir()) == [paths[0].name]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -77,9 +78,8 @@ def fastdds_profile(domain_id: int | None = None, *, participants: int = LOCAL_P
       RTPS well-known metatraffic unicast ports, ``7400 + 250 * domain + 10 + 2 * id``: they belong to one
       domain, so a process that joins another domain too (a bridge) must not have them.
     """
-    from tempfile import gettempdir
     name = (f'domain{int(domain_id)}-peers{participants}-' if domain_id is not None else '') + f'hb{HEARTBEAT_PERIOD_NS}'
-    path = Path(gettempdir()) / 'fgs-fastdds' / f'{name}.xml'
+    path = Path(tempfile.gettempdir()) / 'fgs-fastdds' / f'{name}.xml'
     if path.is_file():
         return path
     peers = ''
@@ -93,8 +93,9 @@ def fastdds_profile(domain_id: int | None = None, *, participants: int = LOCAL_P
             f'<sec>0</sec><nanosec>{HEARTBEAT_PERIOD_NS}</nanosec></heartbeatPeriod></times></data_writer>'
             '</profiles></dds>\n')
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f'{path.name}.{os.getpid()}.tmp')
-    tmp.write_text(text)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + '.', suffix='.tmp')   # one per writer (threads too)
+    with os.fdopen(fd, 'w') as f:
+        f.write(text)
     os.replace(tmp, path)
     return path
 
