@@ -336,8 +336,10 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     env = ros_env(domain_id, extra=extra_env)
     probe_s = float(env.pop(PROBE_ENV, SHARE_PROBE_S))  # only the coordinator of a shared run probes
     local = local_node_env(env)   # a node started here, on this domain alone: discovery's initial peers too
-    start = dict(run_dir=run_dir, time_mode=mode, echo=progress, on_line=events.on_line, started=procs, lease=lease,
-                 env_for=lambda name: env if prefixes.get(name) else local)
+
+    def env_for(name: str, **more) -> dict:
+        return {**(env if prefixes.get(name) else local), **more}
+    start = dict(run_dir=run_dir, time_mode=mode, echo=progress, on_line=events.on_line, started=procs, lease=lease)
     t0 = time.monotonic()
     try:
         with interrupts.raising():
@@ -345,12 +347,12 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
                 if share_domain:  # the coordinator alone first: its probe must not share the domain with our nodes
                     clock = [s for s in specs if s.name == CLOCK_NODE]
                     specs = [s for s in specs if s.name != CLOCK_NODE]
-                    start_nodes(clock, env=env, **{**start, 'env_for': lambda name: {**start['env_for'](name),
-                                                                                      PROBE_ENV: str(probe_s)}})
+                    start_nodes(clock, env=env, env_for=lambda name: env_for(name, **{PROBE_ENV: str(probe_s)}),
+                                **start)
                     outcome = await_domain_clear(procs[0], events, timeout_s=60.0 + probe_s,
                                                  domain_id=domain_id) or outcome
                 if outcome.ok:
-                    start_nodes(specs, env=env, **start)
+                    start_nodes(specs, env=env, env_for=env_for, **start)
                     outcome = supervise(procs, events, time_mode=mode, since=t0, domain_id=domain_id,
                                         timeout_s=default_timeout_s(sc, mode) if timeout_s is None else timeout_s)
             except KeyboardInterrupt:

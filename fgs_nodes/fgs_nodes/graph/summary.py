@@ -68,8 +68,8 @@ def summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message,
         if bag_path.exists():
             shutil.rmtree(bag_path, ignore_errors=True)
             message += '; its bag, which may hold the other graph\'s messages, was removed'
-    elif recorder_report(events, procs) is not None:   # what the recorder wrote, as it said when it closed the bag
-        counts, rejections = recorder_report(events, procs)
+    elif (report := recorder_report(events, procs)) is not None:   # what the recorder wrote, as it said closing the bag
+        counts, rejections = report
     else:
         try:
             counts = B.topic_counts(bag_path)
