@@ -1,7 +1,7 @@
 # fgs emulator -- entry points. Every target prints what it does.
 #   make setup   create .venv, install pinned requirements, repair the wheels,
 #                colcon build ros2_ws (idempotent; a no-op re-run takes ~0.1 s)
-#   make test    setup + pytest tests/ in the project environment
+#   make test    setup + pytest tests/ in the project environment (PYTEST_WORKERS=3 processes in parallel)
 #   make demo    setup + the SuperBIT single- vs multi-star study on the node graph, recorded and evaluated
 #                (DEMO_DURATION_S=30 for a shorter run)
 #   make clean   remove .venv and the colcon build/install/log trees
@@ -13,6 +13,9 @@ SHELL := /bin/bash
 FGS_SYSTEM_ROS ?= 0
 export FGS_SYSTEM_ROS
 PYTEST_ARGS ?=
+# pytest-xdist workers (the suite's graph runs wait on the wall clock as much as they compute: one more worker
+# than cores keeps both busy); each test file stays on one worker (its module fixtures run once)
+PYTEST_WORKERS ?= 3
 DEMO_DURATION_S ?=
 ENV := . ros2_ws/env.sh
 
@@ -27,7 +30,7 @@ setup:
 
 test: setup
 	@echo "==> make test: pytest tests/ in the ros2_ws/env.sh environment"
-	@$(ENV); rc=0; python -m pytest tests $(PYTEST_ARGS) || rc=$$?; \
+	@$(ENV); rc=0; python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS) || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests -- failing" >&2; exit 1; fi; \
 	exit $$rc
 

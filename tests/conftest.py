@@ -63,9 +63,12 @@ ROS_FREE_CORE_RUN = 'tests/test_import_layers.py::test_core_tests_run_without_ro
 def pytest_collection_modifyitems(config, items):
     """tests/core runs once a session. When :data:`ROS_FREE_CORE_RUN` is to run too, it runs the whole of tests/core
     in a fresh interpreter with rclpy and fgs_msgs unimportable (the stricter check), so tests/core's own items are
-    deselected here rather than run a second time (about 90 s of CI); ``pytest tests/core`` still runs them here."""
+    deselected here rather than run a second time (about 90 s of CI); ``pytest tests/core`` still runs them here.
+    The ROS-free run, the suite's longest test, is put first: under pytest-xdist it starts on one worker while
+    the others take the rest."""
     if not any(item.nodeid == ROS_FREE_CORE_RUN for item in items):
         return
+    items.sort(key=lambda item: item.nodeid != ROS_FREE_CORE_RUN)   # the longest test starts first (pytest-xdist)
     prefix = os.path.relpath(CORE_TESTS_DIR, str(config.rootpath)).replace(os.sep, '/') + '/'
     core = [item for item in items if item.nodeid.startswith(prefix)]
     if core:

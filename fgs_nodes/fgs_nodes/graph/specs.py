@@ -29,6 +29,7 @@ CLOCK_NODE = 'lockstep_clock'
 PROFILES_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'   # Fast DDS 2.x (Jazzy)
 HEARTBEAT_PERIOD_NS = 100_000_000   # [ns] a reliable writer's periodic heartbeat (Fast DDS: 3 s)
 LOCAL_PARTICIPANTS = 32   # a local node announces itself to this host's participant ids 0..31 on its domain
+INITIAL_ANNOUNCEMENTS = (40, 100_000_000)   # a local node's first announcements: (count, period [ns]) (Fast DDS: 5, 100 ms)
 
 
 def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
@@ -78,7 +79,9 @@ def fastdds_profile(domain_id: int | None = None, *, participants: int = LOCAL_P
       RTPS well-known metatraffic unicast ports, ``7400 + 250 * domain + 10 + 2 * id``: they belong to one
       domain, so a process that joins another domain too (a bridge) must not have them.
     """
-    name = (f'domain{int(domain_id)}-peers{participants}-' if domain_id is not None else '') + f'hb{HEARTBEAT_PERIOD_NS}'
+    count, period_ns = INITIAL_ANNOUNCEMENTS
+    name = (f'domain{int(domain_id)}-peers{participants}-ann{count}x{period_ns}-' if domain_id is not None else '') + \
+        f'hb{HEARTBEAT_PERIOD_NS}'
     path = Path(tempfile.gettempdir()) / 'fgs-fastdds' / f'{name}.xml'
     if path.is_file():
         return path
@@ -87,6 +90,8 @@ def fastdds_profile(domain_id: int | None = None, *, participants: int = LOCAL_P
         locators = ''.join(f'<locator><udpv4><address>127.0.0.1</address><port>{7400 + 250 * int(domain_id) + 10 + 2 * i}'
                            f'</port></udpv4></locator>' for i in range(participants))
         peers = ('<participant profile_name="fgs_local_node" is_default_profile="true"><rtps><builtin>'
+                 f'<discovery_config><initialAnnouncements><count>{count}</count><period><sec>0</sec>'
+                 f'<nanosec>{period_ns}</nanosec></period></initialAnnouncements></discovery_config>'
                  f'<initialPeersList>{locators}</initialPeersList></builtin></rtps></participant>')
     text = ('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.eprosima.com"><profiles>' + peers +
             '<data_writer profile_name="fgs_writer" is_default_profile="true"><times><heartbeatPeriod>'
