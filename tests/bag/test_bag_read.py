@@ -70,19 +70,32 @@ def test_corrupt_sqlite3_is_refused(tmp_path):
         B.open_bag(path)
 
 
-def test_fewer_messages_than_the_metadata_lists_is_refused_by_every_reader(two_topics, monkeypatch):
-    path, _ = two_topics
+def test_fewer_messages_than_the_metadata_lists(two_topics, monkeypatch, capsys):
+    """rosbags reads fewer than the metadata lists: a sqlite3 bag is refused; a finished MCAP is read again
+    past its broken records (here: none, so every message), and what stays missing is counted as unreadable."""
+    path, storage = two_topics
     from rosbags.rosbag2 import Reader
     real = Reader.messages
 
     def short(self, *args, **kwargs):
         yield from list(real(self, *args, **kwargs))[:-1]
     monkeypatch.setattr(Reader, 'messages', short)
-    for read in (B.open_bag, B.raw_messages, B.read_messages):
-        with pytest.raises(B.BagError, match='truncated: metadata lists 20 messages, 19 readable'):
-            read(path)
-    with pytest.raises(B.BagError, match='metadata lists 10 messages, 9 readable'):   # a topic subset (read_bag)
-        list(B.messages(path, topics=[A]))
+    if storage == 'sqlite3':
+        for read in (B.open_bag, B.raw_messages, B.read_messages):
+            with pytest.raises(B.BagError, match='truncated: metadata lists 20 messages, 19 readable'):
+                read(path)
+        with pytest.raises(B.BagError, match='metadata lists 10 messages, 9 readable'):   # a topic subset
+            list(B.messages(path, topics=[A]))
+        return
+    assert len(B.open_bag(path).messages) == 20 and sum(map(len, B.raw_messages(path).values())) == 20
+    damage = {}
+    assert len(list(B.messages(path, topics=[A], damage=damage))) == 10 and not B.read.damage_counts(damage)
+    meta = path / 'metadata.yaml'   # the metadata lists one more of a topic than the file holds
+    text = meta.read_text()
+    meta.write_text(text.replace('message_count: 20', 'message_count: 21').replace('message_count: 10', 'message_count: 11', 1))
+    damaged = B.open_bag(path).damaged
+    assert list(damaged.values()) == [{'unreadable': 1}]
+    assert f'damaged bag: 1 messages skipped (1 unreadable: {next(iter(damaged))} 1)' in capsys.readouterr().err
 
 
 # select(topics, exclude, start_offset_s) -> expected (log time index, topic) of the selection

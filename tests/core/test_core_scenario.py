@@ -1,4 +1,5 @@
 """Scenario files: validated on load, errors name the file and the key."""
+import re
 from pathlib import Path
 
 import pytest
@@ -112,6 +113,22 @@ def test_a_key_given_twice_is_refused_with_its_lines(tmp_path):
     with pytest.raises(ScenarioError, match=r"twice.yaml: not valid YAML: line 6, column 5: "
                                             r"key 'decay_s' given twice \(first on line 5\)"):
         load_scenario(f)
+
+
+def test_a_binary_file_names_itself(tmp_path):
+    """A scenario that is not text (2 KiB of random bytes), and an extended one that is not: the file is named."""
+    import numpy as np
+    f = tmp_path / "binary.yaml"
+    f.write_bytes(b"\xfd" + np.random.default_rng(3).bytes(2047))
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(str(f))}: not a text \(UTF-8\) file: byte 0 \(0xfd\)"):
+        load_scenario(f)
+    child = tmp_path / "child.yaml"
+    child.write_text(f"scenario:\n  extends: {f}\n")
+    with pytest.raises(ScenarioError, match=re.escape(str(f))):
+        load_scenario(child)
+    from fgs_nodes.core.attitude_series import AttitudeSeriesError, load_attitude_csv
+    with pytest.raises(AttitudeSeriesError, match=rf"^{re.escape(str(f))}: not a readable attitude CSV"):
+        load_attitude_csv(f)
 
 
 @pytest.mark.parametrize("block,key,text", [

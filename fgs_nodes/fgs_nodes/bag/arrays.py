@@ -22,7 +22,7 @@ from ..core.engine import CameraRecord
 from ..core.estimator import MODES
 from ..core.gate import GateState, LatestRejections, check_sequence
 from ..core.timebase import stamp_s
-from .read import decoder, messages, read_metadata, topic_infos
+from .read import damage_counts, decoded, read_metadata, topic_infos
 from .recover import needs_recovery, one_warning, recover
 
 CENTROID_SUFFIX = '/centroid'
@@ -81,8 +81,9 @@ class BagData:
         (its last ``/diagnostics`` status, :mod:`fgs_nodes.core.gate`); None when the bag has no
         ``/diagnostics`` (an engine run: nothing is received).
     skipped : dict
-        ``{topic: {reason: n}}``: recorded per-step messages left out of the arrays (a stray
-        publisher's: malformed, non-finite, a repeated or far-jumping step; see ``_screen``).
+        ``{topic: {reason: n}}``: recorded messages left out of the arrays: a damaged bag's, on any topic
+        (``unreadable``, ``undecodable``: :func:`~.read.decoded`), and per-step ones a stray publisher's
+        (malformed, non-finite, a repeated or far-jumping step; see ``_screen``).
     parameter_changes : list of dict
         Tunable parameters set during the run, in time order: ``{"t_s", "node", "name", "value"}``
         (``/fgs/parameters/applied``: ``t_s`` is the stamp of the step they apply from).
@@ -204,7 +205,7 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     reason = needs_recovery(meta.folder)
     recovered = recover(meta.folder, reason=reason).describe() if reason else None
     infos = topic_infos(meta.folder)
-    ts = decoder(infos)
+    damage: dict = {}
     att, tru, est, cmd, st = [], [], [], [], []
     cams: dict[str, list] = {}
     cam_meta: dict[str, str] = {}  # camera -> role
@@ -216,8 +217,7 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     changes: list[dict] = []
     total = max(1, sum(infos[t].count for t in wanted))
     done, next_report = 0, 0.1
-    for _t, topic, raw in messages(meta.folder, topics=wanted):
-        m = ts.deserialize_cdr(raw, infos[topic].msgtype)
+    for _t, topic, m in decoded(meta.folder, topics=wanted, damage=damage):
         if topic == T.ATTITUDE:
             att.append((m.step, stamp_s(m.header.stamp), m.pitch_rad, m.cross_pitch_rad, m.roll_rad))
         elif topic == T.PLANT_TRUTH:
@@ -258,7 +258,7 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
             progress(done / total)
             next_report += 0.1
 
-    skipped: dict[str, dict[str, int]] = {}
+    skipped: dict[str, dict[str, int]] = {t: dict(v) for t, v in damage_counts(damage).items()}
     att = _screen(T.ATTITUDE, att, skipped, finite=(2, 3, 4))
     tru = _screen(T.PLANT_TRUTH, tru, skipped, key=lambda r: (r[5].shape, r[6].shape, r[7]), finite=(2, 3, 5, 6))
     est = _screen(T.ESTIMATE, est, skipped, key=lambda r: (r[5].shape, r[6].shape, r[7], r[8]), finite=(2, 3, 5, 9))
@@ -346,7 +346,7 @@ def _screen(topic: str, rows: list, skipped: dict, *, key=None, finite=()) -> li
             kept.append(r)
         else:
             bad[reason] = bad.get(reason, 0) + 1
-    bad = {r: n for r, n in sorted(bad.items()) if n}
+    bad = {r: n for r, n in sorted({**skipped.get(topic, {}), **bad}.items()) if n}
     if bad:
         skipped[topic] = bad
     return kept
@@ -362,9 +362,7 @@ def read_rejections(path: str | os.PathLike) -> dict[str, dict[str, dict[str, in
     infos = topic_infos(meta.folder)
     if T.DIAGNOSTICS not in infos:
         return None
-    ts = decoder(infos)
     diag = LatestRejections()
-    for _t, _topic, raw in messages(meta.folder, topics=[T.DIAGNOSTICS]):
-        m = ts.deserialize_cdr(raw, infos[T.DIAGNOSTICS].msgtype)
+    for _t, _topic, m in decoded(meta.folder, topics=[T.DIAGNOSTICS]):
         diag.take(stamp_s(m.header.stamp), m.status)
     return diag.counts()

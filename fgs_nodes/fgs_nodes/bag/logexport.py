@@ -76,7 +76,7 @@ def export_log(bag, out, *, angle_unit: str = 'arcsec', length_unit: str = 'um',
     """
     import yaml
     from ..core.scenario import ScenarioError
-    from .read import bag_scenario, decoder, messages, topic_infos
+    from .read import bag_scenario, decoded, topic_infos
     if angle_unit not in ANGLE_UNITS:
         raise BagError(f'--angle-unit: unknown unit {angle_unit!r} (expected one of {", ".join(ANGLE_UNITS)})')
     if length_unit not in LENGTH_UNITS_MM:
@@ -95,10 +95,9 @@ def export_log(bag, out, *, angle_unit: str = 'arcsec', length_unit: str = 'um',
         sc = bag_scenario(bag)
     except (BagError, ScenarioError):
         sc = None
-    ts = decoder(infos)
     rows: dict[str, list] = {t: [] for t in topics}
-    for _t, topic, raw in messages(bag, topics=list(topics)):
-        rows[topic].append(ts.deserialize_cdr(raw, infos[topic].msgtype))
+    for _t, topic, m in decoded(bag, topics=list(topics)):
+        rows[topic].append(m)
     a = ANGLE_UNITS[angle_unit]
     lu = LENGTH_UNITS_MM[length_unit]
     mapping: dict = {'version': 1, 'name': sc.name if sc is not None else Path(bag).name}

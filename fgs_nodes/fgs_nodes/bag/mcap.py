@@ -6,7 +6,10 @@ reads the records one after the other from the start and stops at the first
 incomplete (or corrupt) one. Inside an uncompressed chunk that was cut, the
 complete message records before the cut are recovered too, so a scan recovers at
 least what a chunk-by-chunk sequential reader (``mcap``'s ``StreamReader``) finds.
-:func:`has_footer` tells a finished file. ROS-free.
+With ``resync`` (a finished file whose bytes were damaged in the middle) it does not stop: past a broken
+record it looks for the next one that is sound (:func:`_sound_message`, :func:`_sound_chunk`) and goes on
+from there, dropping the message just before the damage too (its tail may be overwritten: MCAP as rosbags
+writes it has no checksums). :func:`has_footer` tells a finished file. ROS-free.
 """
 from __future__ import annotations
 
@@ -63,6 +66,8 @@ class McapScan:
         The footer was reached.
     stop : str
         Why the scan stopped before the footer ('' when complete).
+    damaged : list of str
+        With ``resync``: where a broken record was passed over, one line each (empty: none).
     """
     path: Path
     size: int
@@ -72,6 +77,7 @@ class McapScan:
     good_bytes: int = 0
     complete: bool = False
     stop: str = ''
+    damaged: list = field(default_factory=list)
 
 
 def _string(buf, pos: int, end: int) -> tuple[str, int]:
@@ -100,11 +106,46 @@ def _map(buf, pos: int, end: int) -> tuple[dict, int]:
     return out, stop
 
 
+_TOP_OPS = frozenset(range(0x01, 0x10))   # the MCAP opcodes of the specification
+RESYNC_MAX_BYTES = 64 * 2 ** 20            # [bytes] how far past a broken record a resync looks
+
+
+def _sound_message(buf, pos: int, end: int, channels, t_range) -> int:
+    """The end of a message record at ``buf[pos]`` that is sound (opcode, a length inside ``end``, a known
+    channel, a log time inside the chunk's ``t_range``), or 0."""
+    if pos + 9 + _MSG.size > end or buf[pos] != OP_MESSAGE:
+        return 0
+    length, = _U64.unpack_from(buf, pos + 1)
+    stop = pos + 9 + length
+    if length < _MSG.size or stop > end:
+        return 0
+    cid, _seq, log_time, _pub = _MSG.unpack_from(buf, pos + 9)
+    if cid not in channels or not (t_range[0] <= log_time <= t_range[1]):
+        return 0
+    return stop
+
+
+def _sound_chunk(buf, pos: int, end: int) -> bool:
+    """A chunk record at ``buf[pos]`` whose lengths agree: record length = 40 + compression name +
+    compressed size, inside ``end``, and its start time not after its end time."""
+    if pos + 9 + _CHUNK.size + 4 > end or buf[pos] != OP_CHUNK:
+        return False
+    length, = _U64.unpack_from(buf, pos + 1)
+    t0, t1, _size, _crc = _CHUNK.unpack_from(buf, pos + 9)
+    n_comp, = _U32.unpack_from(buf, pos + 9 + _CHUNK.size)
+    q = pos + 9 + _CHUNK.size + 4 + n_comp
+    if t0 > t1 or n_comp > 16 or q + 8 > end or pos + 9 + length > end:
+        return False
+    n, = _U64.unpack_from(buf, q)
+    return length == _CHUNK.size + 4 + n_comp + 8 + n
+
+
 class _Scanner:
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, resync: bool = False):
         self.scan = McapScan(path, 0)
         self.schemas: dict[int, tuple[str, str, str]] = {}
         self.cut_op = None
+        self.resync = resync
 
     def record(self, op: int, buf, pos: int, end: int, *, top: bool) -> None:
         """Handle one complete record whose content is ``buf[pos:end]``."""
@@ -147,13 +188,20 @@ class _Scanner:
             op = buf[pos]
             length, = _U64.unpack_from(buf, pos + 1)
             body = pos + 9
+            if top and self.resync and (op not in _TOP_OPS or body + length > end or (
+                    op == OP_CHUNK and not _sound_chunk(buf, pos, end))):
+                pos = self.resync_top(buf, pos, end)
+                continue
             if body + length > end:
                 if top:
                     self.cut_op = op
                 if op == OP_CHUNK and top:
                     self.chunk(buf, body, end, end_is_cut=True)
                 raise _Cut
-            self.record(op, buf, body, body + length, top=top)
+            if top and self.resync and op == OP_CHUNK:
+                self.chunk_resync(buf, body, body + length)
+            else:
+                self.record(op, buf, body, body + length, top=top)
             pos = body + length
             if top:
                 self.scan.good_bytes = pos
@@ -161,6 +209,69 @@ class _Scanner:
                     self.scan.complete = True
                     return pos
         return pos
+
+    def resync_top(self, buf, pos: int, end: int) -> int:
+        """``resync``: a broken record at ``pos`` (top level): the offset of the next sound chunk
+        (:func:`_sound_chunk`), or ``end`` when there is none within :data:`RESYNC_MAX_BYTES`."""
+        limit = min(end, pos + RESYNC_MAX_BYTES)
+        hay, q = bytes(buf[pos:limit]), 1
+        while True:
+            q = hay.find(bytes([OP_CHUNK]), q)
+            if q < 0:
+                self.scan.damaged.append(f'bytes {pos}..{end}: broken, no sound chunk after them')
+                return end
+            if _sound_chunk(buf, pos + q, end):
+                self.scan.damaged.append(f'bytes {pos}..{pos + q}: broken records passed over')
+                return pos + q
+            q += 1
+
+    def chunk_resync(self, buf, pos: int, end: int) -> None:
+        """``resync``: a chunk record's content, its messages read one by one; past a broken one the next
+        sound message (:func:`_sound_message`, followed by another sound one or the chunk's end) is looked for,
+        and the message just before the damage is dropped too. A compressed chunk is read whole or not at all."""
+        t0, t1, size, crc = _CHUNK.unpack_from(buf, pos)
+        comp, p = _string(buf, pos + _CHUNK.size, end)
+        n, = _U64.unpack_from(buf, p)
+        p += 8
+        if comp or crc:
+            try:
+                self.chunk(buf, pos, end, end_is_cut=False)
+            except BagError as exc:
+                self.scan.damaged.append(f'chunk at byte {pos - 9}: {exc}')
+            return
+        msgs, channels, q, stop = self.scan.messages, self.scan.channels, p, p + n
+        last_end = -1   # where the last message kept ends
+        while q < stop:
+            nxt = _sound_message(buf, q, stop, channels, (t0, t1))
+            if nxt:
+                self.record(OP_MESSAGE, buf, q + 9, nxt, top=False)
+                q = last_end = nxt
+                continue
+            if buf[q] in (OP_SCHEMA, OP_CHANNEL) and q + 9 <= stop:
+                length, = _U64.unpack_from(buf, q + 1)
+                if q + 9 + length <= stop:
+                    try:
+                        self.record(buf[q], buf, q + 9, q + 9 + length, top=False)
+                        q += 9 + length
+                        continue
+                    except (BagError, _Cut, struct.error, IndexError, ValueError):
+                        pass
+            if last_end == q:
+                msgs.pop()   # the message just before the damage: its tail may be damaged too
+            hay, r = bytes(buf[q:stop]), 1
+            while True:
+                r = hay.find(bytes([OP_MESSAGE]), r)
+                if r < 0:
+                    r = stop
+                    break
+                e = _sound_message(buf, q + r, stop, channels, (t0, t1))
+                if e and (e == stop or _sound_message(buf, e, stop, channels, (t0, t1))):
+                    r += q
+                    break
+                r += 1
+            self.scan.damaged.append(f'chunk at byte {pos - 9}: bytes {q}..{r} broken, passed over')
+            q = r
+
 
     def chunk(self, buf, pos: int, end: int, *, end_is_cut: bool) -> None:
         """A chunk record's content; with ``end_is_cut`` the chunk was cut at ``end`` (uncompressed
@@ -199,8 +310,9 @@ class _Scanner:
                 raise BagError(f'chunk at offset {pos - 9} holds an incomplete record') from None
 
 
-def scan_mcap(path) -> McapScan:
-    """Read an MCAP file record by record from the start; stop at the first incomplete or corrupt one.
+def scan_mcap(path, *, resync: bool = False) -> McapScan:
+    """Read an MCAP file record by record from the start; stop at the first incomplete or corrupt one
+    (with ``resync``: pass over a broken record to the next sound one, listed in ``damaged``).
 
     Raises
     ------
@@ -209,7 +321,7 @@ def scan_mcap(path) -> McapScan:
     """
     import mmap
     path = Path(path)
-    sc = _Scanner(path)
+    sc = _Scanner(path, resync)
     try:
         with open(path, 'rb') as f:
             size = os.fstat(f.fileno()).st_size

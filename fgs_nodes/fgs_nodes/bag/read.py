@@ -17,6 +17,7 @@ MCAP and sqlite3 storage. Errors are :class:`~fgs_nodes.bag.metadata.BagError`.
 """
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -95,6 +96,8 @@ class BagContents:
         ``(log time [ns], topic, raw CDR)`` in log-time order (stable).
     custom_data : dict[str, str]
         The metadata's custom data (scenario YAML, seed, time mode).
+    damaged : dict
+        ``{topic: {reason: n}}``: a damaged bag's messages left out (:data:`DAMAGE_REASONS`); empty when none.
     """
 
     path: Path
@@ -102,6 +105,7 @@ class BagContents:
     topics: dict[str, TopicInfo]
     messages: list[Message]
     custom_data: dict[str, str] = field(default_factory=dict)
+    damaged: dict = field(default_factory=dict)
 
     @property
     def start_ns(self) -> int:
@@ -182,7 +186,7 @@ def _recovered_infos(rec) -> dict[str, TopicInfo]:
 
 
 def _records(folder: Path, topics: Iterable[str] | None = None, *, infos: dict | None = None,
-             strict: bool = False) -> Iterator[Message]:
+             strict: bool = False, damage: dict | None = None) -> Iterator[Message]:
     """Every message of the bag's storage, in storage order — the one reader of storage files.
 
     Fills ``infos`` (if given) with the topics before the first message.
@@ -194,7 +198,10 @@ def _records(folder: Path, topics: Iterable[str] | None = None, *, infos: dict |
     changed (``fgs repair`` rewrites it). With ``strict`` (replay's :func:`open_bag`, which must
     play complete data) a bag whose ``metadata.yaml`` lists more messages than were recovered
     stays an error. A finished MCAP (footer present) or a sqlite3 bag is read with rosbags; a
-    storage error or fewer messages than the metadata lists is a ``BagError`` there.
+    storage error or fewer messages than the metadata lists is a ``BagError`` there, except for a
+    finished MCAP, which is then read again past its broken records (:func:`_resynced`): the messages
+    lost are counted per topic in ``damage`` (``{topic: {'unreadable': n}}``, if given) and what was
+    damaged is said there too.
     """
     from . import recover as R
     reason = R.needs_recovery(folder)
@@ -213,27 +220,115 @@ def _records(folder: Path, topics: Iterable[str] | None = None, *, infos: dict |
                 yield m
         return
     from rosbags.rosbag2 import Reader
+    wanted = None if topics is None else set(topics)
     try:
         with Reader(folder) as r:
             merged = _merge_connections(r.connections)
-            if infos is not None:
-                infos.update(merged)
-            wanted = None if topics is None else set(topics)
             conns = [c for c in r.connections if wanted is None or c.topic in wanted]
-            n = 0
-            if conns:
-                for conn, t, raw in r.messages(connections=conns):
-                    n += 1
-                    yield int(t), conn.topic, bytes(raw)
+            # read whole before yielding: a damaged bag found half-way is read again by resync, from the start
+            got = [(int(t), conn.topic, bytes(raw)) for conn, t, raw in r.messages(connections=conns)] if conns else []
             expected = sum(int(c.msgcount or 0) for c in conns)
-            if n < expected:
-                raise BagError(f'bag is truncated: metadata lists {expected} messages, {n} readable')
-    except BagError as exc:
-        raise BagError(f'{folder}: {exc}') from None
+            if len(got) < expected:
+                raise BagError(f'metadata lists {expected} messages, {len(got)} readable')
     except Exception as exc:  # rosbags raises various errors on truncated / corrupt storage files
-        raise BagError(f'{folder}: bag is truncated or corrupt ({type(exc).__name__}: {exc})'
-                       + ('; `fgs repair` rewrites an MCAP bag from its complete messages'
-                          if any(folder.glob('*.mcap')) else '')) from None
+        why = str(exc) if isinstance(exc, BagError) else f'{type(exc).__name__}: {exc}'
+        rec = _resynced(folder, why)
+        if rec is None:
+            if isinstance(exc, BagError):
+                raise BagError(f'{folder}: bag is truncated: {exc}') from None
+            raise BagError(f'{folder}: bag is truncated or corrupt ({why})'
+                           + ('; `fgs repair` rewrites an MCAP bag from its complete messages'
+                              if any(folder.glob('*.mcap')) else '')) from None
+        merged = _recovered_infos(rec)
+        counts = rec.counts
+        for topic, (_ty, listed, _h) in rec.listed_topics.items():
+            lost = listed - counts.get(topic, 0)
+            if lost > 0 and damage is not None and (wanted is None or topic in wanted):
+                damage.setdefault(topic, {})['unreadable'] = lost
+        if damage is not None:
+            more = f' (+{len(rec.damaged) - 3} more)' if len(rec.damaged) > 3 else ''
+            damage.setdefault(_WHERE, []).append('; '.join([why, *rec.damaged[:3]]) + more)
+        got = [m for m in rec.messages if wanted is None or m[1] in wanted]
+    if infos is not None:
+        infos.update(merged)
+    yield from got
+
+
+_WHERE = ''   # the key of a damage dict under which _records says what was damaged (a list of lines)
+DAMAGE_REASONS = ('unreadable', 'undecodable')   # a damaged bag's messages skipped: storage, CDR
+
+
+def _resynced(folder: Path, why: str):
+    """A finished MCAP bag that rosbags cannot read whole (bytes damaged in the middle): every sound message,
+    read past the broken records (:func:`~fgs_nodes.bag.recover.recover` with ``resync``); None for a bag
+    that is not so (sqlite3, a data file missing). ``BagError`` when nothing is readable."""
+    from . import recover as R
+    try:
+        info = R._metadata_doc(folder)
+    except BagError:
+        return None
+    if info is None or str(info.get('storage_identifier', '')) != 'mcap':
+        return None
+    files = R.data_files(folder, info)
+    if not files or not all(f.is_file() for f in files):
+        return None
+    try:
+        return R.recover(folder, reason=f'damaged ({why})', resync=True)
+    except BagError as exc:
+        raise BagError(f'{folder}: bag is damaged and nothing in it is readable ({why}): {exc}') from None
+
+
+def damage_counts(damage: dict) -> dict[str, dict[str, int]]:
+    """``{topic: {reason: n}}`` of a damage dict (:data:`DAMAGE_REASONS`), without its description."""
+    return {t: dict(v) for t, v in sorted(damage.items()) if t != _WHERE and v}
+
+
+def warn_damage(folder, damage: dict) -> None:
+    """One line on stderr: a damaged bag's messages skipped, per topic and reason (once per :func:`~.recover.one_warning` call)."""
+    counts = damage_counts(damage)
+    if not counts:
+        return
+    from .recover import _warned
+    seen = _warned.get()
+    key = f'damage {folder}'
+    if seen is not None:
+        if key in seen:
+            return
+        seen.add(key)
+    n = sum(sum(v.values()) for v in counts.values())
+    per = ', '.join(f'{t} {sum(v.values())}' for t, v in counts.items())
+    reasons = {r: sum(v.get(r, 0) for v in counts.values()) for r in DAMAGE_REASONS}
+    what = ' and '.join(f'{n_r} {r}' for r, n_r in reasons.items() if n_r)
+    where = '; '.join(damage.get(_WHERE, []))
+    print(f'fgs: warning: {folder}: damaged bag: {n} messages skipped ({what}: {per})'
+          + (f'; {where}' if where else '') + '; the rest is read (bag unchanged)', file=sys.stderr, flush=True)
+
+
+def checked(ts, infos: dict, stream, damage: dict) -> Iterator[tuple[int, str, bytes, object]]:
+    """``(log time, topic, raw, message)`` of each message of ``stream`` that decodes; one that does not (a
+    damaged bag's) is counted as ``undecodable`` in ``damage[topic]`` and left out — the one decoding check."""
+    for t, topic, raw in stream:
+        try:
+            m = ts.deserialize_cdr(raw, infos[topic].msgtype)
+        except Exception:  # noqa: BLE001 - rosbags' SerdeError, struct / index / unicode errors on damaged bytes
+            d = damage.setdefault(topic, {})
+            d['undecodable'] = d.get('undecodable', 0) + 1
+            continue
+        yield t, topic, raw, m
+
+
+def decoded(path, *, topics: Iterable[str] | None = None, damage: dict | None = None
+            ) -> Iterator[tuple[int, str, object]]:
+    """``(log time [ns], topic, deserialised message)`` of the bag, in storage order: a damaged bag's
+    unreadable and undecodable messages left out, counted per topic in ``damage`` (``{topic: {reason: n}}``,
+    :data:`DAMAGE_REASONS`) and said once on stderr (:func:`warn_damage`) when the iteration ends."""
+    folder = bag_folder(path)
+    damage = {} if damage is None else damage
+    infos = topic_infos(folder)
+    ts = decoder(infos)
+    for t, topic, _raw, m in checked(ts, infos, _records(folder, topics, damage=damage), damage):
+        yield t, topic, m
+    warn_damage(folder, damage)
 
 
 @one_warning
@@ -245,7 +340,7 @@ def topic_infos(path) -> dict[str, TopicInfo]:
     return infos
 
 
-def messages(path, *, topics: Iterable[str] | None = None) -> Iterator[Message]:
+def messages(path, *, topics: Iterable[str] | None = None, damage: dict | None = None) -> Iterator[Message]:
     """Iterate ``(log time [ns], topic, raw CDR bytes)`` of the bag, in storage order.
 
     Parameters
@@ -254,28 +349,36 @@ def messages(path, *, topics: Iterable[str] | None = None) -> Iterator[Message]:
         rosbag2 folder, or its ``.mcap`` / ``.db3`` file.
     topics : iterable of str, optional
         Only these topics (all when None).
+    damage : dict, optional
+        A damaged bag's unreadable messages, counted per topic (see :func:`_records`); use
+        :func:`decoded` for messages that also decode.
     """
-    yield from _records(bag_folder(path), topics)
+    yield from _records(bag_folder(path), topics, damage=damage)
 
 
 @one_warning
 def raw_messages(path) -> dict[str, list[tuple[int, bytes]]]:
-    """``{topic: [(log time [ns], raw CDR bytes), ...]}`` in bag order (every topic, even empty)."""
+    """``{topic: [(log time [ns], raw CDR bytes), ...]}`` in bag order (every topic, even empty); those of a
+    damaged bag that do not decode left out (:func:`checked`)."""
+    folder = bag_folder(path)
     infos: dict[str, TopicInfo] = {}
+    damage: dict = {}
     out: dict[str, list] = {}
-    for t, topic, raw in _records(bag_folder(path), infos=infos):
+    stream = list(_records(folder, infos=infos, damage=damage))
+    for t, topic, raw, _m in checked(decoder(infos), infos, stream, damage):
         out.setdefault(topic, []).append((t, raw))
+    warn_damage(folder, damage)
     return {topic: out.get(topic, []) for topic in infos}
 
 
 @one_warning
 def read_messages(path) -> dict[str, list]:
-    """``{topic: [deserialised rosbags message, ...]}`` in bag order (every topic, even empty)."""
+    """``{topic: [deserialised rosbags message, ...]}`` in bag order (every topic, even empty; a damaged
+    bag's unreadable messages left out, :func:`decoded`)."""
     infos = topic_infos(path)
-    ts = decoder(infos)
     out: dict[str, list] = {t: [] for t in infos}
-    for _t, topic, raw in messages(path):
-        out[topic].append(ts.deserialize_cdr(raw, infos[topic].msgtype))
+    for _t, topic, m in decoded(path):
+        out[topic].append(m)
     return out
 
 
@@ -300,8 +403,8 @@ def bag_scenario(path):
     meta = read_metadata(path)
     text = meta.scenario_yaml
     if not text:
-        for _t, _topic, raw in messages(path, topics=[T.SCENARIO]):
-            text = decoder({}).deserialize_cdr(raw, T.MSG_TYPES[T.SCENARIO]).data
+        for _t, _topic, m in decoded(path, topics=[T.SCENARIO]):
+            text = m.data
             break
     if not text:
         raise BagError(f'{meta.folder}: no scenario recorded (none in the custom data, no {T.SCENARIO} message)')
@@ -327,13 +430,22 @@ def open_bag(path) -> BagContents:
     BagError
         Missing folder, a data file missing or corrupt, fewer messages than the metadata lists
         (a truncated bag: replay plays complete data only; ``fgs repair`` first), a topic
-        recorded with two types. An MCAP recording cut short without ``metadata.yaml`` (the
-        recorder killed) is recovered, with a warning.
+        recorded with two types, nothing readable. An MCAP recording cut short without ``metadata.yaml`` (the
+        recorder killed) is recovered, with a warning; a finished one damaged in the middle is read past its
+        broken records, and every message that does not decode is left out (:func:`checked`), with a warning
+        (:func:`warn_damage`) and the counts in :attr:`BagContents.damaged`.
     """
     meta = read_metadata(path)
     infos: dict[str, TopicInfo] = {}
-    msgs = sorted(_records(meta.folder, infos=infos, strict=True), key=lambda m: m[0])
-    return BagContents(meta.folder, meta.storage, infos, msgs, dict(meta.custom))
+    damage: dict = {}
+    stream = list(_records(meta.folder, infos=infos, strict=True, damage=damage))
+    # every message must decode (a player would publish a damaged bag's broken bytes, HIL fail on them)
+    stream = [(t, topic, raw) for t, topic, raw, _m in checked(decoder(infos), infos, stream, damage)]
+    if damage and not stream:
+        raise BagError(f'{meta.folder}: bag is damaged and no message in it decodes')
+    warn_damage(meta.folder, damage)
+    msgs = sorted(stream, key=lambda m: m[0])
+    return BagContents(meta.folder, meta.storage, infos, msgs, dict(meta.custom), damage_counts(damage))
 
 
 def decoder(bag):

@@ -50,6 +50,8 @@ class Recovery:
         Why the bag needed recovering.
     stops : list of str
         Per file, where its scan stopped ('' for a complete file).
+    damaged : list of str
+        Read with ``resync`` (a damaged bag, :func:`~.mcap.scan_mcap`): where broken records were passed over.
     """
     folder: Path
     files: list
@@ -60,6 +62,7 @@ class Recovery:
     listed_topics: dict
     reason: str
     stops: list
+    damaged: list = None
 
     @property
     def total(self) -> int:
@@ -203,8 +206,9 @@ def _custom_from(rosbag2_metadata: str | None, messages) -> dict[str, str]:
     return {}
 
 
-def recover(folder, *, reason: str | None = None) -> Recovery:
-    """Every complete message of the MCAP bag at ``folder``, read sequentially (cached per file state).
+def recover(folder, *, reason: str | None = None, resync: bool = False) -> Recovery:
+    """Every complete message of the MCAP bag at ``folder``, read sequentially (cached per file state);
+    with ``resync`` (a finished bag damaged in the middle) past each broken record too (:func:`~.mcap.scan_mcap`).
 
     Raises
     ------
@@ -219,13 +223,13 @@ def recover(folder, *, reason: str | None = None) -> Recovery:
     files = data_files(folder, info)
     if not files:
         raise BagError(f'{folder}: metadata.yaml missing and no .mcap file: nothing to recover')
-    key = _folder_state(folder, files)
+    key = _folder_state(folder, files) + (resync,)
     if key in _CACHE:
         return _CACHE[key]
     missing = [f.name for f in files if not f.is_file()]
     if missing:
         raise BagError(f'{folder}: data file(s) missing: {", ".join(missing)}')
-    scans = [scan_mcap(f) for f in files]
+    scans = [scan_mcap(f, resync=resync) for f in files]
     channels, messages = [], []
     for s in scans:
         channels.extend(s.channels.values())
@@ -242,7 +246,8 @@ def recover(folder, *, reason: str | None = None) -> Recovery:
     if not custom:
         custom = _custom_from(next((s.rosbag2_metadata for s in scans if s.rosbag2_metadata), None), messages)
     rec = Recovery(folder, files, channels, messages, custom, listed, listed_topics,
-                   reason or needs_recovery(folder) or 'read sequentially', [s.stop for s in scans])
+                   reason or needs_recovery(folder) or 'read sequentially', [s.stop for s in scans],
+                   [d for s in scans for d in s.damaged])
     if not messages:
         raise BagError(f'{folder}: {rec.reason}: no complete message to recover'
                        + ''.join(f' ({x})' for x in rec.stops if x))

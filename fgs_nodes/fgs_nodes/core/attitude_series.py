@@ -245,8 +245,11 @@ def load_attitude_csv(path: str | Path, *, interpolation: str = "linear",
     where = str(p)
     if not p.is_file():
         raise AttitudeSeriesError(f"{where}: attitude CSV not found")
-    with p.open(newline="") as f:
-        rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#") and any(c.strip() for c in r)]
+    try:
+        with p.open(newline="", encoding="utf-8-sig") as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#") and any(c.strip() for c in r)]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise AttitudeSeriesError(f"{where}: not a readable attitude CSV ({exc})") from None
     if not rows:
         raise AttitudeSeriesError(f"{where}: empty file (expected a header such as t_s,roll_arcsec)")
     t_col, t_scale, axes = _parse_header(rows[0], where)

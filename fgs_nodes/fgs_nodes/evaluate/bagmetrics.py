@@ -318,8 +318,8 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
     if part is not None:
         out["partial"] = part
     rows = slice(None)
-    if part is not None and data.command_step.size:   # a cut run: only the steps with both truth and command
-        rows = np.isin(data.truth_step, data.command_step)
+    if data.command_step.size and (part is not None or not np.array_equal(data.truth_step, data.command_step)):
+        rows = np.isin(data.truth_step, data.command_step)   # a cut or damaged run: the steps with truth and command
     truth_step, truth_t_s = data.truth_step[rows], data.truth_t_s[rows]
     if truth_step.size and data.command_step.size:
         t = _series_t(data, truth_step, truth_t_s, sc)
@@ -343,7 +343,11 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
           if sc is not None and data.attitude_t_s.size else 0.0)
     out["parameter_changes"] = [dict(c, t_run_s=c["t_s"] - t0) for c in data.parameter_changes]
     # {topic: {reason: n}}: recorded messages the evaluation left out (failed the checks; a stray publisher's)
-    out["recorded_messages_excluded"] = {**data.skipped, **{T.centroid_topic(c): v for c, v in screened.items()}}
+    # (a damaged bag's unreadable / undecodable messages too, on any topic)
+    excluded = {t: dict(v) for t, v in data.skipped.items()}
+    for c, v in screened.items():
+        excluded[T.centroid_topic(c)] = {**excluded.get(T.centroid_topic(c), {}), **v}
+    out["recorded_messages_excluded"] = excluded
     out["frame_intervals"] = frame_interval_stats(data)
     out["measured_centroid_rms_px"] = {n: {"x": float(np.std(c.x_px[c.valid])), "y": float(np.std(c.y_px[c.valid]))}
                                        for n, c in data.cameras.items() if c.valid.any()}

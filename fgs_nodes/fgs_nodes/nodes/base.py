@@ -184,7 +184,7 @@ class FgsNode(Node):
         try:
             text = path.read_text()
             sc = from_document(yaml.safe_load(text), source=path)
-        except (OSError, yaml.YAMLError, ScenarioError, AttributeError) as exc:
+        except (OSError, UnicodeDecodeError, yaml.YAMLError, ScenarioError, AttributeError) as exc:
             self._fail(f'scenario_file {str(path)!r}: {exc}')
         self.scenario_text = text  # as read: the recorder stores it, the coordinator publishes it
         self.time_mode = sc.time_mode
