@@ -48,7 +48,9 @@ COLUMNS = ('spawned', 'ready', 'connected', 'first_step', 'last_step', 'stopped'
 
 
 def _node_name(cmdline: list[str]) -> str | None:
-    """The node a process runs: ``__node:=NAME`` (one node) or ``composed`` (``--node`` NAME=...)."""
+    """The node a process runs: ``__node:=NAME`` (one node) or ``composed`` (``--node`` NAME=...). A node the
+    fork server forked has its command line as one string (its process title)."""
+    cmdline = [w for a in cmdline for w in a.split(' ')]
     for a in cmdline:
         if a.startswith('__node:='):
             return a.split(':=', 1)[1]

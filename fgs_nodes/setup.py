@@ -1,32 +1,20 @@
 """ament_python package fgs_nodes.
 
-Executables: add new nodes to CONSOLE_SCRIPTS below (one line each). They are
+Executables: add new nodes to CONSOLE_SCRIPTS in fgs_nodes/executables.py (one line each). They are
 installed to <prefix>/lib/fgs_nodes/<name>, where `ros2 run fgs_nodes <name>`
 (full ROS install) and the project's own launcher find them.
 """
 import os
+import runpy
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'fgs_nodes'
 
-# executable name -> "module:function"
-CONSOLE_SCRIPTS = {
-    'fgs': 'fgs_nodes.cli:main',
-    'fgs_probe': 'fgs_nodes.probe:main',
-    # node-graph executables
-    'disturbance': 'fgs_nodes.nodes.disturbance:main',
-    'optics_plant': 'fgs_nodes.nodes.optics_plant:main',
-    'fsc_camera': 'fgs_nodes.nodes.fsc_camera:main',
-    'estimator': 'fgs_nodes.nodes.estimator:main',
-    'gyro': 'fgs_nodes.nodes.gyro:main',
-    'fsm_controller': 'fgs_nodes.nodes.fsm_controller:main',
-    'recorder': 'fgs_nodes.nodes.recorder:main',
-    'lockstep_clock': 'fgs_nodes.nodes.lockstep_clock:main',
-    'composed': 'fgs_nodes.nodes.composed:main',
-    'replay': 'fgs_nodes.cli.replay:node_main',
-}
+# executable name -> "module:function": fgs_nodes/executables.py (read here without importing the package)
+CONSOLE_SCRIPTS = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), PACKAGE,
+                                              'executables.py'))['CONSOLE_SCRIPTS']
 
 
 def _data_files():

@@ -2,33 +2,25 @@
 AMENT_PREFIX_PATH resolves fgs_nodes and fgs_msgs, the console scripts are
 executables under <prefix>/lib/fgs_nodes/, the index marker and package.xml
 are installed, and the environment file works from a clean shell."""
-import ast
 import os
 import subprocess
 import sys
 
 from conftest import REPO_ROOT, wait_for
 
-SETUP_PY = os.path.join(REPO_ROOT, 'fgs_nodes', 'setup.py')
 
 
 def console_scripts():
-    """Executable names declared in fgs_nodes/setup.py's CONSOLE_SCRIPTS."""
-    tree = ast.parse(open(SETUP_PY, encoding='utf-8').read())
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and any(
-                getattr(t, 'id', None) == 'CONSOLE_SCRIPTS' for t in node.targets):
-            return sorted(ast.literal_eval(node.value))
-    raise AssertionError('CONSOLE_SCRIPTS not found in fgs_nodes/setup.py')
+    """Executable names declared in fgs_nodes/fgs_nodes/executables.py (what setup.py installs)."""
+    from fgs_nodes.executables import CONSOLE_SCRIPTS
+    return sorted(CONSOLE_SCRIPTS)
 
 
 def test_console_scripts_resolve_to_callables():
     """Every declared executable's ``module:function`` imports and is callable (a renamed module fails here)."""
     import importlib
-    tree = ast.parse(open(SETUP_PY, encoding='utf-8').read())
-    table = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
-                 and any(getattr(t, 'id', None) == 'CONSOLE_SCRIPTS' for t in n.targets))
-    for exe, target in table.items():
+    from fgs_nodes.executables import CONSOLE_SCRIPTS
+    for exe, target in CONSOLE_SCRIPTS.items():
         module, func = target.split(':')
         assert callable(getattr(importlib.import_module(module), func)), f'{exe} -> {target}'
 

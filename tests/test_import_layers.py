@@ -232,12 +232,13 @@ def test_core_tests_run_without_ros():
 
 
 @pytest.mark.parametrize('args,core_here', [
-    (['tests'], False),                               # the ROS-free run is selected: it runs tests/core
-    (['tests', '-k', 'gate'], True),                  # -k leaves it out: tests/core's gate tests run here
+    (['tests/core', 'tests/test_import_layers.py'], False),         # the ROS-free run is selected: it runs tests/core
+    (['tests/core', 'tests/test_import_layers.py', '-k', 'gate'], True),   # -k leaves it out: tests/core's gate tests
     (['tests/core/test_core_gate.py'], True),
-], ids=['whole-suite', 'k-gate', 'core-file'])
+], ids=['with-the-ros-free-run', 'k-gate', 'core-file'])
 def test_tests_core_runs_once_either_here_or_without_ros(args, core_here):
-    """tests/conftest.py: a session runs tests/core's items itself exactly when the ROS-free run is not in it."""
+    """tests/conftest.py: a session runs tests/core's items itself exactly when the ROS-free run is not in it
+    (``make test`` collects all of tests/, of which these two are what the hook looks at)."""
     p = _run([sys.executable, '-m', 'pytest', '--collect-only', '-q', '-p', 'no:cacheprovider', *args], cwd=REPO_ROOT)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-2000:]
     ids = [line for line in p.stdout.splitlines() if '::' in line]

@@ -88,12 +88,14 @@ fi
 # Inputs of the build: the package files. With --symlink-install the Python
 # sources of fgs_nodes (fgs_nodes/fgs_nodes/**.py) are live through symlinks,
 # so they are not inputs; setup.py/setup.cfg/package.xml/resource/launch/config
-# are. Everything in fgs_msgs is an input.
+# are, and fgs_nodes/fgs_nodes/executables.py (setup.py's console scripts).
+# Everything in fgs_msgs is an input.
 build_inputs() {
     find fgs_msgs fgs_nodes -type f \
         ! -path '*/__pycache__/*' ! -name '*.pyc' ! -path '*.egg-info/*' \
         ! \( -path 'fgs_nodes/fgs_nodes/*' -name '*.py' \) \
         | LC_ALL=C sort
+    echo fgs_nodes/fgs_nodes/executables.py
     echo tools/bootstrap.sh
 }
 BUILD_STAMP="$WS/install/.fgs-build.stamp"

@@ -121,14 +121,14 @@ def test_a_mutated_scenario_is_refused_clearly_or_runs_finite(tmp_path, mutant):
     text, (kind, block, key) = mutant
     path = tmp_path / "mutant.yaml"
     path.write_text(text)
-    t0 = time.perf_counter()
+    t0 = time.process_time()   # CPU time: a loaded machine does not lengthen it
     try:
         sc = load_scenario(path)
     except ScenarioError as exc:
-        elapsed = time.perf_counter() - t0
+        elapsed = time.process_time() - t0
         msg = str(exc)
         event(f"refused: {kind}")
-        assert elapsed < 1.0, f"refusing took {elapsed:.2f} s: {msg}"
+        assert elapsed < 1.0, f"refusing took {elapsed:.2f} s of CPU (nothing is run first): {msg}"
         assert msg.startswith(f"{path.resolve()}: "), msg
         named = msg[len(str(path.resolve())) + 2:]
         # a key path (block.ros__parameters.key / scenario.key / block: ...) or a YAML line

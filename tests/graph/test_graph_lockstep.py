@@ -96,14 +96,18 @@ def test_two_graphs_on_one_domain_in_two_namespaces(runs, tmp_path):
     ROS domain, record the same bags (canonical topic names) as the two runs made alone in the root
     namespace: nothing of one graph reaches the other. So the same seed gives the identical bag (every
     message's bytes, in order; only the interleaving of several publishers' topics is delivery order), run
-    again: two runs of each scenario, not one of them alone."""
+    again: two runs of each scenario, not one of them alone. The superbit_multi graph here starts each node as
+    its own executable (``FGS_FORKSERVER=0``), the module's run forks them (the fork server, the default): the
+    same bag either way."""
     import threading
+    from fgs_nodes.graph.forkserver import FORKSERVER_ENV
     lease = allocate_domain_id()
     out = {}
 
     def one(name, ns):
         out[name] = run_scenario(f'{REPO_ROOT}/scenarios/{name}.yaml', out_dir=tmp_path / name, namespace=ns,
-                                 domain_id=lease.domain_id, duration_s=DURATION_S, progress=False, timeout_s=200)
+                                 domain_id=lease.domain_id, duration_s=DURATION_S, progress=False, timeout_s=200,
+                                 extra_env={FORKSERVER_ENV: '0'} if name == 'superbit_multi' else None)
     try:
         threads = [threading.Thread(target=one, args=a) for a in (('superbit_single', 'bench_a'),
                                                                  ('superbit_multi', '/bench_b'))]
@@ -117,6 +121,7 @@ def test_two_graphs_on_one_domain_in_two_namespaces(runs, tmp_path):
         s = out[name]
         assert s.ok, f'{name}: {s.message}\n{s.data.get("exit_status")}'
         assert s.data['namespace'] == ns and s.data['domain_id'] == lease.domain_id
+        assert (s.run_dir / 'logs' / 'fgs_forkserver.log').is_file() == (name != 'superbit_multi')
         log = (s.run_dir / 'logs' / 'estimator.log').read_text()
         assert f'{ns}/estimator: ' in log and f'publishes {ns}/diagnostics, {ns}{T.ESTIMATE}' in log
         _same_bag(runs[name].bag_path, s.bag_path)

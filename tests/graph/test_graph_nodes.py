@@ -71,6 +71,10 @@ def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, node, ca
     wait_for(lambda: log.is_file() and 'PROGRESS' in log.read_text(), 60, 'the run to make progress\n' + procs.describe())
     target = str(run_dir / 'params' / f'{node}.yaml')
     pids = wait_for(lambda: pids_with(target), 10, f'the {node} process')
+    for pid in pids:   # forked by the run's fork server (its parent), its command line the executable's
+        ppid = int(open(f'/proc/{pid}/stat').read().rsplit(')', 1)[1].split()[1])
+        parent = open(f'/proc/{ppid}/cmdline', 'rb').read()
+        assert b'fgs_forkserver' in parent, parent
     for pid in pids:
         os.kill(pid, signal.SIGKILL)
     wait_for(lambda: p.popen.poll() is not None, 60, 'fgs run to end\n' + procs.describe())

@@ -145,6 +145,9 @@ class NodeProcess:
         Keyword only: the node this process runs.
     inherit_fds : sequence of int
         Keyword only: fds the process keeps open (the domain claim, :attr:`DomainLease.inherit_fds`).
+    forkserver : ForkServer, optional
+        Keyword only: the node is forked by it (:mod:`.forkserver`) when it can be (``forks(spec)``: a
+        local node executable, no prefix command), else started with ``subprocess``.
 
     The process gets SIGTERM when the launcher process dies, however it dies (SIGKILL included):
     ``PR_SET_PDEATHSIG``, set between fork and exec, from the :class:`_Spawner` thread.
@@ -152,7 +155,7 @@ class NodeProcess:
 
     def __init__(self, name: str, args, *, env: dict, log_path, echo: bool = False,
                  on_line: Optional[Callable[['NodeProcess', str], bool]] = None, spec: Optional[NodeSpec] = None,
-                 inherit_fds=()):
+                 inherit_fds=(), forkserver=None):
         self.name = name
         self.spec = spec
         self.log_path = Path(log_path)
@@ -161,9 +164,12 @@ class NodeProcess:
         self.log = open(self.log_path, 'w', encoding='utf-8')
         argv, preexec = [str(a) for a in args], _die_with_launcher(os.getpid(), spec.cpus if spec else ())
         try:
-            self.popen = _spawner.call(lambda: subprocess.Popen(
-                argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                text=True, start_new_session=True, bufsize=1, pass_fds=tuple(inherit_fds), preexec_fn=preexec))
+            if forkserver is not None and spec is not None and forkserver.forks(spec):
+                self.popen = forkserver.popen(spec.exe, argv, env=env, cpus=spec.cpus, pass_fds=tuple(inherit_fds))
+            else:
+                self.popen = _spawner.call(lambda: subprocess.Popen(
+                    argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                    text=True, start_new_session=True, bufsize=1, pass_fds=tuple(inherit_fds), preexec_fn=preexec))
         except BaseException:
             self.log.close()
             raise
@@ -221,7 +227,8 @@ class NodeProcess:
 
 
 def spawn(spec: NodeSpec, params_file, *, env: dict, log_path, echo: bool = False,
-          on_line: Optional[Callable[[NodeProcess, str], bool]] = None, inherit_fds=()) -> NodeProcess:
+          on_line: Optional[Callable[[NodeProcess, str], bool]] = None, inherit_fds=(),
+          forkserver=None) -> NodeProcess:
     """Start one node like ``ros2 run``: ``exe --ros-args -r __node:=<name> --params-file <file>``.
 
     Parameters
@@ -230,7 +237,7 @@ def spawn(spec: NodeSpec, params_file, *, env: dict, log_path, echo: bool = Fals
         The node (its ``exe`` is resolved with :func:`~.specs.executable`).
     params_file : path
         Its ``--params-file`` (see :func:`~.specs.write_params`).
-    env, log_path, echo, on_line, inherit_fds
+    env, log_path, echo, on_line, inherit_fds, forkserver
         Keyword only; see :class:`NodeProcess`.
 
     Returns
@@ -239,12 +246,12 @@ def spawn(spec: NodeSpec, params_file, *, env: dict, log_path, echo: bool = Fals
         It gets SIGTERM if the launcher process dies (see :class:`NodeProcess`).
     """
     return NodeProcess(spec.name, node_command(spec, params_file), env=env, log_path=log_path,
-                       echo=echo, on_line=on_line, spec=spec, inherit_fds=inherit_fds)
+                       echo=echo, on_line=on_line, spec=spec, inherit_fds=inherit_fds, forkserver=forkserver)
 
 
 def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict, echo: bool = False,
                 on_line=None, started: Optional[list] = None, lease: Optional[DomainLease] = None,
-                env_for: Optional[Callable[[str], dict]] = None) -> list[NodeProcess]:
+                env_for: Optional[Callable[[str], dict]] = None, forkserver=None) -> list[NodeProcess]:
     """Write each node's params file and spawn it, in order; logs in ``<run_dir>/logs/<name>.log``.
 
     Parameters
@@ -263,6 +270,8 @@ def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict
         Keyword only: the run's domain; every node inherits its claim (see :class:`DomainLease`).
     env_for : callable, optional
         Keyword only: ``env_for(name)`` overrides ``env`` per node.
+    forkserver : ForkServer, optional
+        Keyword only: the nodes it can start are forked by it (:mod:`.forkserver`).
 
     Returns
     -------
@@ -277,7 +286,7 @@ def start_nodes(specs: Iterable[NodeSpec], run_dir, *, time_mode: str, env: dict
             pf = write_params(run_dir, spec, time_mode=time_mode)
         started.append(spawn(spec, pf, env=env_for(spec.name) if env_for else env,
                              log_path=Path(run_dir) / 'logs' / f'{spec.name}.log', echo=echo, on_line=on_line,
-                             inherit_fds=lease.inherit_fds if lease is not None else ()))
+                             inherit_fds=lease.inherit_fds if lease is not None else (), forkserver=forkserver))
     return started
 
 

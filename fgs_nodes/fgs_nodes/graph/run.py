@@ -30,6 +30,7 @@ from pathlib import Path
 from .. import topics as T
 from ..trace import TRACE_ENV, check_dir as check_trace_dir
 from .domain import claim_domain, lease_domain
+from .forkserver import run_fork_server
 from .processes import start_nodes, stop
 from .specs import CLOCK_NODE, NodeSpec, local_node_env, prepare_run_dir, ros_env
 from .summary import RunSummary, summarise
@@ -295,7 +296,22 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     ValueError
         A bad ``split`` group, or ``$FGS_TRACE_DIR`` (in ``extra_env`` or the environment) that cannot be
         created or written: nothing is started.
+
+    The node processes started here are forked by the run's fork server (:mod:`.forkserver`), which has
+    imported numpy and the ROS-free modules once for all of them; ``FGS_FORKSERVER=0`` (in ``extra_env`` or
+    the environment) starts each as its own executable instead.
     """
+    with run_fork_server(out_dir, extra_env) as forkserver:
+        return _run_scenario(scenario_or_path, out_dir=out_dir, time_mode=time_mode, domain_id=domain_id,
+                             duration_s=duration_s, progress=progress, timeout_s=timeout_s, extra_env=extra_env,
+                             share_domain=share_domain, allow_non_empty=allow_non_empty,
+                             domain_source=domain_source, namespace=namespace, split=split, compose=compose,
+                             pin_cpus=pin_cpus, forkserver=forkserver)
+
+
+def _run_scenario(scenario_or_path, *, out_dir, time_mode, domain_id, duration_s, progress, timeout_s, extra_env,
+                  share_domain, allow_non_empty, domain_source, namespace, split, compose, pin_cpus,
+                  forkserver) -> RunSummary:
     sc = load_run_scenario(scenario_or_path, duration_s, time_mode=time_mode)
     mode = sc.time_mode
     ns = T.normalize_namespace(namespace)
@@ -339,7 +355,8 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
 
     def env_for(name: str, **more) -> dict:
         return {**(env if prefixes.get(name) else local), **more}
-    start = dict(run_dir=run_dir, time_mode=mode, echo=progress, on_line=events.on_line, started=procs, lease=lease)
+    start = dict(run_dir=run_dir, time_mode=mode, echo=progress, on_line=events.on_line, started=procs, lease=lease,
+                 forkserver=forkserver)
     t0 = time.monotonic()
     try:
         with interrupts.raising():
