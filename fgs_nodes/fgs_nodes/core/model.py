@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Sequence
 
 import numpy as np
@@ -80,14 +81,38 @@ class PlantModel:
     plate_scale_arcsec_per_mm: float
 
     def camera_truth_mm(self, attitude_rad, tip_rad, tilt_rad) -> NDArray[np.float64]:
-        """True displacement at every camera, shape (C, 2) or (T, C, 2) [mm]."""
+        """True displacement at every camera, shape (C, 2) or (T, C, 2) [mm]: :meth:`camera_truth_fast_mm`'s
+        arithmetic over the steps (:class:`fgs_nodes.core.raytrace.CameraStepTrace`), so equal to it to the bit."""
         att = np.asarray(attitude_rad, float)
-        out = np.zeros(att.shape[:-1] + (len(self.camera_names), 2))
-        if self.traced:
-            out[..., list(self.traced), :] = _trace(self.camera_optics, att, tip_rad, tilt_rad)
-        if self.roll_sensors:
-            out[..., list(self.roll_sensors), 0] = att[..., 2, None] * self.rsc_mm_per_rad
-        return out
+        one = att.ndim == 1
+        att = att.reshape(-1, 3)
+        tip = np.broadcast_to(np.asarray(tip_rad, float), att.shape[:1])
+        tilt = np.broadcast_to(np.asarray(tilt_rad, float), att.shape[:1])
+        cols = [None] * len(self.camera_names)
+        for i0 in range(0, len(att), TRACE_BLOCK):
+            sl = slice(i0, i0 + TRACE_BLOCK)
+            if self.traced:
+                r, p = self._camera_trace.rays(att[sl, None])
+                x, y = self._camera_trace.step(r, p, tip[sl, None], tilt[sl, None])
+                for j, i in enumerate(self.traced):
+                    cols[i] = cols[i] or []
+                    cols[i].append(np.stack([x[:, 0, j], y[:, 0, j]], axis=-1))
+            for i, k in zip(self.roll_sensors, self.rsc_mm_per_rad):
+                cols[i] = cols[i] or []
+                cols[i].append(np.stack([att[sl, 2] * float(k), np.zeros(len(att[sl]))], axis=-1))
+        out = np.stack([np.concatenate(c) if c else np.zeros((len(att), 2)) for c in cols], axis=1) \
+            if cols else np.zeros((len(att), 0, 2))
+        return out[0] if one else out
+
+    @cached_property
+    def _camera_trace(self):
+        from .raytrace import CameraStepTrace
+        return CameraStepTrace([self])
+
+    @cached_property
+    def _field_trace(self):
+        from .raytrace import FieldTrace
+        return FieldTrace([self.optics])
 
     def camera_truth_fast_mm(self, attitude_rad, tip_rad: float, tilt_rad: float) -> list[tuple[float, float]]:
         """:meth:`camera_truth_mm` for one step in plain floats (the engine's hot path)."""
@@ -100,15 +125,22 @@ class PlantModel:
         return out
 
     def science_truth_mm(self, attitude_rad, tip_rad, tilt_rad) -> NDArray[np.float64]:
-        """True displacement of every science star, shape (S, 2) or (T, S, 2) [mm]."""
-        return _trace(self.optics, np.asarray(attitude_rad, float), tip_rad, tilt_rad)[..., len(self.traced):, :]
+        """True displacement of every science star, shape (S, 2) or (T, S, 2) [mm]
+        (:class:`fgs_nodes.core.raytrace.FieldTrace`, in blocks of steps)."""
+        att = np.asarray(attitude_rad, float)
+        one = att.ndim == 1
+        att = att.reshape(-1, 3)
+        tip = np.broadcast_to(np.asarray(tip_rad, float), att.shape[:1])
+        tilt = np.broadcast_to(np.asarray(tilt_rad, float), att.shape[:1])
+        n = len(self.traced)
+        out = np.concatenate([self._field_trace.displacement_mm(att[i:i + TRACE_BLOCK, None], tip[i:i + TRACE_BLOCK, None],
+                                                                tilt[i:i + TRACE_BLOCK, None])[:, 0, n:]
+                              for i in range(0, len(att), TRACE_BLOCK)]) if len(att) else \
+            np.zeros((0, len(self.science_mm), 2))
+        return out[0] if one else out
 
 
-def _trace(optics: OpticsPlant, att: NDArray[np.float64], tip, tilt) -> NDArray[np.float64]:
-    """One step (att (3,)) or a time series (att (T, 3)), chunked for the latter."""
-    if att.ndim == 1:
-        return optics.displacement_mm(att, tip, tilt)
-    return optics.displacement_series_mm(att, tip, tilt)
+TRACE_BLOCK = 512   # [steps] traced at a time (temporaries stay small)
 
 
 def plant_model(optics_plant: dict, cameras: Sequence[CameraParams]) -> PlantModel:

@@ -1,0 +1,396 @@
+"""Batched reference engine: one run advances ``B`` scenario points together.
+
+Every per-point state is an array with a leading batch axis: the attitude, the plant, the cameras'
+schedules, integration and readout (:mod:`.batch_camera`), the estimator's holds and weights (single,
+multi and rigid in one batch, each point its own mode), the PI controller and the FSM. The step is the
+scalar engine's (:func:`fgs_nodes.core.engine.run`, the same order: disturbance → plant → cameras →
+estimator → controller), each step function's arithmetic done on arrays in the scalar code's order, and
+each point draws the scalar engine's named random streams, so **each point's loop is the scalar engine's
+run of that point to the bit** (frames, estimates, commands, FSM angles).
+
+Points of one batch share their structure (:func:`structure_key`: step, steps, cameras and roles,
+estimator inputs, projection, whether the loop is closed); parameters, seeds and disturbances differ.
+
+The metrics are taken on the fly (:mod:`.batch_stats`): blocks of steps are traced for every focal-plane
+point (:class:`.batch_trace.FieldTrace`) and folded into running sums, so memory does not grow with the
+run. They equal the scalar engine's metrics to about 1e-12 relative, not to the bit: the field trace
+is arranged to round less than the scalar one (whose own rounding is 3e-11 mm on a 0.03 mm science-star
+displacement) and the sums run block by block, not over the whole run as ``numpy.std`` does. With
+``trajectories=True`` the batch also returns each point's full :class:`~fgs_nodes.core.engine.Result`,
+whose metrics are the scalar engine's to the bit (small batches).
+
+What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): the
+``kalman`` estimator, cameras with dropouts, guiding modes or flux events, a recorded attitude series and
+cameras with a latency. The array module is looked up once (``xp``, default numpy) and the loop uses
+only the numpy API, no in-place updates.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from . import camera as cam
+from .batch_camera import CameraBatch
+from .batch_camera import unsupported as camera_unsupported
+from .batch_stats import RunStats
+from .raytrace import CameraStepTrace, FieldTrace
+from .engine import CameraRecord, Result
+from .estimator import MIN_SPREAD_MM
+from .metrics import RunInfo
+from .model import camera_params, controller_params, disturbance_modes, estimator_params, scenario_plant_model
+from .scenario import Scenario
+
+HOLD_MODES = ("single", "multi", "rigid")
+BLOCK_ELEMENTS = 1 << 18   # a block of steps holds about this many (step, point, camera) rays
+
+
+def structure_key(sc: Scenario) -> tuple:
+    """What the points of one batch share: step, steps, cameras and which are roll sensors, estimator inputs, projection,
+    loop closed (the estimator mode may differ between single, multi and rigid)."""
+    est = sc.nodes["estimator"]
+    return (sc.dt_s, sc.n_steps, tuple(sc.cameras), tuple(sc.nodes[c]["role"] == "roll_sensor" for c in sc.cameras),
+            tuple(est["inputs"]), sc.nodes["optics_plant"]["projection"], bool(sc.settings["loop_closed"]),
+            len(sc.nodes["optics_plant"].get("science_x_mm") or ()) if sc.nodes["optics_plant"]["science_layout"]
+            == "custom" else sc.nodes["optics_plant"]["science_layout"])
+
+
+def unsupported(sc: Scenario) -> str | None:
+    """Why the batch cannot run ``sc`` as the scalar engine does (None: it can)."""
+    mode = sc.nodes["estimator"]["mode"]
+    if mode not in HOLD_MODES:
+        return f"estimator mode {mode}"
+    if sc.nodes["disturbance"].get("attitude_csv"):
+        return "a recorded attitude series"
+    for c in camera_params(sc):
+        why = camera_unsupported(c)
+        if why is None and c.latency_s > 0.0:
+            why = "a camera latency"
+        if why:
+            return f"{c.name}: {why}"
+    return None
+
+
+@dataclass
+class BatchResult:
+    """A batch's outcome, one entry per point, in the order of the scenarios.
+
+    Attributes
+    ----------
+    scenarios : list of Scenario
+    metrics : list of dict
+        The metrics tables (:func:`fgs_nodes.core.metrics.compute_metrics` layout).
+    cameras : list of dict[str, CameraRecord]
+        Every point's frames per camera (as :attr:`fgs_nodes.core.engine.Result.cameras`).
+    results : list of Result or None
+        With ``trajectories``: each point's full run.
+    wall_s : float
+        [s] the batch's wall time.
+    """
+
+    scenarios: list
+    metrics: list
+    cameras: list
+    results: list | None
+    wall_s: float
+
+
+def _check(scenarios: Sequence[Scenario]) -> None:
+    if not scenarios:
+        raise ValueError("batch: no scenarios")
+    keys = {structure_key(s) for s in scenarios}
+    if len(keys) > 1:
+        raise ValueError(f"batch: the points differ in structure ({len(keys)} kinds); group them by structure_key")
+    for s in scenarios:
+        why = unsupported(s)
+        if why:
+            raise ValueError(f"batch: {s.name} (seed {s.seed}): {why} is run by the scalar engine only")
+
+
+def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=None,
+              progress: Callable[[float], None] | None = None) -> BatchResult:
+    """Run ``scenarios`` (one structure, :func:`structure_key`) together.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+    trajectories : bool
+        Also keep every step of every point and return each point's :class:`Result` (memory B × steps).
+    xp : module, optional
+        The array module (numpy API; default numpy).
+    progress : callable, optional
+        Called with the fraction done (0..1) about every 10 % of the run.
+
+    Returns
+    -------
+    BatchResult
+    """
+    wall0 = time.perf_counter()
+    xp = np if xp is None else xp
+    _check(scenarios)
+    scs = list(scenarios)
+    B, s0 = len(scs), scs[0]
+    dt, K = s0.dt_s, s0.n_steps
+    closed = bool(s0.settings["loop_closed"])
+    plants = [scenario_plant_model(s) for s in scs]
+    cparams = [camera_params(s) for s in scs]
+    eps_ = [estimator_params(s) for s in scs]
+    cps = [controller_params(s) for s in scs]
+    modes = [disturbance_modes(s.nodes["disturbance"]) for s in scs]
+    names = list(s0.cameras)
+    C = len(names)
+    traced, rolls = plants[0].traced, plants[0].roll_sensors
+    order = list(traced) + list(rolls)                     # truth columns -> camera order
+    perm = [order.index(i) for i in range(C)]
+    cams = CameraBatch(cparams, [s.seed for s in scs], s0.duration_s, xp)
+    steps = CameraStepTrace(plants, xp) if traced else None
+    field = FieldTrace([p.optics for p in plants], xp)
+    rsc_k = xp.asarray(np.array([p.rsc_mm_per_rad for p in plants], dtype=float).reshape(B, len(rolls)))
+
+    # the estimator: holds (B, I), each point's mode, weights, ages
+    inputs = list(eps_[0].inputs)
+    I = len(inputs)
+    cam_of = [names.index(n) for n in inputs]
+    f_arr = lambda f, dtype=float: xp.asarray(np.array([f(e) for e in eps_], dtype=dtype))   # noqa: E731
+    is_single = f_arr(lambda e: e.mode == "single", bool)
+    is_multi = f_arr(lambda e: e.mode == "multi", bool)
+    any_multi, any_rigid = bool(is_multi.any()), any(e.mode == "rigid" for e in eps_)
+    act = f_arr(lambda e: e.inputs.index(e.active_camera), np.int64)[:, None]
+    act_flat = xp.arange(B) * I + act[:, 0]
+    wt = f_arr(lambda e: e.weights).reshape(B, I)
+    decay = f_arr(lambda e: e.decay_s)[:, None]
+    max_age = f_arr(lambda e: e.max_age_s)[:, None]
+    pos = xp.asarray(np.array([e.positions_mm if e.positions_mm else [(0.0, 0.0)] * I for e in eps_],
+                              dtype=float).reshape(B, I, 2))
+    corr = f_arr(lambda e: (e.correction_x_mm, e.correction_y_mm)).reshape(B, 2)
+    hx = hy = xp.zeros((B, I))
+    hstamp = xp.zeros((B, I))
+    hvalid = has = xp.zeros((B, I), dtype=bool)
+
+    # the controller (core.control): tilt = -kp_x x - ki_x ix is (-kp_x) x + (-ki_x) ix to the bit
+    c_arr = lambda f: xp.asarray(np.array([f(c) for c in cps], dtype=float))   # noqa: E731
+    kp_x, kp_y = c_arr(lambda c: c.kp_x_rad_per_mm), c_arr(lambda c: c.kp_y_rad_per_mm)
+    ki_x, ki_y = c_arr(lambda c: c.ki_x_rad_per_mm_s), c_arr(lambda c: c.ki_y_rad_per_mm_s)
+    lim = c_arr(lambda c: c.limit_rad)
+    a_fsm = c_arr(lambda c: 1.0 - math.exp(-dt / c.tau_s))
+    int_x = int_y = cmd_tip = cmd_tilt = tip = tilt = xp.zeros(B)
+
+    stats = RunStats([RunInfo.from_scenario(s) for s in scs], np.stack([p.science_mm for p in plants]), xp)
+    n_traced = len(traced)
+    frames: list[tuple] = []
+    traj: dict[str, list] = {k: [] for k in ("fsm", "cmd", "int", "est", "valid", "w", "age", "roll", "rv")}
+    chunk = int(max(16, min(1024, BLOCK_ELEMENTS // max(1, B * max(1, n_traced)))))
+    sub = int(max(1, min(chunk, BLOCK_ELEMENTS // 4 // max(1, B * field.r0[0].shape[1]))))
+    next_report = 0.1
+    zeros_bc = xp.zeros((B, C))
+
+    for k0 in range(0, K, chunk):
+        k1 = min(K, k0 + chunk)
+        t_blk = np.arange(k0, k1) * dt
+        att = xp.asarray(np.stack([m.attitude_rad(t_blk) for m in modes], axis=1))     # (T, B, 3)
+        if steps is not None:
+            rays_r, rays_p = steps.rays(att)
+        fsm_blk, cmd_blk = [], []
+        for kk in range(k1 - k0):
+            k = k0 + kk
+            t = k * dt
+            # 3. cameras: the truth with the applied FSM state u_k; integrate; read out where due
+            expo = cams.exposing(t)
+            if bool(expo.any()):
+                parts_x, parts_y = [], []
+                if steps is not None:
+                    tx, ty = steps.step(rays_r[:, kk], rays_p[:, kk], tip, tilt)
+                    parts_x.append(tx)
+                    parts_y.append(ty)
+                if rolls:
+                    parts_x.append(att[kk, :, 2, None] * rsc_k)
+                    parts_y.append(xp.zeros((B, len(rolls))))
+                x_all = xp.concatenate(parts_x, axis=1)[:, perm]
+                y_all = xp.concatenate(parts_y, axis=1)[:, perm]
+                cams.integrate(expo, t, x_all, y_all)
+                due = t >= cams.next_readout - cam.TIME_EPS_S
+                if bool(due.any()):
+                    fr = cams.read_out(due, t)
+                    pub = fr["frame"]
+                    bi, ci = xp.nonzero(pub)
+                    frames.append((k, bi, ci, fr["seq"][bi, ci], fr["valid"][bi, ci], fr["x_px"][bi, ci],
+                                   fr["y_px"][bi, ci], fr["x_mm"][bi, ci], fr["y_mm"][bi, ci],
+                                   fr["snr"][bi, ci], fr["flux_e"][bi, ci]))
+                    # 3b. published at once (no latency): the zero-order hold of every input
+                    p_in = pub[:, cam_of] & xp.isfinite(fr["x_mm"][:, cam_of]) & xp.isfinite(fr["y_mm"][:, cam_of])
+                    hx = xp.where(p_in, fr["x_mm"][:, cam_of], hx)
+                    hy = xp.where(p_in, fr["y_mm"][:, cam_of], hy)
+                    hstamp = xp.where(p_in, t, hstamp)
+                    hvalid = xp.where(p_in, fr["valid"][:, cam_of], hvalid)
+                    has = has | p_in
+            # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
+            age = xp.where(has, t - hstamp, t)
+            usable = has & hvalid & (age <= max_age)
+            valid_s = xp.take(xp.reshape(usable, (-1,)), act_flat)
+            ex = xp.where(valid_s, xp.take(xp.reshape(hx, (-1,)), act_flat), 0.0)
+            ey = xp.where(valid_s, xp.take(xp.reshape(hy, (-1,)), act_flat), 0.0)
+            valid = valid_s
+            if any_multi or any_rigid:
+                raw = xp.where(usable, wt * xp.exp(-xp.maximum(age, 0.0) / decay), 0.0)
+                total = sx = sy = 0.0
+                for i in range(I):
+                    total = total + raw[:, i]
+                    sx = sx + raw[:, i] * hx[:, i]
+                    sy = sy + raw[:, i] * hy[:, i]
+                ok = total > 0.0
+                safe = xp.where(ok, total, 1.0)
+                if any_multi:
+                    mx, my = xp.where(ok, sx / safe, 0.0), xp.where(ok, sy / safe, 0.0)
+                    ex, ey, valid = (xp.where(is_multi, mx, ex), xp.where(is_multi, my, ey),
+                                     xp.where(is_multi, ok, valid))
+                if any_rigid:
+                    rx, ry, rok, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, hx, hy, corr, I)
+                    is_r = ~(is_single | is_multi)
+                    ex, ey, valid = xp.where(is_r, rx, ex), xp.where(is_r, ry, ey), xp.where(is_r, rok, valid)
+            if trajectories:
+                _record_estimate(xp, traj, ex, ey, valid, usable, age, act, is_single, raw if (any_multi or any_rigid)
+                                 else None, total if (any_multi or any_rigid) else None,
+                                 (roll, roll_ok, ~(is_single | is_multi)) if any_rigid else None, B, I)
+            # 5. controller and FSM (core.control.pi_update, fsm_update)
+            fsm_blk.append(xp.stack([tip, tilt], axis=-1))
+            if closed:
+                use = valid & xp.isfinite(ex) & xp.isfinite(ey)
+                ix, iy = int_x + ex * dt, int_y + ey * dt
+                c_tip = kp_y * ey + ki_y * iy
+                c_tilt = -kp_x * ex - ki_x * ix
+                wy = (xp.abs(c_tip) > lim) & ((c_tip > 0) == (ey > 0)) & (ey != 0.0)
+                iy = xp.where(wy, int_y, iy)
+                c_tip = xp.where(wy, kp_y * ey + ki_y * iy, c_tip)
+                wx = (xp.abs(c_tilt) > lim) & ((c_tilt > 0) == (ex < 0)) & (ex != 0.0)
+                ix = xp.where(wx, int_x, ix)
+                c_tilt = xp.where(wx, -kp_x * ex - ki_x * ix, c_tilt)
+                int_x, int_y = xp.where(use, ix, int_x), xp.where(use, iy, int_y)
+                cmd_tip = xp.where(use, xp.minimum(xp.maximum(c_tip, -lim), lim), cmd_tip)
+                cmd_tilt = xp.where(use, xp.minimum(xp.maximum(c_tilt, -lim), lim), cmd_tilt)
+                tip, tilt = tip + a_fsm * (cmd_tip - tip), tilt + a_fsm * (cmd_tilt - tilt)
+            cmd_blk.append(xp.stack([cmd_tip, cmd_tilt], axis=-1))
+            if trajectories:
+                traj["int"].append(xp.stack([int_x, int_y], axis=-1))
+            if progress is not None and (k + 1) >= next_report * K:
+                progress((k + 1) / K)
+                next_report += 0.1
+        # the block's metrics: every focal-plane point traced with the applied FSM angles
+        fsm_a, cmd_a = xp.stack(fsm_blk), xp.stack(cmd_blk)                            # (T, B, 2)
+        for j0 in range(0, k1 - k0, sub):
+            j1 = min(k1 - k0, j0 + sub)
+            sci = field.displacement_mm(att[j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1])[:, :, n_traced:]
+            parts = []
+            if steps is not None:
+                x_, y_ = steps.step(rays_r[:, j0:j1], rays_p[:, j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1])
+                parts.append(xp.stack([x_, y_], axis=-1))
+            if rolls:
+                rx_ = att[j0:j1, :, 2, None] * rsc_k[None]
+                parts.append(xp.stack([rx_, xp.zeros_like(rx_)], axis=-1))
+            cam_truth = xp.concatenate(parts, axis=2)[:, :, perm]
+            stats.add(t_blk[j0:j1], cam_truth, sci, cmd_a[j0:j1])
+        if trajectories:
+            traj["fsm"].append(fsm_a)
+            traj["cmd"].append(cmd_a)
+    del zeros_bc
+
+    records = _camera_records(frames, cparams, names, dt, B)
+    metrics = [stats.metrics(b, plants[b].plate_scale_arcsec_per_mm, {n: r.stamp_s for n, r in records[b].items()})
+               for b in range(B)]
+    results = _results(scs, plants, traj, records, B, K, dt) if trajectories else None
+    return BatchResult(scs, metrics, records, results, time.perf_counter() - wall0)
+
+
+def _rigid(xp, raw, total, safe, ok, pos, hx, hy, corr, I):
+    """:func:`fgs_nodes.core.estimator.rigid_fit` and :meth:`RigidFit.at` over the batch (zero weights add zeros)."""
+    px = py = dx = dy = 0.0
+    for i in range(I):
+        px = px + raw[:, i] * pos[:, i, 0]
+        py = py + raw[:, i] * pos[:, i, 1]
+        dx = dx + raw[:, i] * hx[:, i]
+        dy = dy + raw[:, i] * hy[:, i]
+    px, py, dx, dy = px / safe, py / safe, dx / safe, dy / safe
+    num = den = 0.0
+    for i in range(I):
+        qx, qy = pos[:, i, 0] - px, pos[:, i, 1] - py
+        num = num + raw[:, i] * (qx * (hy[:, i] - dy) - qy * (hx[:, i] - dx))
+        den = den + raw[:, i] * (qx * qx + qy * qy)
+    roll_ok = ~(den <= total * MIN_SPREAD_MM ** 2)
+    omega = xp.where(roll_ok, num / xp.where(roll_ok, den, 1.0), 0.0)
+    x = dx - omega * (corr[:, 1] - py)
+    y = dy + omega * (corr[:, 0] - px)
+    return xp.where(ok, x, 0.0), xp.where(ok, y, 0.0), ok, xp.where(ok, omega, 0.0), ok & roll_ok
+
+
+def _record_estimate(xp, traj, ex, ey, valid, usable, age, act, is_single, raw, total, rigid, B, I):
+    """One step's estimator outputs for the trajectories (weights and ages as the scalar estimators report)."""
+    onehot = (xp.arange(I)[None, :] == act).astype(float)
+    w = onehot
+    if raw is not None:
+        ok = (total > 0.0)[:, None]
+        w_m = xp.where(ok, raw / xp.where(ok, total[:, None], 1.0), 0.0)
+        w = xp.where(is_single[:, None], onehot, w_m)
+    traj["est"].append(xp.stack([ex, ey], axis=-1))
+    traj["valid"].append(valid)
+    traj["w"].append(w)
+    traj["age"].append(age)
+    if rigid is not None:
+        roll, roll_ok, is_r = rigid
+        traj["roll"].append(xp.where(is_r, roll, 0.0))
+        traj["rv"].append(is_r & roll_ok)
+    else:
+        traj["roll"].append(xp.zeros(B))
+        traj["rv"].append(xp.zeros(B, dtype=bool))
+
+
+def _camera_records(frames, cparams, names, dt, B) -> list[dict]:
+    """Every point's frames per camera, in publication order (:class:`fgs_nodes.core.engine.CameraRecord`)."""
+    if frames:
+        cols = [np.concatenate([np.full(len(f[1]), f[0], dtype=np.int64) for f in frames])]
+        cols += [np.concatenate([np.asarray(f[j]) for f in frames]) for j in range(1, 11)]
+    else:
+        cols = [np.zeros(0, np.int64)] * 3 + [np.zeros(0)] * 8
+    k, bi, ci, seq, valid, x_px, y_px, x_mm, y_mm, snr, flux = cols
+    order = np.lexsort((k, ci, bi))
+    k, bi, ci, seq, valid, x_px, y_px, x_mm, y_mm, snr, flux = (a[order] for a in cols)
+    key = bi * len(names) + ci
+    bounds = np.searchsorted(key, np.arange(B * len(names) + 1))
+    out = []
+    for b in range(B):
+        rec = {}
+        for c, name in enumerate(names):
+            s = slice(bounds[b * len(names) + c], bounds[b * len(names) + c + 1])
+            p = cparams[b][c]
+            rec[name] = CameraRecord(name, p.camera_id, p.role, stamp_s=k[s] * dt, frame_seq=seq[s].astype(np.int64),
+                                     valid=valid[s].astype(bool), x_px=x_px[s], y_px=y_px[s], x_mm=x_mm[s],
+                                     y_mm=y_mm[s], exposure_s=np.full(s.stop - s.start, float(p.exposure_s)),
+                                     step=k[s], mode=np.zeros(s.stop - s.start, np.int64), snr=snr[s], flux_e=flux[s])
+        out.append(rec)
+    return out
+
+
+def _results(scs, plants, traj, records, B, K, dt) -> list[Result]:
+    """Each point's :class:`Result` from the kept trajectories, the post-loop arrays computed as the scalar
+    engine computes them (so its metrics are the scalar engine's to the bit)."""
+    from .model import scenario_gyro_series
+    stack = {k: np.asarray(np.stack(v)) if v else None for k, v in traj.items() if k not in ("fsm", "cmd")}
+    fsm = np.concatenate([np.asarray(a) for a in traj["fsm"]])
+    cmd = np.concatenate([np.asarray(a) for a in traj["cmd"]])
+    t_all = np.arange(K) * dt
+    out = []
+    for b, sc in enumerate(scs):
+        pl = plants[b]
+        att = disturbance_modes(sc.nodes["disturbance"]).attitude_rad(t_all) if K else np.zeros((0, 3))
+        f = np.ascontiguousarray(fsm[:, b])
+        gyro = scenario_gyro_series(sc)
+        integ = stack["int"][:, b] if stack["int"] is not None else np.zeros((K, 2))
+        out.append(Result(sc, t_all, att, f, np.ascontiguousarray(cmd[:, b]), integ, stack["est"][:, b],
+                          stack["valid"][:, b], stack["w"][:, b], stack["age"][:, b], records[b],
+                          pl.camera_truth_mm(att, f[:, 0], f[:, 1]), pl.science_truth_mm(att, f[:, 0], f[:, 1]),
+                          pl.science_mm, pl.plate_scale_arcsec_per_mm, roll_rad=stack["roll"][:, b],
+                          roll_valid=stack["rv"][:, b],
+                          gyro_t_s=(gyro.t_ns * 1e-9) if gyro is not None else np.zeros(0),
+                          gyro_rate_rad_s=gyro.rate_rad_s if gyro is not None else np.zeros((0, 3))))
+    return out

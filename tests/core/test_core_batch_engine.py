@@ -1,0 +1,106 @@
+"""Batched reference engine: each point of a batch is the scalar engine's run of that point.
+
+The loop (frames, estimates, commands, FSM angles) to the bit; the metrics taken on the fly to 1e-12
+relative (block-wise sums instead of numpy.std over the run); with trajectories, each point's Result
+and its metrics to the bit. A few seconds of simulated time per point.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fgs_nodes.core.batch_engine import run_batch, structure_key, unsupported
+from fgs_nodes.core.engine import run
+from fgs_nodes.core.scenario import load_scenario
+
+SCEN = Path(__file__).resolve().parents[2] / "scenarios"
+REL = 1e-12
+
+
+def _flat(d, path=""):
+    if isinstance(d, dict):
+        for k, v in d.items():
+            yield from _flat(v, f"{path}/{k}")
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            yield from _flat(v, f"{path}[{i}]")
+    else:
+        yield path, d
+
+
+def assert_metrics_close(got: dict, want: dict, rel: float = REL) -> None:
+    g, w = dict(_flat(got)), dict(_flat(want))
+    assert g.keys() == w.keys()
+    for k, v in w.items():
+        if isinstance(v, float) and not isinstance(v, bool):
+            assert abs(g[k] - v) <= rel * max(abs(v), 1e-300), (k, g[k], v)
+        else:
+            assert g[k] == v, (k, g[k], v)
+
+
+STEP_FIELDS = ("fsm_rad", "command_rad", "integral_mm_s", "estimate_mm", "estimate_valid", "weights", "ages_s",
+               "roll_rad", "roll_valid", "camera_truth_mm", "science_truth_mm")
+FRAME_FIELDS = ("stamp_s", "frame_seq", "valid", "x_px", "y_px", "x_mm", "y_mm", "step", "mode", "snr", "flux_e")
+
+
+def assert_same_run(got, want) -> None:
+    for f in STEP_FIELDS:
+        assert np.array_equal(getattr(got, f), getattr(want, f)), f
+    assert got.cameras.keys() == want.cameras.keys()
+    for n, c in want.cameras.items():
+        for f in FRAME_FIELDS:
+            assert np.array_equal(getattr(got.cameras[n], f), getattr(c, f)), (n, f)
+
+
+@pytest.fixture(scope="module")
+def mixed():
+    """single, multi and rigid in one batch, parameters and seeds differing (SuperBIT, 4 s)."""
+    scs = [load_scenario(SCEN / "superbit_single.yaml", duration_s=4.0, seed=3),
+           load_scenario(SCEN / "superbit_multi.yaml", duration_s=4.0, seed=4),
+           load_scenario(SCEN / "superbit_rigid.yaml", duration_s=4.0, seed=5),
+           load_scenario(SCEN / "superbit_multi.yaml", {"fsc1.rate_hz": 11.0, "fsc2.noise_px": 0.2,
+                                                         "optics_plant.science_extent_x_mm": 30.0,
+                                                         "fsm_controller.gain_scale": 1.3}, duration_s=4.0, seed=6)]
+    return scs, run_batch(scs, trajectories=True), [run(s) for s in scs]
+
+
+def test_every_point_of_a_mixed_batch_is_the_scalar_run_to_the_bit(mixed):
+    scs, batch, scalar = mixed
+    for got, want in zip(batch.results, scalar):
+        assert_same_run(got, want)
+        assert got.metrics() == want.metrics()
+
+
+def test_on_the_fly_metrics_equal_the_scalar_metrics(mixed):
+    scs, batch, scalar = mixed
+    for got, want in zip(batch.metrics, scalar):
+        assert_metrics_close(got, want.metrics())
+    assert batch.metrics[0]["sigma_sci_arcsec"] != batch.metrics[1]["sigma_sci_arcsec"]   # the points differ
+
+
+def test_roll_sensor_uniform_projection_settle_and_star_loss():
+    """An RSC (roll sensor), the uniform projection, a settle time and star-lost intervals (both modes)."""
+    scs = [load_scenario(SCEN / "superbit_single_rsc.yaml", {"optics_plant.projection": "uniform",
+                                                             "scenario.settle_s": 0.5}, duration_s=3.0, seed=s)
+           for s in (1, 2)]
+    scs.append(load_scenario(SCEN / "superbit_single_rsc.yaml", {
+        "optics_plant.projection": "uniform", "fsc2.star_lost_intervals_s": [1.0, 2.0],
+        "fsc2.star_lost_mode": "no_frames", "fsc1.star_lost_intervals_s": [0.5, 1.5]}, duration_s=3.0, seed=7))
+    batch = run_batch(scs, trajectories=True)
+    for sc, got, m in zip(scs, batch.results, batch.metrics):
+        want = run(sc)
+        assert_same_run(got, want)
+        assert_metrics_close(m, want.metrics())
+    assert len(batch.results[2].cameras["fsc2"].stamp_s) < len(batch.results[0].cameras["fsc2"].stamp_s)
+
+
+def test_structure_and_what_the_batch_leaves_to_the_scalar_engine():
+    a = load_scenario(SCEN / "superbit_single.yaml", duration_s=1.0)
+    assert structure_key(a) == structure_key(load_scenario(SCEN / "superbit_rigid.yaml", duration_s=1.0, seed=9))
+    assert structure_key(a) != structure_key(load_scenario(SCEN / "superbit_single.yaml", duration_s=2.0))
+    assert unsupported(a) is None
+    assert "kalman" in unsupported(load_scenario(SCEN / "superbit_kalman.yaml", duration_s=1.0))
+    assert "dropout" in unsupported(load_scenario(SCEN / "superbit_single.yaml", {"fsc1.dropout_probability": 0.1},
+                                                  duration_s=1.0))
+    with pytest.raises(ValueError, match="structure"):
+        run_batch([a, load_scenario(SCEN / "superbit_single.yaml", duration_s=2.0)])
