@@ -106,7 +106,7 @@ def small():
 
 @pytest.mark.timeout(180)
 def test_two_dask_workers_give_the_points_run_one_by_one(small, tmp_path):
-    rows = S.run_sweep(small, tmp_path / 'sw', workers=2, log=None)
+    rows = S.run_sweep(small, tmp_path / 'sw', workers=2, engine='scalar', log=None)
     assert [r['key'] for r in rows] == [p.key for p in small]
     for p, r in zip(small, rows):
         alone = S.run_point(p.scenario_yaml)
@@ -120,6 +120,31 @@ def test_two_dask_workers_give_the_points_run_one_by_one(small, tmp_path):
     assert all(d['single']['n'] == d['multi']['n'] == d['reduction_pct']['n'] == 2 for d in summ)
     header = paths['csv'].read_text().splitlines()[0].split(',')
     assert header[:4] == ['optics_plant.science_extent_x_mm', 'seed', 'mode', 'sigma_sci_arcsec']
+
+
+@pytest.mark.timeout(180)
+def test_a_batched_sweep_agrees_with_the_points_run_one_by_one(small, tmp_path):
+    """The default engine runs the points of one structure as batches (both modes in one); points.csv agrees with
+    --engine scalar's to 1e-12 relative, and a point the batch does not run (dropouts) goes to the scalar engine."""
+    pts = small + S.plan(BASE, [S.parse_set('fsc1.dropout_probability=0.2')], seeds=(3,), modes=('multi',),
+                         duration_s=2.0)
+    said = []
+    batched = S.run_sweep(pts, tmp_path / 'b', workers=1, log=said.append)
+    assert f'sweep: {len(pts)} points in 2 batches (1 on the scalar engine)' in said
+    scalar = S.run_sweep(pts, tmp_path / 's', workers=1, engine='scalar', log=None)
+    S.write_outputs(batched, [], tmp_path / 'b')
+    S.write_outputs(scalar, [], tmp_path / 's')
+    a, b = ((tmp_path / d / 'points.csv').read_text().splitlines() for d in ('b', 's'))
+    assert a[0] == b[0] and len(a) == len(b) == len(pts) + 1
+    for ra, rb in zip(a[1:], b[1:]):
+        for x, y in zip(ra.split(','), rb.split(',')):
+            try:
+                fx, fy = float(x), float(y)
+            except ValueError:
+                assert x == y
+                continue
+            assert abs(fx - fy) <= 1e-12 * abs(fy), (x, y)
+    assert batched[-1]['sigma_sci_arcsec'] == scalar[-1]['sigma_sci_arcsec']   # the scalar engine's own
 
 
 @pytest.mark.timeout(180)
@@ -146,7 +171,8 @@ def test_fgs_sweep_focal_plane_size_preset(tmp_path):
                         '--seeds', '1', '--duration-s', '30', '--workers', '2', '--out', str(out)],
                        capture_output=True, text=True, timeout=280, cwd=REPO_ROOT)
     assert r.returncode == 0, r.stderr
-    assert 'sweep points: 6/6 (100 %)' in r.stderr and 'ETA' in r.stderr
+    assert 'sweep: 6 points in 1 batch (0 on the scalar engine)' in r.stderr, r.stderr
+    assert 'sweep batches: 1/1 (100 %)' in r.stderr and 'ETA' in r.stderr
     summ = json.loads((out / 'summary.json').read_text())['points']
     halves = [d['params']['fsc1.position_y_mm'] for d in summ]
     assert halves == [20.3, 47.65, 75.0]
@@ -278,7 +304,8 @@ def test_a_jobqueue_sweep_runs_on_the_job_scripts_workers(small, tmp_path, monke
     said = []
     try:
         rows = S.run_sweep(small[:2], tmp_path / 'sw', jobqueue=C.JobQueue('slurm', jobs=1, cores=2, memory='2GiB',
-                                                                          interface='lo'), log=said.append)
+                                                                          interface='lo'), engine='scalar',
+                           log=said.append)
     finally:
         for w in started:            # the workers leave with their scheduler (closed by run_sweep)
             try:

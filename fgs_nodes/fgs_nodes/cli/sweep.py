@@ -74,7 +74,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return 2
     try:
         rows = S.run_sweep(points, args.out, scheduler=args.scheduler, workers=args.workers, jobqueue=jobqueue,
-                           graph=args.graph, limit=args.limit)
+                           graph=args.graph, limit=args.limit, engine=args.engine)
     except S.SweepError as exc:      # --graph with a realtime point, --out holding the other runner's points
         print(f"fgs sweep: {exc}", file=sys.stderr)
         return 2
@@ -117,6 +117,9 @@ def add_sweep_parser(sub) -> None:
     p.add_argument("--graph", action="store_true",
                    help="run every point on the ROS 2 node graph in lockstep (one graph per worker, each on its own "
                         "ROS domain; metrics equal the engine's) instead of the reference engine")
+    p.add_argument("--engine", choices=("batch", "scalar"), default="batch",
+                   help="reference engine: batch (default) runs the points of one structure together as batches, "
+                        "Dask hands out batches; scalar runs each point alone (the metrics agree to 1e-12 relative)")
     p.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (default: a local cluster)")
     p.add_argument("--workers", type=positive_int, help="local cluster worker processes (default: the cores)")
     q = p.add_argument_group("batch system (dask-jobqueue)", "run the points on SLURM or PBS jobs: each job runs "

@@ -43,6 +43,7 @@ class DrawBlocks:
         self.z = xp.asarray(np.stack([np.stack([g.standard_normal(first) for g in row]) for row in self.gens]))
         self.pos = xp.zeros((len(seeds), len(names)), dtype=np.int64)
         self.row = xp.reshape(xp.arange(len(seeds) * len(names)), (len(seeds), len(names)))
+        self.flat = None
 
     def ensure(self, reach: int) -> None:
         """Extend every stream's block when some position plus ``reach`` is near its end."""
@@ -57,7 +58,7 @@ class DrawBlocks:
     def at(self, offset):
         """The draw at ``pos + offset`` of every stream, (B, C)."""
         xp = self.xp
-        if getattr(self, "flat", None) is None:
+        if self.flat is None:
             self.flat = xp.reshape(self.z, (-1,))
         return xp.take(self.flat, self.row * self.z.shape[-1] + (self.pos + offset))
 
@@ -105,11 +106,15 @@ class CameraBatch:
             self.lost_end = xp.asarray(iv[..., 1] - cam.TIME_EPS_S)
         frames = max(c.rate_hz + 4.0 * c.rate_sigma_hz for row in params for c in row) * duration_s
         self.draws = DrawBlocks(seeds, [c.name for c in c0], int(3.3 * frames) + 4 * BLOCK_MARGIN, xp)
-        # state, as core.camera.CameraState
+        self.instantaneous = bool(np.all(np.asarray(self.exposure) == 0.0))   # every exposure 0: one sample
+        self.pix2 = self.pix[..., None]
+        self.sigma2 = self.sigma_px[..., None]
+        self.half = xp.stack([self.half_w, self.half_h], axis=-1)
+        self.clear = ~self.saturated
+        # state, as core.camera.CameraState (sums (B, C, 2): x, y)
         self.next_readout = grid(lambda c: c.start_offset_s)
-        self.frame_seq = xp.zeros((B, C), dtype=np.int64)
-        self.sum_x = xp.zeros((B, C))
-        self.sum_y = xp.zeros((B, C))
+        self.frame_seq = xp.zeros((B, C))
+        self.sum = xp.zeros((B, C, 2))
         self.n_samples = xp.zeros((B, C))
         self.exposure_start = xp.full((B, C), np.nan)
 
@@ -117,51 +122,59 @@ class CameraBatch:
         """:func:`fgs_nodes.core.camera.is_exposing` of every (point, camera), (B, C)."""
         return t_s >= self.next_readout - self.exposure - cam.TIME_EPS_S
 
-    def integrate(self, on, t_s: float, x_mm, y_mm) -> None:
-        """:func:`fgs_nodes.core.camera.integrate` where ``on`` (B, C)."""
+    def due(self, t_s: float):
+        """:func:`fgs_nodes.core.camera.readout_due` of every (point, camera), (B, C)."""
+        return t_s >= self.next_readout - cam.TIME_EPS_S
+
+    def integrate(self, on, t_s: float, xy_mm) -> None:
+        """:func:`fgs_nodes.core.camera.integrate` where ``on`` (B, C); ``xy_mm`` (B, C, 2) the truth."""
         xp = self.xp
         self.exposure_start = xp.where(on & (self.n_samples == 0), t_s, self.exposure_start)
-        self.sum_x = xp.where(on, self.sum_x + x_mm, self.sum_x)
-        self.sum_y = xp.where(on, self.sum_y + y_mm, self.sum_y)
+        self.sum = xp.where(on[..., None], self.sum + xy_mm, self.sum)
         self.n_samples = xp.where(on, self.n_samples + 1.0, self.n_samples)
 
-    def read_out(self, due, t_s: float) -> dict:
+    def read_out(self, due, t_s: float, xy_mm=None) -> dict:
         """:func:`fgs_nodes.core.camera.read_out` of every (point, camera) where ``due`` (B, C), which must hold
-        an integrated sample; the state moves on there. Returns the frames' fields, each (B, C) (meaningful
-        where ``frame``): ``frame`` (a frame is published: due and not a ``no_frames`` loss), ``valid``,
-        ``x_px``, ``y_px``, ``x_mm``, ``y_mm``, ``seq``, ``exposure_s``, ``available_s``, ``snr``, ``flux_e``."""
+        an integrated sample; the state moves on there. With every exposure 0 (:attr:`instantaneous`) the one
+        sample is ``xy_mm`` (B, C, 2) and nothing is integrated (``0.0 + x`` and ``x / 1`` are ``x``).
+        Returns the frames' fields (meaningful where ``frame``): ``frame`` (B, C) (a frame is published: due and
+        not a ``no_frames`` loss), ``valid`` (B, C), ``xy_px`` and ``xy_mm`` (B, C, 2), ``seq`` (B, C)."""
         xp = self.xp
         d = self.draws
         d.ensure(16)
-        n = xp.where(due, self.n_samples, 1.0)
-        x_px = self.sum_x / n / self.pix + d.at(0) * self.sigma_px
-        y_px = self.sum_y / n / self.pix + d.at(1) * self.sigma_px
-        off = xp.full(due.shape, 2, dtype=np.int64)
-        f = self.rate + self.rate_sigma * d.at(off)
+        base = d.row * d.z.shape[-1] + d.pos
+        if d.flat is None:
+            d.flat = xp.reshape(d.z, (-1,))
+        z3 = xp.take(d.flat, base[..., None] + xp.asarray([0, 1, 2]))          # (B, C, 3): x, y noise; interval
+        if self.instantaneous:
+            mean = xy_mm
+        else:
+            mean = self.sum / xp.where(due, self.n_samples, 1.0)[..., None]
+        xy_px = mean / self.pix2 + z3[..., :2] * self.sigma2
+        f = self.rate + self.rate_sigma * z3[..., 2]
         low = due & (f < self.min_rate)
-        while bool(low.any()):   # redrawn below min_rate_hz (rare)
-            off = xp.where(low, off + 1, off)
-            d.ensure(int(off.max()) + 1)
-            f = xp.where(low, self.rate + self.rate_sigma * d.at(off), f)
-            low = due & (f < self.min_rate)
-        interval = 1.0 / f
-        d.pos = xp.where(due, d.pos + off + 1, d.pos)
+        off = 2
+        if bool(low.any()):   # redrawn below min_rate_hz (rare)
+            off = xp.full(due.shape, 2, dtype=np.int64)
+            while bool(low.any()):
+                off = xp.where(low, off + 1, off)
+                d.ensure(int(off.max()) + 1)
+                f = xp.where(low, self.rate + self.rate_sigma * d.at(off), f)
+                low = due & (f < self.min_rate)
+        d.pos = xp.where(due, d.pos + (off + 1), d.pos)
+        frame = due
+        valid = self.clear & (xp.abs(xy_px) <= self.half).all(axis=-1)
         if self.lost_start is not None:
             lost = ((self.lost_start <= t_s) & (t_s < self.lost_end)).any(axis=-1)
-        else:
-            lost = xp.zeros(due.shape, dtype=bool)
-        frame = due & ~(lost & self.no_frames)
-        valid = (~lost & ~self.saturated & (xp.abs(x_px) <= self.half_w) & (xp.abs(y_px) <= self.half_h))
-        out = {"frame": frame, "valid": valid, "x_px": x_px, "y_px": y_px, "x_mm": x_px * self.pix,
-               "y_mm": y_px * self.pix, "seq": self.frame_seq, "exposure_s": xp.maximum(t_s - self.exposure_start, 0.0),
-               "exposure_start_s": self.exposure_start, "available_s": t_s + self.latency,
-               "snr": self.snr, "flux_e": self.flux}
-        self.next_readout = xp.where(due, self.next_readout + interval, self.next_readout)
-        self.frame_seq = xp.where(frame, self.frame_seq + 1, self.frame_seq)
-        self.sum_x = xp.where(due, 0.0, self.sum_x)
-        self.sum_y = xp.where(due, 0.0, self.sum_y)
-        self.n_samples = xp.where(due, 0.0, self.n_samples)
-        self.exposure_start = xp.where(due, np.nan, self.exposure_start)
+            frame = due & ~(lost & self.no_frames)
+            valid = valid & ~lost
+        out = {"frame": frame, "valid": valid, "xy_px": xy_px, "xy_mm": xy_px * self.pix2, "seq": self.frame_seq}
+        self.next_readout = xp.where(due, self.next_readout + 1.0 / f, self.next_readout)
+        self.frame_seq = xp.where(frame, self.frame_seq + 1.0, self.frame_seq)
+        if not self.instantaneous:
+            self.sum = xp.where(due[..., None], 0.0, self.sum)
+            self.n_samples = xp.where(due, 0.0, self.n_samples)
+            self.exposure_start = xp.where(due, np.nan, self.exposure_start)
         return out
 
 

@@ -41,11 +41,12 @@ from .raytrace import CameraStepTrace, FieldTrace
 from .engine import CameraRecord, Result
 from .estimator import MIN_SPREAD_MM
 from .metrics import RunInfo
-from .model import camera_params, controller_params, disturbance_modes, estimator_params, scenario_plant_model
+from .model import camera_params, controller_params, disturbance_modes, estimator_params, plant_model
 from .scenario import Scenario
 
 HOLD_MODES = ("single", "multi", "rigid")
 BLOCK_ELEMENTS = 1 << 18   # a block of steps holds about this many (step, point, camera) rays
+FIELD_ELEMENTS = 1 << 13   # the metrics trace this many (step, point, star) at a time (temporaries in cache)
 
 
 def structure_key(sc: Scenario) -> tuple:
@@ -135,8 +136,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     B, s0 = len(scs), scs[0]
     dt, K = s0.dt_s, s0.n_steps
     closed = bool(s0.settings["loop_closed"])
-    plants = [scenario_plant_model(s) for s in scs]
     cparams = [camera_params(s) for s in scs]
+    plants = [plant_model(s.nodes["optics_plant"], c) for s, c in zip(scs, cparams)]
     eps_ = [estimator_params(s) for s in scs]
     cps = [controller_params(s) for s in scs]
     modes = [disturbance_modes(s.nodes["disturbance"]) for s in scs]
@@ -166,26 +167,31 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     pos = xp.asarray(np.array([e.positions_mm if e.positions_mm else [(0.0, 0.0)] * I for e in eps_],
                               dtype=float).reshape(B, I, 2))
     corr = f_arr(lambda e: (e.correction_x_mm, e.correction_y_mm)).reshape(B, 2)
-    hx = hy = xp.zeros((B, I))
+    held = xp.zeros((B, I, 2))                       # the held centroids (x, y) [mm]
     hstamp = xp.zeros((B, I))
     hvalid = has = xp.zeros((B, I), dtype=bool)
+    identity = cam_of == list(range(C))
 
-    # the controller (core.control): tilt = -kp_x x - ki_x ix is (-kp_x) x + (-ki_x) ix to the bit
+    # the controller (core.control) on (B, 2) arrays, columns (tip, tilt) driven by (y, x): tilt =
+    # -kp_x x - ki_x ix is (-kp_x) x + (-ki_x) ix to the bit, and (tilt > 0) == (x < 0) is (tilt > 0) == (-x > 0)
     c_arr = lambda f: xp.asarray(np.array([f(c) for c in cps], dtype=float))   # noqa: E731
-    kp_x, kp_y = c_arr(lambda c: c.kp_x_rad_per_mm), c_arr(lambda c: c.kp_y_rad_per_mm)
-    ki_x, ki_y = c_arr(lambda c: c.ki_x_rad_per_mm_s), c_arr(lambda c: c.ki_y_rad_per_mm_s)
-    lim = c_arr(lambda c: c.limit_rad)
-    a_fsm = c_arr(lambda c: 1.0 - math.exp(-dt / c.tau_s))
-    int_x = int_y = cmd_tip = cmd_tilt = tip = tilt = xp.zeros(B)
+    kp = xp.stack([c_arr(lambda c: c.kp_y_rad_per_mm), -c_arr(lambda c: c.kp_x_rad_per_mm)], axis=-1)
+    ki = xp.stack([c_arr(lambda c: c.ki_y_rad_per_mm_s), -c_arr(lambda c: c.ki_x_rad_per_mm_s)], axis=-1)
+    sgn = xp.asarray([1.0, -1.0])
+    lim = c_arr(lambda c: c.limit_rad)[:, None]
+    a_fsm = c_arr(lambda c: 1.0 - math.exp(-dt / c.tau_s))[:, None]
+    integ = cmd = u = xp.zeros((B, 2))              # integrators (y, x) [mm s], command and FSM (tip, tilt) [rad]
 
     stats = RunStats([RunInfo.from_scenario(s) for s in scs], np.stack([p.science_mm for p in plants]), xp)
     n_traced = len(traced)
     frames: list[tuple] = []
     traj: dict[str, list] = {k: [] for k in ("fsm", "cmd", "int", "est", "valid", "w", "age", "roll", "rv")}
     chunk = int(max(16, min(1024, BLOCK_ELEMENTS // max(1, B * max(1, n_traced)))))
-    sub = int(max(1, min(chunk, BLOCK_ELEMENTS // 4 // max(1, B * field.r0[0].shape[1]))))
+    sub = int(max(1, min(chunk, FIELD_ELEMENTS // max(1, B * field.r0[0].shape[1]))))
     next_report = 0.1
-    zeros_bc = xp.zeros((B, C))
+    roll_zero = xp.zeros((B, len(rolls)))
+    mixed = any_multi or any_rigid
+    raw = total = None
 
     for k0 in range(0, K, chunk):
         k1 = min(K, k0 + chunk)
@@ -198,82 +204,72 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             k = k0 + kk
             t = k * dt
             # 3. cameras: the truth with the applied FSM state u_k; integrate; read out where due
-            expo = cams.exposing(t)
+            due = cams.due(t)
+            expo = due if cams.instantaneous else cams.exposing(t)
             if bool(expo.any()):
-                parts_x, parts_y = [], []
+                parts = []
                 if steps is not None:
-                    tx, ty = steps.step(rays_r[:, kk], rays_p[:, kk], tip, tilt)
-                    parts_x.append(tx)
-                    parts_y.append(ty)
+                    parts.append(steps.step(rays_r[:, kk], rays_p[:, kk], u[:, 0], u[:, 1]))
                 if rolls:
-                    parts_x.append(att[kk, :, 2, None] * rsc_k)
-                    parts_y.append(xp.zeros((B, len(rolls))))
-                x_all = xp.concatenate(parts_x, axis=1)[:, perm]
-                y_all = xp.concatenate(parts_y, axis=1)[:, perm]
-                cams.integrate(expo, t, x_all, y_all)
-                due = t >= cams.next_readout - cam.TIME_EPS_S
+                    parts.append(xp.stack([att[kk, :, 2, None] * rsc_k, roll_zero], axis=-1))
+                xy = parts[0] if len(parts) == 1 else xp.concatenate(parts, axis=1)
+                if perm != list(range(C)):
+                    xy = xy[:, perm]
+                if not cams.instantaneous:
+                    cams.integrate(expo, t, xy)
                 if bool(due.any()):
-                    fr = cams.read_out(due, t)
+                    fr = cams.read_out(due, t, xy)
                     pub = fr["frame"]
                     bi, ci = xp.nonzero(pub)
-                    frames.append((k, bi, ci, fr["seq"][bi, ci], fr["valid"][bi, ci], fr["x_px"][bi, ci],
-                                   fr["y_px"][bi, ci], fr["x_mm"][bi, ci], fr["y_mm"][bi, ci],
-                                   fr["snr"][bi, ci], fr["flux_e"][bi, ci]))
+                    frames.append((k, bi, ci, xp.concatenate([fr["seq"][..., None], fr["valid"][..., None],
+                                                              fr["xy_px"], fr["xy_mm"]], axis=-1)[bi, ci]))
                     # 3b. published at once (no latency): the zero-order hold of every input
-                    p_in = pub[:, cam_of] & xp.isfinite(fr["x_mm"][:, cam_of]) & xp.isfinite(fr["y_mm"][:, cam_of])
-                    hx = xp.where(p_in, fr["x_mm"][:, cam_of], hx)
-                    hy = xp.where(p_in, fr["y_mm"][:, cam_of], hy)
+                    mm = fr["xy_mm"] if identity else fr["xy_mm"][:, cam_of]
+                    p_in = (pub if identity else pub[:, cam_of]) & xp.isfinite(mm).all(axis=-1)
+                    held = xp.where(p_in[..., None], mm, held)
                     hstamp = xp.where(p_in, t, hstamp)
-                    hvalid = xp.where(p_in, fr["valid"][:, cam_of], hvalid)
+                    hvalid = xp.where(p_in, fr["valid"] if identity else fr["valid"][:, cam_of], hvalid)
                     has = has | p_in
             # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
             age = xp.where(has, t - hstamp, t)
             usable = has & hvalid & (age <= max_age)
-            valid_s = xp.take(xp.reshape(usable, (-1,)), act_flat)
-            ex = xp.where(valid_s, xp.take(xp.reshape(hx, (-1,)), act_flat), 0.0)
-            ey = xp.where(valid_s, xp.take(xp.reshape(hy, (-1,)), act_flat), 0.0)
-            valid = valid_s
-            if any_multi or any_rigid:
+            valid = xp.take(xp.reshape(usable, (-1,)), act_flat)
+            e = xp.where(valid[:, None], xp.take(xp.reshape(held, (-1, 2)), act_flat, axis=0), 0.0)   # (B, 2) x, y
+            if mixed:
                 raw = xp.where(usable, wt * xp.exp(-xp.maximum(age, 0.0) / decay), 0.0)
-                total = sx = sy = 0.0
+                total, sxy = 0.0, 0.0
                 for i in range(I):
                     total = total + raw[:, i]
-                    sx = sx + raw[:, i] * hx[:, i]
-                    sy = sy + raw[:, i] * hy[:, i]
+                    sxy = sxy + raw[:, i, None] * held[:, i]
                 ok = total > 0.0
                 safe = xp.where(ok, total, 1.0)
                 if any_multi:
-                    mx, my = xp.where(ok, sx / safe, 0.0), xp.where(ok, sy / safe, 0.0)
-                    ex, ey, valid = (xp.where(is_multi, mx, ex), xp.where(is_multi, my, ey),
-                                     xp.where(is_multi, ok, valid))
+                    e = xp.where(is_multi[:, None], xp.where(ok[:, None], sxy / safe[:, None], 0.0), e)
+                    valid = xp.where(is_multi, ok, valid)
                 if any_rigid:
-                    rx, ry, rok, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, hx, hy, corr, I)
+                    rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)
                     is_r = ~(is_single | is_multi)
-                    ex, ey, valid = xp.where(is_r, rx, ex), xp.where(is_r, ry, ey), xp.where(is_r, rok, valid)
+                    e, valid = xp.where(is_r[:, None], rxy, e), xp.where(is_r, ok, valid)
             if trajectories:
-                _record_estimate(xp, traj, ex, ey, valid, usable, age, act, is_single, raw if (any_multi or any_rigid)
-                                 else None, total if (any_multi or any_rigid) else None,
+                _record_estimate(xp, traj, e, valid, age, act, is_single, raw, total,
                                  (roll, roll_ok, ~(is_single | is_multi)) if any_rigid else None, B, I)
             # 5. controller and FSM (core.control.pi_update, fsm_update)
-            fsm_blk.append(xp.stack([tip, tilt], axis=-1))
+            fsm_blk.append(u)
             if closed:
-                use = valid & xp.isfinite(ex) & xp.isfinite(ey)
-                ix, iy = int_x + ex * dt, int_y + ey * dt
-                c_tip = kp_y * ey + ki_y * iy
-                c_tilt = -kp_x * ex - ki_x * ix
-                wy = (xp.abs(c_tip) > lim) & ((c_tip > 0) == (ey > 0)) & (ey != 0.0)
-                iy = xp.where(wy, int_y, iy)
-                c_tip = xp.where(wy, kp_y * ey + ki_y * iy, c_tip)
-                wx = (xp.abs(c_tilt) > lim) & ((c_tilt > 0) == (ex < 0)) & (ex != 0.0)
-                ix = xp.where(wx, int_x, ix)
-                c_tilt = xp.where(wx, -kp_x * ex - ki_x * ix, c_tilt)
-                int_x, int_y = xp.where(use, ix, int_x), xp.where(use, iy, int_y)
-                cmd_tip = xp.where(use, xp.minimum(xp.maximum(c_tip, -lim), lim), cmd_tip)
-                cmd_tilt = xp.where(use, xp.minimum(xp.maximum(c_tilt, -lim), lim), cmd_tilt)
-                tip, tilt = tip + a_fsm * (cmd_tip - tip), tilt + a_fsm * (cmd_tilt - tilt)
-            cmd_blk.append(xp.stack([cmd_tip, cmd_tilt], axis=-1))
+                use = (valid & xp.isfinite(e).all(axis=-1))[:, None]
+                ey = e[:, ::-1]                                          # (y, x)
+                i_new = integ + ey * dt
+                c_new = kp * ey + ki * i_new
+                if bool((xp.abs(c_new) > lim).any()):   # anti-wind-up: an axis clipped keeps its integrator
+                    wind = (xp.abs(c_new) > lim) & ((c_new > 0) == (ey * sgn > 0)) & (ey != 0.0)
+                    i_new = xp.where(wind, integ, i_new)
+                    c_new = xp.where(wind, kp * ey + ki * i_new, c_new)
+                integ = xp.where(use, i_new, integ)
+                cmd = xp.where(use, xp.minimum(xp.maximum(c_new, -lim), lim), cmd)
+                u = u + a_fsm * (cmd - u)
+            cmd_blk.append(cmd)
             if trajectories:
-                traj["int"].append(xp.stack([int_x, int_y], axis=-1))
+                traj["int"].append(integ[:, ::-1])
             if progress is not None and (k + 1) >= next_report * K:
                 progress((k + 1) / K)
                 next_report += 0.1
@@ -284,17 +280,17 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             sci = field.displacement_mm(att[j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1])[:, :, n_traced:]
             parts = []
             if steps is not None:
-                x_, y_ = steps.step(rays_r[:, j0:j1], rays_p[:, j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1])
-                parts.append(xp.stack([x_, y_], axis=-1))
+                parts.append(steps.step(rays_r[:, j0:j1], rays_p[:, j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1]))
             if rolls:
                 rx_ = att[j0:j1, :, 2, None] * rsc_k[None]
                 parts.append(xp.stack([rx_, xp.zeros_like(rx_)], axis=-1))
-            cam_truth = xp.concatenate(parts, axis=2)[:, :, perm]
+            cam_truth = parts[0] if len(parts) == 1 else xp.concatenate(parts, axis=2)
+            if perm != list(range(C)):
+                cam_truth = cam_truth[:, :, perm]
             stats.add(t_blk[j0:j1], cam_truth, sci, cmd_a[j0:j1])
         if trajectories:
             traj["fsm"].append(fsm_a)
             traj["cmd"].append(cmd_a)
-    del zeros_bc
 
     records = _camera_records(frames, cparams, names, dt, B)
     metrics = [stats.metrics(b, plants[b].plate_scale_arcsec_per_mm, {n: r.stamp_s for n, r in records[b].items()})
@@ -303,28 +299,28 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     return BatchResult(scs, metrics, records, results, time.perf_counter() - wall0)
 
 
-def _rigid(xp, raw, total, safe, ok, pos, hx, hy, corr, I):
-    """:func:`fgs_nodes.core.estimator.rigid_fit` and :meth:`RigidFit.at` over the batch (zero weights add zeros)."""
-    px = py = dx = dy = 0.0
+def _rigid(xp, raw, total, safe, ok, pos, held, corr, I):
+    """:func:`fgs_nodes.core.estimator.rigid_fit` and :meth:`RigidFit.at` over the batch (zero weights add zeros):
+    the estimate (B, 2), the roll (B,) and whether it is observed (B,)."""
+    pxy = dxy = 0.0
     for i in range(I):
-        px = px + raw[:, i] * pos[:, i, 0]
-        py = py + raw[:, i] * pos[:, i, 1]
-        dx = dx + raw[:, i] * hx[:, i]
-        dy = dy + raw[:, i] * hy[:, i]
-    px, py, dx, dy = px / safe, py / safe, dx / safe, dy / safe
+        pxy = pxy + raw[:, i, None] * pos[:, i]
+        dxy = dxy + raw[:, i, None] * held[:, i]
+    pxy, dxy = pxy / safe[:, None], dxy / safe[:, None]
     num = den = 0.0
     for i in range(I):
-        qx, qy = pos[:, i, 0] - px, pos[:, i, 1] - py
-        num = num + raw[:, i] * (qx * (hy[:, i] - dy) - qy * (hx[:, i] - dx))
+        q = pos[:, i] - pxy
+        qx, qy = q[:, 0], q[:, 1]
+        num = num + raw[:, i] * (qx * (held[:, i, 1] - dxy[:, 1]) - qy * (held[:, i, 0] - dxy[:, 0]))
         den = den + raw[:, i] * (qx * qx + qy * qy)
     roll_ok = ~(den <= total * MIN_SPREAD_MM ** 2)
     omega = xp.where(roll_ok, num / xp.where(roll_ok, den, 1.0), 0.0)
-    x = dx - omega * (corr[:, 1] - py)
-    y = dy + omega * (corr[:, 0] - px)
-    return xp.where(ok, x, 0.0), xp.where(ok, y, 0.0), ok, xp.where(ok, omega, 0.0), ok & roll_ok
+    x = dxy[:, 0] - omega * (corr[:, 1] - pxy[:, 1])
+    y = dxy[:, 1] + omega * (corr[:, 0] - pxy[:, 0])
+    return xp.where(ok[:, None], xp.stack([x, y], axis=-1), 0.0), xp.where(ok, omega, 0.0), ok & roll_ok
 
 
-def _record_estimate(xp, traj, ex, ey, valid, usable, age, act, is_single, raw, total, rigid, B, I):
+def _record_estimate(xp, traj, e, valid, age, act, is_single, raw, total, rigid, B, I):
     """One step's estimator outputs for the trajectories (weights and ages as the scalar estimators report)."""
     onehot = (xp.arange(I)[None, :] == act).astype(float)
     w = onehot
@@ -332,7 +328,7 @@ def _record_estimate(xp, traj, ex, ey, valid, usable, age, act, is_single, raw, 
         ok = (total > 0.0)[:, None]
         w_m = xp.where(ok, raw / xp.where(ok, total[:, None], 1.0), 0.0)
         w = xp.where(is_single[:, None], onehot, w_m)
-    traj["est"].append(xp.stack([ex, ey], axis=-1))
+    traj["est"].append(e)
     traj["valid"].append(valid)
     traj["w"].append(w)
     traj["age"].append(age)
@@ -346,27 +342,27 @@ def _record_estimate(xp, traj, ex, ey, valid, usable, age, act, is_single, raw, 
 
 
 def _camera_records(frames, cparams, names, dt, B) -> list[dict]:
-    """Every point's frames per camera, in publication order (:class:`fgs_nodes.core.engine.CameraRecord`)."""
-    if frames:
-        cols = [np.concatenate([np.full(len(f[1]), f[0], dtype=np.int64) for f in frames])]
-        cols += [np.concatenate([np.asarray(f[j]) for f in frames]) for j in range(1, 11)]
-    else:
-        cols = [np.zeros(0, np.int64)] * 3 + [np.zeros(0)] * 8
-    k, bi, ci, seq, valid, x_px, y_px, x_mm, y_mm, snr, flux = cols
+    """Every point's frames per camera, in publication order (:class:`fgs_nodes.core.engine.CameraRecord`);
+    ``frames``: per step with frames ``(k, point, camera, fields)``, fields (n, 6) seq, valid, x_px, y_px, x_mm, y_mm."""
+    k = np.concatenate([np.full(len(f[1]), f[0], dtype=np.int64) for f in frames] or [np.zeros(0, np.int64)])
+    bi = np.concatenate([np.asarray(f[1]) for f in frames] or [np.zeros(0, np.int64)])
+    ci = np.concatenate([np.asarray(f[2]) for f in frames] or [np.zeros(0, np.int64)])
+    fields = np.concatenate([np.asarray(f[3]) for f in frames] or [np.zeros((0, 6))])
     order = np.lexsort((k, ci, bi))
-    k, bi, ci, seq, valid, x_px, y_px, x_mm, y_mm, snr, flux = (a[order] for a in cols)
-    key = bi * len(names) + ci
-    bounds = np.searchsorted(key, np.arange(B * len(names) + 1))
+    k, bi, ci, fields = k[order], bi[order], ci[order], fields[order]
+    bounds = np.searchsorted(bi * len(names) + ci, np.arange(B * len(names) + 1))
     out = []
     for b in range(B):
         rec = {}
         for c, name in enumerate(names):
             s = slice(bounds[b * len(names) + c], bounds[b * len(names) + c + 1])
-            p = cparams[b][c]
-            rec[name] = CameraRecord(name, p.camera_id, p.role, stamp_s=k[s] * dt, frame_seq=seq[s].astype(np.int64),
-                                     valid=valid[s].astype(bool), x_px=x_px[s], y_px=y_px[s], x_mm=x_mm[s],
-                                     y_mm=y_mm[s], exposure_s=np.full(s.stop - s.start, float(p.exposure_s)),
-                                     step=k[s], mode=np.zeros(s.stop - s.start, np.int64), snr=snr[s], flux_e=flux[s])
+            p, f, n = cparams[b][c], fields[s], s.stop - s.start
+            budget = p.budget
+            rec[name] = CameraRecord(name, p.camera_id, p.role, stamp_s=k[s] * dt, frame_seq=f[:, 0].astype(np.int64),
+                                     valid=f[:, 1].astype(bool), x_px=f[:, 2], y_px=f[:, 3], x_mm=f[:, 4],
+                                     y_mm=f[:, 5], exposure_s=np.full(n, float(p.exposure_s)), step=k[s],
+                                     mode=np.zeros(n, np.int64), snr=np.full(n, budget.snr if budget else 0.0),
+                                     flux_e=np.full(n, budget.star_e if budget else 0.0))
         out.append(rec)
     return out
 

@@ -22,13 +22,19 @@ class Moments:
         self.xp = xp
         self.n = self.mean = self.m2 = None
 
-    def add(self, x, keep) -> None:
+    def add(self, x, keep, all_kept: bool = False) -> None:
         xp = self.xp
-        w = xp.reshape(keep, keep.shape + (1,) * (x.ndim - 2)).astype(float)
-        n = w.sum(axis=0)
-        safe = xp.where(n > 0, n, 1.0)
-        mean = (w * x).sum(axis=0) / safe
-        m2 = (w * (x - mean) ** 2).sum(axis=0)
+        if all_kept:
+            n = xp.full(x.shape[1:], float(x.shape[0]))
+            mean = x.sum(axis=0) / n
+            dev = x - mean
+            m2 = (dev * dev).sum(axis=0)
+        else:
+            w = xp.reshape(keep, keep.shape + (1,) * (x.ndim - 2)).astype(float)
+            n = w.sum(axis=0)
+            safe = xp.where(n > 0, n, 1.0)
+            mean = (w * x).sum(axis=0) / safe
+            m2 = (w * (x - mean) ** 2).sum(axis=0)
         if self.n is None:
             self.n, self.mean, self.m2 = n, mean, m2
             return
@@ -71,14 +77,18 @@ class RunStats:
         ``command_rad`` (T, B, 2) [rad]."""
         xp = self.xp
         keep = xp.asarray(t_s)[:, None] >= self.settle[None, :]                 # (T, B)
-        self.cam.add(camera_mm, keep)
-        self.sci.add(science_mm, keep)
+        every = bool(keep.all())
+        self.cam.add(camera_mm, keep, every)
+        self.sci.add(science_mm, keep, every)
         v = command_rad * 1e6
-        self.cmd.add(v, keep)
-        k = keep[..., None]
-        sq = xp.where(k, v * v, 0.0).sum(axis=0)
-        lo = xp.where(k, v, np.inf).min(axis=0)
-        hi = xp.where(k, v, -np.inf).max(axis=0)
+        self.cmd.add(v, keep, every)
+        if every:
+            sq, lo, hi = (v * v).sum(axis=0), v.min(axis=0), v.max(axis=0)
+        else:
+            k = keep[..., None]
+            sq = xp.where(k, v * v, 0.0).sum(axis=0)
+            lo = xp.where(k, v, np.inf).min(axis=0)
+            hi = xp.where(k, v, -np.inf).max(axis=0)
         if self.cmd_sq is None:
             self.cmd_sq, self.cmd_min, self.cmd_max = sq, lo, hi
         else:
@@ -88,7 +98,8 @@ class RunStats:
         dm = d - d.mean(axis=2, keepdims=True)
         omega = (dm * self.perp).sum(axis=(2, 3)) / self.perp2                  # (T, B)
         trans = d.mean(axis=2) - omega[..., None] * self.pbar                   # (T, B, 2)
-        omega = xp.where(keep, omega, 0.0)
+        if not every:
+            omega = xp.where(keep, omega, 0.0)
         self.w2 = self.w2 + (omega * omega).sum(axis=0)
         self.wtx = self.wtx + (omega * trans[..., 0]).sum(axis=0)
         self.wty = self.wty + (omega * trans[..., 1]).sum(axis=0)

@@ -93,10 +93,10 @@ class PlantModel:
             sl = slice(i0, i0 + TRACE_BLOCK)
             if self.traced:
                 r, p = self._camera_trace.rays(att[sl, None])
-                x, y = self._camera_trace.step(r, p, tip[sl, None], tilt[sl, None])
+                xy = self._camera_trace.step(r, p, tip[sl, None], tilt[sl, None])
                 for j, i in enumerate(self.traced):
                     cols[i] = cols[i] or []
-                    cols[i].append(np.stack([x[:, 0, j], y[:, 0, j]], axis=-1))
+                    cols[i].append(xy[:, 0, j])
             for i, k in zip(self.roll_sensors, self.rsc_mm_per_rad):
                 cols[i] = cols[i] or []
                 cols[i].append(np.stack([att[sl, 2] * float(k), np.zeros(len(att[sl]))], axis=-1))

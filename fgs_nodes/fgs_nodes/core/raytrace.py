@@ -61,6 +61,9 @@ class CameraStepTrace:
         self.nominal = [_stack(xp, [[nm[i] for nm in fi[7]] for fi in f]) for i in range(2)]         # (B, Ct)
         self.jac = [[_stack(xp, [fi[8][i][j] for fi in f])[:, None] for j in range(2)] for i in range(2)]
         self.g = _stack(xp, [[p.camera_optics.params.empirical_gain] for p in plants])               # (B, 1)
+        self.axes2 = [xp.stack([self.axes[0][j], self.axes[1][j]]) for j in range(3)]              # (2, B, 1) each
+        self.nominal2 = xp.stack(self.nominal)                                                     # (2, B, Ct)
+        self.jac2 = [xp.stack([self.jac[0][j], self.jac[1][j]]) for j in range(2)]                 # (2, B, 1)
 
     def rays(self, att):
         """The attitude's part over a block of steps: ``att`` (T, B, 3) [rad] to the rotated input rays and
@@ -75,7 +78,7 @@ class CameraStepTrace:
 
     def step(self, r, p, tip, tilt):
         """The traced cameras' displacement at one step: ``r``, ``p`` (3, B, Ct) from :meth:`rays`, the applied
-        FSM angles ``tip``, ``tilt`` (B,) [rad]; returns ``(x, y)``, each (B, Ct) [mm]. Any leading shape of the
+        FSM angles ``tip``, ``tilt`` (B,) [rad]; returns the displacement (B, Ct, 2) [mm]. Any leading shape of the
         angles with the rays' matching ((T, B): a block of steps)."""
         xp = self.xp
         if self.exact:
@@ -94,13 +97,15 @@ class CameraStepTrace:
         q = r - (2.0 * rn) * n
         t = ((pfp - sp_) * nfp).sum(axis=0) / (q * nfp).sum(axis=0)
         d = (sp_ + t * q) - pfp
-        ax = self.axes
-        x = self.g * (d[0] * ax[0][0] + d[1] * ax[0][1] + d[2] * ax[0][2] - self.nominal[0])
-        y = self.g * (d[0] * ax[1][0] + d[1] * ax[1][1] + d[2] * ax[1][2] - self.nominal[1])
+        if r.ndim == 3:
+            ax, nom, jac = self.axes2, self.nominal2, self.jac2
+        else:
+            to = lambda a: xp.reshape(a, a.shape[:1] + (1,) * (r.ndim - 3) + a.shape[1:])   # noqa: E731
+            ax, nom, jac = [to(a) for a in self.axes2], to(self.nominal2), [to(a) for a in self.jac2]
+        xy = self.g * (d[0] * ax[0] + d[1] * ax[1] + d[2] * ax[2] - nom)                   # (2, ..., B, Ct)
         if not self.exact:
-            x = x + (self.jac[0][0] * tip[..., None] + self.jac[0][1] * tilt[..., None])
-            y = y + (self.jac[1][0] * tip[..., None] + self.jac[1][1] * tilt[..., None])
-        return x, y
+            xy = xy + (jac[0] * tip[..., None] + jac[1] * tilt[..., None])
+        return xp.moveaxis(xy, 0, -1)
 
 
 def rotation(xp, att):

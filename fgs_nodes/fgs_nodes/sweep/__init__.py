@@ -32,13 +32,14 @@ YAML list), or one value. ``block.key`` is a path of
 from .focal_plane import focal_plane_size
 from .outputs import summarise, tidy, write_outputs, write_parquet
 from .plan import Point, plan, point_key
-from .run import RESULTS, RUNS, GraphRunner, check_graph, load_done, point_metrics, run_point, run_sweep
+from .run import (ENGINES, RESULTS, RUNS, GraphRunner, batches, check_graph, load_done, point_metrics, run_point,
+                  run_points, run_sweep)
 from .spec import Axis, Link, SweepError, parse_link, parse_set, parse_values, seeds_of
 from .trade import (TRADE_AXES, TRADE_MAGS, TRADE_MIN_SNR, TRADE_RATES_HZ, TRADE_SCENARIOS, TRADE_USABLE_MARGIN,
                     guide_star_trade, latency_figures, trade_table, write_trade)
 
-__all__ = ['RESULTS', 'RUNS', 'TRADE_AXES', 'TRADE_MAGS', 'TRADE_MIN_SNR', 'TRADE_RATES_HZ', 'TRADE_SCENARIOS',
-           'TRADE_USABLE_MARGIN', 'Axis', 'GraphRunner', 'Link', 'Point', 'SweepError', 'check_graph',
+__all__ = ['ENGINES', 'RESULTS', 'RUNS', 'TRADE_AXES', 'TRADE_MAGS', 'TRADE_MIN_SNR', 'TRADE_RATES_HZ', 'TRADE_SCENARIOS',
+           'TRADE_USABLE_MARGIN', 'Axis', 'GraphRunner', 'Link', 'Point', 'SweepError', 'batches', 'check_graph',
            'focal_plane_size', 'guide_star_trade', 'latency_figures', 'load_done', 'parse_link', 'parse_set',
-           'parse_values', 'plan', 'point_key', 'point_metrics', 'run_point', 'run_sweep', 'seeds_of', 'summarise',
-           'tidy', 'trade_table', 'write_outputs', 'write_parquet', 'write_trade']
+           'parse_values', 'plan', 'point_key', 'point_metrics', 'run_point', 'run_points', 'run_sweep', 'seeds_of',
+           'summarise', 'tidy', 'trade_table', 'write_outputs', 'write_parquet', 'write_trade']

@@ -25,6 +25,9 @@ RUNS = "runs"   # with --graph: one run folder (bag, logs, summary.json) per poi
 
 
 METRIC_KEYS = ("sigma_sci_arcsec",)
+ENGINES = ("batch", "scalar")   # the reference engine over batches of points, or one point at a time
+MAX_BATCH = 256                 # points per batch at most
+MIN_BATCH = 8                   # a group is split over the workers down to batches of this many
 
 
 def run_point(scenario_yaml: str) -> dict:
@@ -36,6 +39,43 @@ def run_point(scenario_yaml: str) -> dict:
     t0 = time.perf_counter()
     m = run(sc).metrics()
     return point_metrics(m, sc, time.perf_counter() - t0)
+
+
+def run_points(task: tuple) -> list[dict]:
+    """One Dask task of a batched sweep: ``("batch", [scenario_yaml, ...])``, points of one structure run together
+    on the batched engine (:func:`fgs_nodes.core.batch_engine.run_batch`), or ``("scalar", [scenario_yaml])``, a
+    point the batch does not run (:func:`fgs_nodes.core.batch_engine.unsupported`) on the scalar engine. Each
+    point's metrics (:func:`run_point`'s; ``wall_s`` the batch's wall time over its points)."""
+    kind, texts = task
+    if kind == "scalar":
+        return [run_point(t) for t in texts]
+    from ..core.batch_engine import run_batch
+    scs = [from_document(parse_yaml(t)) for t in texts]
+    t0 = time.perf_counter()
+    res = run_batch(scs)
+    wall = (time.perf_counter() - t0) / len(scs)
+    return [point_metrics(m, sc, wall) for m, sc in zip(res.metrics, scs)]
+
+
+def batches(points: list[Point], workers: int | None = None) -> list[tuple[str, list[int]]]:
+    """The points grouped for :func:`run_points`: by structure (:func:`fgs_nodes.core.batch_engine.structure_key`),
+    each group split into batches of at most :data:`MAX_BATCH` points, and over ``workers`` (the local cluster's
+    worker processes) down to :data:`MIN_BATCH` points a batch; points the batch does not run alone, on the
+    scalar engine. Returns ``(kind, indices into points)`` per task, in plan order."""
+    from ..core.batch_engine import structure_key, unsupported
+    groups: dict = {}
+    out = []
+    for i, p in enumerate(points):
+        sc = from_document(parse_yaml(p.scenario_yaml))
+        if unsupported(sc):
+            out.append(("scalar", [i]))
+        else:
+            groups.setdefault(structure_key(sc), []).append(i)
+    for idx in groups.values():
+        n = max(math.ceil(len(idx) / MAX_BATCH), min(workers or 1, math.ceil(len(idx) / MIN_BATCH)))
+        size = math.ceil(len(idx) / n)
+        out += [("batch", idx[j:j + size]) for j in range(0, len(idx), size)]
+    return sorted(out, key=lambda t: t[1][0])
 
 
 def point_metrics(metrics: dict, sc: Scenario, wall_s: float) -> dict:
@@ -126,7 +166,7 @@ def load_done(out: Path) -> dict[str, dict]:
 
 def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
               jobqueue: JobQueue | None = None, graph: bool = False,
-              runner: Callable[[str], dict] = run_point, limit: int | None = None,
+              runner: Callable[[str], dict] = run_point, limit: int | None = None, engine: str = "batch",
               log: Callable[[str], None] | None = lambda s: print(s, file=sys.stderr, flush=True)) -> list[dict]:
     """Run the points not yet in ``out`` on Dask; returns every row of the sweep, in plan order.
 
@@ -150,6 +190,10 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
         ``scenario_yaml -> metrics`` (default :func:`run_point`, the reference engine).
     limit : int, optional
         Stop after this many new points (the rest stay to do: a later run resumes).
+    engine : {"batch", "scalar"}
+        With the default ``runner``: ``batch`` groups the points by structure into batches of the batched engine
+        (:func:`batches`, :func:`run_points`; Dask runs batches, progress per batch); ``scalar`` runs each point
+        alone (:func:`run_point`). The metrics agree to 1e-12 relative (``core.batch_engine``).
 
     Raises
     ------
@@ -178,14 +222,31 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
             if fb.tell() and (fb.seek(-1, os.SEEK_END), fb.read(1))[1] != b"\n":
                 fb.write(b"\n")
         with open(out / RESULTS, "a") as f:
-            for i, result in map_as_completed(runner, [p.scenario_yaml for p in todo],
-                                              keys=[f"fgs-point-{p.key}" for p in todo], scheduler=scheduler,
-                                              workers=workers, jobqueue=jobqueue, what="sweep points", log=log):
-                p = todo[i]
+            def write(p: Point, result: dict) -> None:
                 row = {"key": p.key, "params": p.params, "seed": p.seed, "mode": p.mode, **result,
                        "runner": kind, "scenario_yaml": p.scenario_yaml}
                 f.write(json.dumps(row) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
                 done[p.key] = row
+
+            if engine == "batch" and not graph and runner is run_point:
+                local = scheduler is None and jobqueue is None
+                tasks = batches(todo, (workers or os.cpu_count()) if local else None)
+                if log:
+                    log(f"sweep: {len(todo)} points in {len(tasks)} batch{'es' if len(tasks) != 1 else ''} "
+                        f"({sum(t[0] == 'scalar' for t in tasks)} on the scalar engine)")
+                for i, results in map_as_completed(run_points, [(k, [todo[j].scenario_yaml for j in idx])
+                                                                for k, idx in tasks],
+                                                   keys=[f"fgs-batch-{todo[idx[0]].key}-{len(idx)}" for _, idx in tasks],
+                                                   scheduler=scheduler, workers=workers, jobqueue=jobqueue,
+                                                   what="sweep points" if all(k == "scalar" for k, _ in tasks)
+                                                   else "sweep batches", log=log):
+                    for j, result in zip(tasks[i][1], results):
+                        write(todo[j], result)
+            else:
+                for i, result in map_as_completed(runner, [p.scenario_yaml for p in todo],
+                                                  keys=[f"fgs-point-{p.key}" for p in todo], scheduler=scheduler,
+                                                  workers=workers, jobqueue=jobqueue, what="sweep points", log=log):
+                    write(todo[i], result)
     return [done[p.key] for p in points if p.key in done]
