@@ -32,7 +32,7 @@ def _run(args, cwd, env=None, timeout_s=120):
 
 
 ROS_FREE = ['fgs_nodes.core', 'fgs_nodes.topics', 'fgs_nodes.bag', 'fgs_nodes.cdr', 'fgs_nodes.evaluate', 'fgs_nodes.study',
-            'fgs_nodes.graph', 'fgs_nodes.sweep', 'fgs_nodes.cluster', 'fgs_nodes.trace']
+            'fgs_nodes.graph', 'fgs_nodes.sweep', 'fgs_nodes.loop', 'fgs_nodes.cluster', 'fgs_nodes.trace']
 
 
 def _contracts():
