@@ -2,6 +2,7 @@
 import json
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -208,7 +209,8 @@ def test_batch_histograms(tmp_path, capsys):
                  "--scenario", os.path.join(SCEN, "superbit_single_rsc.yaml"),
                  os.path.join(SCEN, "superbit_single_fsc1_rsc.yaml")]) == 0
     err = capsys.readouterr().err
-    assert "batch exposures: 4/4 (100 %)" in err   # on Dask workers (fgs_nodes.cluster)
+    assert "batch: 4 exposures in 1 batch" in err and "batch batches: 1/1 (100 %)" in err   # on Dask workers
+    assert all(Path(r["bag"], "metadata.yaml").is_file() for r in rows_of(tmp_path / "b"))   # bags kept
     data = json.loads((tmp_path / "b" / "batch.json").read_text())
     rows = data["exposures"]
     assert [r["passive"] for r in rows] == ["fsc1", "fsc2", "fsc1", "fsc2"]
@@ -222,8 +224,8 @@ def test_batch_histograms(tmp_path, capsys):
                  os.path.join(SCEN, "superbit_single_fsc1_rsc.yaml")]) == 0
     again = json.loads((tmp_path / "c" / "batch.json").read_text())["exposures"]
     assert [r["roll_phases_rad"] for r in again] == [r["roll_phases_rad"] for r in rows[:2]]
-    assert not (tmp_path / "c" / "bags" / rows[0]["scenario"]).exists()
-    # an exposure run in this process gives the rows the workers gave (where it runs does not matter)
+    assert not (tmp_path / "c" / "bags").exists()   # --no-bags: no bag written at all
+    # an exposure run alone on the scalar engine, recorded and read back, gives the batch's rows (σ̄_sci to 1e-12)
     import numpy as np
     from fgs_nodes.core.scenario import load_scenario
     from fgs_nodes.evaluate import batch
@@ -231,8 +233,15 @@ def test_batch_histograms(tmp_path, capsys):
                                     np.random.default_rng(7), 0, seed=7, duration_s=10.0, roll_amplitude_arcsec=(0.5, 2.0),
                                     roll_frequency_hz=(0.4, 0.6), slow_amplitude_arcsec=(2.0, 6.0))
     here = batch.run_exposure((0, sc.to_yaml(), drawn, str(tmp_path / "here" / sc.name), False))
-    assert [{k: v for k, v in r.items() if k != "bag"} for r in here] == [
-        {k: v for k, v in r.items() if k != "bag"} for r in rows if r["exposure"] == 0]
+    mine = [r for r in rows if r["exposure"] == 0]
+    assert [{k: v for k, v in r.items() if k not in ("bag", "sigma_sci_arcsec")} for r in here] == [
+        {k: v for k, v in r.items() if k not in ("bag", "sigma_sci_arcsec")} for r in mine]
+    assert all(abs(a["sigma_sci_arcsec"] - b["sigma_sci_arcsec"]) <= 1e-12 * b["sigma_sci_arcsec"]
+               for a, b in zip(here, mine))
+
+
+def rows_of(out):
+    return json.loads((out / "batch.json").read_text())["exposures"]
 
 
 def test_batch_refuses_workers_with_a_scheduler_before_anything_runs(tmp_path, capsys):

@@ -88,7 +88,7 @@ def cmd_batch(args) -> int:
                            duration_s=args.duration_s, roll_amplitude_arcsec=tuple(args.roll_amplitude_arcsec),
                            roll_frequency_hz=tuple(args.roll_frequency_hz),
                            slow_amplitude_arcsec=tuple(args.slow_amplitude_arcsec), keep_bags=not args.no_bags,
-                           scheduler=args.scheduler, workers=args.workers)
+                           scheduler=args.scheduler, workers=args.workers, engine=args.engine)
     print(batch.summary(rows))
     print(f"wrote {args.out}")
     return 0
@@ -142,7 +142,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--slow-amplitude-arcsec", nargs=2, type=nonneg_float, default=[2.0, 6.0], metavar=("LO", "HI"),
                    help="[arcsec] range of the slow (1/300 Hz) roll-mode amplitude (uniform draw)")
     p.add_argument("--out", type=Path, default=Path("runs/batch"))
-    p.add_argument("--no-bags", action="store_true", help="do not keep the bags (each is removed once analysed)")
+    p.add_argument("--no-bags", action="store_true", help="write no bags (the batched engine's frames are analysed in "
+                   "memory; with --engine scalar each bag is removed once analysed)")
+    p.add_argument("--engine", choices=("batch", "scalar"), default="batch",
+                   help="reference engine: batch (default) runs the exposures together as batches; scalar runs, "
+                        "records and reads back each exposure alone (the same table and histograms)")
     p.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (default: a local cluster)")
     p.add_argument("--workers", type=positive_int, help="local cluster worker processes (default: the cores)")
     p.set_defaults(func=cmd_batch)

@@ -75,6 +75,30 @@ def unsupported(sc: Scenario) -> str | None:
     return None
 
 
+MAX_BATCH = 256   # points per batch at most (memory, and work to hand out)
+MIN_BATCH = 8     # a group is split over the workers down to batches of this many
+
+
+def plan_batches(scenarios: Sequence[Scenario], workers: int | None = None, *, max_batch: int = MAX_BATCH,
+                 min_batch: int = MIN_BATCH) -> list[tuple[str, list[int]]]:
+    """Tasks for a set of points: grouped by :func:`structure_key`, each group split into batches of at most
+    ``max_batch`` points and over ``workers`` (worker processes; None: one) down to ``min_batch`` points a batch;
+    a point the batch does not run (:func:`unsupported`) alone, on the scalar engine. Returns ``("batch" or
+    "scalar", indices into scenarios)`` per task, ordered by first index."""
+    groups: dict = {}
+    out = []
+    for i, sc in enumerate(scenarios):
+        if unsupported(sc):
+            out.append(("scalar", [i]))
+        else:
+            groups.setdefault(structure_key(sc), []).append(i)
+    for idx in groups.values():
+        n = max(math.ceil(len(idx) / max_batch), min(workers or 1, math.ceil(len(idx) / min_batch)))
+        size = math.ceil(len(idx) / n)
+        out += [("batch", idx[j:j + size]) for j in range(0, len(idx), size)]
+    return sorted(out, key=lambda t: t[1][0])
+
+
 @dataclass
 class BatchResult:
     """A batch's outcome, one entry per point, in the order of the scenarios.

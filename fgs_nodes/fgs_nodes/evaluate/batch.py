@@ -6,6 +6,12 @@ passive and one with FSC2 passive, both with the RSC), the scenario seed ``seed 
 noise and rate jitter), and from one ``numpy.random.Generator(seed)``: the pendulation-mode roll
 amplitude and frequency (uniform in the given ranges), the slow-mode amplitude, and both phases
 (uniform in [0, 2π)). The study's selection is applied to every exposure and reported.
+
+The exposures run on the batched reference engine by default (:mod:`fgs_nodes.core.batch_engine`: the
+exposures of one structure together, Dask hands out batches), the flight analysis on each exposure's frames
+as the engine made them (their stamps rounded to the nanosecond as a bag holds them), so the rows are those
+of the bag path; with ``keep_bags`` each exposure is also written as a bag. ``engine="scalar"`` runs, records,
+reads back and analyses each exposure alone (:func:`run_exposure`).
 """
 from __future__ import annotations
 
@@ -39,6 +45,44 @@ def draw_scenario(base, rng: np.random.Generator, i: int, *, seed: int, duration
     return from_document(doc, source=base.source), drawn
 
 
+def exposure_rows(i: int, sc, cameras: dict, sigma_sci_arcsec: float, drawn: dict, bag: str | None) -> list[dict]:
+    """An exposure's rows (one per passive FSC) from its frames, as :func:`run_exposure` takes them from its bag:
+    the flight analysis (:func:`fgs_nodes.evaluate.bagmetrics.flight_analysis`) on the frames with their stamps
+    as a bag holds them (integer nanoseconds, ``sec + nanosec * 1e-9``)."""
+    import dataclasses
+    cams = {}
+    for name, c in cameras.items():
+        ns = np.round(c.stamp_s * 1e9).astype(np.int64)
+        cams[name] = dataclasses.replace(c, stamp_s=(ns // 1_000_000_000) + (ns % 1_000_000_000) * 1e-9)
+    fl = bagmetrics.flight_analysis(cams, {n: sc.nodes[n]["pixel_um"] for n in sc.cameras})
+    return [{"exposure": i, "scenario": sc.name, "bag": bag, "passive": passive,
+             "rsc_rms_px": fl["rsc_rms_px"], "sigma_sci_arcsec": sigma_sci_arcsec, **drawn,
+             **{k: a[k] for k in ("rho", "k_fit", "k_fit_stderr", "alpha", "max_fsc_range_px",
+                                  "rsc_range_px", "range_ok", "high_roll")}}
+            for passive, a in fl["by_fsc"].items()]
+
+
+def run_exposures(task: tuple) -> list[tuple[int, list[dict]]]:
+    """Exposures of one structure, in a worker, on the batched engine (:func:`fgs_nodes.core.batch_engine.run_batch`):
+    ``task`` = (kind, [(i, scenario_yaml, drawn values, bag path), ...], keep_bags), kind ``batch``, or ``scalar``
+    for exposures the batch does not run (:func:`run_exposure` each). Returns ``(i, rows)`` per exposure; with
+    ``keep_bags`` each exposure is written as a bag (the batch then keeps its trajectories)."""
+    from ..core.batch_engine import run_batch
+    from ..core.scenario import parse_yaml
+    kind, items, keep_bags = task
+    if kind == "scalar":
+        return [(it[0], run_exposure((*it, keep_bags))) for it in items]
+    scs = [from_document(parse_yaml(text)) for _, text, _, _ in items]
+    res = run_batch(scs, trajectories=keep_bags)
+    out = []
+    for j, (i, _text, drawn, bag) in enumerate(items):
+        if keep_bags:
+            write_result(res.results[j], Path(bag), overwrite=True)
+        out.append((i, exposure_rows(i, scs[j], res.cameras[j], res.metrics[j]["sigma_sci_arcsec"], drawn,
+                                     str(bag) if keep_bags else None)))
+    return out
+
+
 def run_exposure(task: tuple) -> list[dict]:
     """One exposure, in a worker: run the scenario on the reference engine, record it as a bag, analyse it
     like flight data; the rows (one per passive FSC). ``task`` = (i, scenario_yaml, drawn values, bag path,
@@ -62,11 +106,13 @@ def run_exposure(task: tuple) -> list[dict]:
 
 def run_batch(*, scenarios: list[Path], n: int, out: Path, seed: int = 0, duration_s: float = 60.0,
               roll_amplitude_arcsec=(0.5, 2.0), roll_frequency_hz=(0.4, 0.6), slow_amplitude_arcsec=(2.0, 6.0),
-              keep_bags: bool = True, scheduler: str | None = None, workers: int | None = None,
+              keep_bags: bool = True, scheduler: str | None = None, workers: int | None = None, engine: str = "batch",
               log=lambda s: print(s, file=sys.stderr, flush=True)) -> list[dict]:
     """Run, record and analyse ``n`` exposures on Dask (:mod:`fgs_nodes.cluster`: a local cluster on the cores,
     or ``scheduler``); writes ``batch.json``, ``batch.md`` and ``histograms.png``. The draws are made here, in
-    exposure order, so the result does not depend on where or in which order exposures run."""
+    exposure order, so the result does not depend on where or in which order exposures run. ``engine``: ``batch``
+    (the batched engine, :func:`run_exposures`; without ``keep_bags`` no bag is written) or ``scalar``
+    (:func:`run_exposure`: each exposure recorded, read back and analysed)."""
     from ..cluster import map_as_completed
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -75,19 +121,36 @@ def run_batch(*, scenarios: list[Path], n: int, out: Path, seed: int = 0, durati
         if not any(b.nodes[c]["role"] == "roll_sensor" for c in b.cameras):
             raise SystemExit(f"fgs batch: {b.source}: no camera with role roll_sensor (the RSC is needed)")
     rng = np.random.default_rng(seed)
-    tasks = []
+    tasks, scs = [], []
     for i in range(n):
         sc, drawn = draw_scenario(bases[i % len(bases)], rng, i, seed=seed, duration_s=duration_s,
                                   roll_amplitude_arcsec=roll_amplitude_arcsec, roll_frequency_hz=roll_frequency_hz,
                                   slow_amplitude_arcsec=slow_amplitude_arcsec)
-        tasks.append((i, sc.to_yaml(), drawn, str(out / "bags" / sc.name), keep_bags))
+        tasks.append((i, sc.to_yaml(), drawn, str(out / "bags" / sc.name)))
+        scs.append(sc)
     by_exposure: dict[int, list[dict]] = {}
-    for i, rows_i in map_as_completed(run_exposure, tasks, keys=[f"fgs-exposure-{seed}-{i}" for i in range(n)],
-                                      scheduler=scheduler, workers=workers, what="batch exposures", log=log):
+
+    def show(i: int, rows_i: list[dict]) -> None:
         by_exposure[i] = rows_i
         r = rows_i[-1]
         log(f"  exposure {i}: {r['scenario']} passive {r['passive']} rho {r['rho']:+.3f} k_fit {r['k_fit']:.3f} "
             f"RSC rms {r['rsc_rms_px']:.3f} px")
+
+    if engine == "batch":
+        import os
+        from ..core.batch_engine import plan_batches
+        plan = plan_batches(scs, (workers or os.cpu_count()) if scheduler is None else None)
+        log(f"batch: {n} exposures in {len(plan)} batch{'es' if len(plan) != 1 else ''}")
+        for _, results in map_as_completed(run_exposures, [(k, [tasks[j] for j in idx], keep_bags) for k, idx in plan],
+                                           keys=[f"fgs-exposures-{seed}-{idx[0]}-{len(idx)}" for _, idx in plan],
+                                           scheduler=scheduler, workers=workers, what="batch batches", log=log):
+            for i, rows_i in results:
+                show(i, rows_i)
+    else:
+        for i, rows_i in map_as_completed(run_exposure, [(*t, keep_bags) for t in tasks],
+                                          keys=[f"fgs-exposure-{seed}-{i}" for i in range(n)],
+                                          scheduler=scheduler, workers=workers, what="batch exposures", log=log):
+            show(i, rows_i)
     rows = [r for i in sorted(by_exposure) for r in by_exposure[i]]
     (out / "batch.json").write_text(json.dumps({"seed": seed, "n": n, "duration_s": duration_s,
                                                 "roll_amplitude_arcsec": list(roll_amplitude_arcsec),

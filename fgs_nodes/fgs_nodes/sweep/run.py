@@ -26,8 +26,6 @@ RUNS = "runs"   # with --graph: one run folder (bag, logs, summary.json) per poi
 
 METRIC_KEYS = ("sigma_sci_arcsec",)
 ENGINES = ("batch", "scalar")   # the reference engine over batches of points, or one point at a time
-MAX_BATCH = 256                 # points per batch at most
-MIN_BATCH = 8                   # a group is split over the workers down to batches of this many
 
 
 def run_point(scenario_yaml: str) -> dict:
@@ -58,24 +56,10 @@ def run_points(task: tuple) -> list[dict]:
 
 
 def batches(points: list[Point], workers: int | None = None) -> list[tuple[str, list[int]]]:
-    """The points grouped for :func:`run_points`: by structure (:func:`fgs_nodes.core.batch_engine.structure_key`),
-    each group split into batches of at most :data:`MAX_BATCH` points, and over ``workers`` (the local cluster's
-    worker processes) down to :data:`MIN_BATCH` points a batch; points the batch does not run alone, on the
-    scalar engine. Returns ``(kind, indices into points)`` per task, in plan order."""
-    from ..core.batch_engine import structure_key, unsupported
-    groups: dict = {}
-    out = []
-    for i, p in enumerate(points):
-        sc = from_document(parse_yaml(p.scenario_yaml))
-        if unsupported(sc):
-            out.append(("scalar", [i]))
-        else:
-            groups.setdefault(structure_key(sc), []).append(i)
-    for idx in groups.values():
-        n = max(math.ceil(len(idx) / MAX_BATCH), min(workers or 1, math.ceil(len(idx) / MIN_BATCH)))
-        size = math.ceil(len(idx) / n)
-        out += [("batch", idx[j:j + size]) for j in range(0, len(idx), size)]
-    return sorted(out, key=lambda t: t[1][0])
+    """The points grouped for :func:`run_points` (:func:`fgs_nodes.core.batch_engine.plan_batches`: by structure,
+    split over ``workers``; a point the batch does not run alone, on the scalar engine)."""
+    from ..core.batch_engine import plan_batches
+    return plan_batches([from_document(parse_yaml(p.scenario_yaml)) for p in points], workers)
 
 
 def point_metrics(metrics: dict, sc: Scenario, wall_s: float) -> dict:
