@@ -13,14 +13,15 @@ Publishers and subscribers of a topic use :func:`qos_for` (topic names in
   BEST_EFFORT, KEEP_LAST shallow, VOLATILE; commands (FSM command and applied
   state, lockstep acks, /clock) RELIABLE; configuration (/fgs/scenario) is
   RELIABLE + TRANSIENT_LOCAL depth 1 in both modes (late joiners get it);
-  the nodes' realtime connection reports (/fgs/graph/matched) the same, deeper.
+  the nodes' realtime connection reports (/fgs/graph/matched) the same, deeper; their heartbeats
+  (/fgs/graph/alive) best effort and volatile in both modes.
 """
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .core.gyro import MAX_SAMPLES_PER_STEP
-from .topics import CLOCK, COMMAND_TOPICS, GRAPH_MATCHED, GYRO, SCENARIO
+from .topics import CLOCK, COMMAND_TOPICS, GRAPH_ALIVE, GRAPH_MATCHED, GYRO, SCENARIO
 
 LOCKSTEP_DEPTH = 2000
 GYRO_LOCKSTEP_DEPTH = LOCKSTEP_DEPTH * MAX_SAMPLES_PER_STEP
@@ -47,6 +48,13 @@ def report_qos() -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def alive_qos() -> QoSProfile:
+    """The nodes' heartbeats (``topics.GRAPH_ALIVE``), in both modes: best effort, volatile (only the latest
+    one of each node matters, and a late one is no news)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+
 def sensor_qos(time_mode: str) -> QoSProfile:
     """Sensor streams: best effort in realtime; reliable deep transient-local in lockstep."""
     if time_mode == 'lockstep':
@@ -69,6 +77,8 @@ def qos_for(topic: str, time_mode: str) -> QoSProfile:
         return config_qos()
     if topic == GRAPH_MATCHED:
         return report_qos()
+    if topic == GRAPH_ALIVE:
+        return alive_qos()
     if topic == CLOCK:
         return _lockstep()  # the start signal must reach late joiners in both modes
     if topic in COMMAND_TOPICS:

@@ -41,6 +41,11 @@ GRAPH_MATCHED = '/fgs/graph/matched'  # realtime: each node's matched endpoint c
 #                                       start; the coordinator starts time only once every one is connected. Not
 #                                       recorded (not in MSG_TYPES): it says how the graph connected, not what it did
 
+GRAPH_ALIVE = '/fgs/graph/alive'  # every node's heartbeat (std_msgs/String, JSON: node, its last callback) every
+#                                   ALIVE_PERIOD_S on the steady clock, from its executor: the coordinator names a node
+#                                   that falls silent (a hang, a deadlock, SIGSTOP). Not recorded (not in MSG_TYPES)
+ALIVE_PERIOD_S = 0.25   # [s] the heartbeat's period
+
 STEP_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, FSM_COMMAND, FSM_STATE)  # one message per step (K per run)
 """lockstep: the messages of :data:`STEP_TOPICS` travel in blocks, runs of consecutive steps as one
 ``fgs_msgs/StepBlock`` sample on :func:`block_topic` (``/fgs/plant/truth/block``): each node sends at the end of

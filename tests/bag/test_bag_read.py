@@ -89,7 +89,7 @@ def test_fewer_messages_than_the_metadata_lists(two_topics, monkeypatch, capsys)
         return
     assert len(B.open_bag(path).messages) == 20 and sum(map(len, B.raw_messages(path).values())) == 20
     damage = {}
-    assert len(list(B.messages(path, topics=[A], damage=damage))) == 10 and not B.read.damage_counts(damage)
+    assert len(list(B.messages(path, topics=[A], damage=damage))) == 10 and not B.damage_counts(damage)
     meta = path / 'metadata.yaml'   # the metadata lists one more of a topic than the file holds
     text = meta.read_text()
     meta.write_text(text.replace('message_count: 20', 'message_count: 21').replace('message_count: 10', 'message_count: 11', 1))

@@ -22,6 +22,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 2
     scenario, allow_non_empty = args.scenario, args.force
+    if args.liveness_s is not None:   # the scenario's liveness_s, as --set liveness_s=S
+        args.set = [*args.set, ('liveness_s', args.liveness_s)]
     if args.set:   # checked here, before anything starts (ScenarioError: one line, exit 2)
         from ..core.scenario import load_scenario
         scenario = load_scenario(args.scenario, dict(args.set))
@@ -80,6 +82,10 @@ def add_run_parser(sub) -> None:
     p.add_argument('--time-mode', choices=TIME_MODES, help="default: the scenario's time_mode")
     p.add_argument('--duration-s', type=positive_float, help='override the run length [s]')
     p.add_argument('--set', action='append', default=[], type=override, metavar='PATH=VALUE', help=SET_HELP)
+    p.add_argument('--liveness-s', type=positive_float, metavar='S',
+                   help="the liveness bound [s] (the scenario's liveness_s): lockstep, no step progress this long, "
+                        "or realtime, a node silent this long, ends the run naming the silent node(s) (default: "
+                        "max(5 s, 3 frame intervals of the slowest camera))")
     p.add_argument('--domain-id', type=domain_id, help='ROS_DOMAIN_ID (default: an exported ROS_DOMAIN_ID, else a free one is leased)')
     p.add_argument('--share-domain', action='store_true',
                    help='with --domain-id: run even if another fgs run holds it (a 3 s probe still refuses a '

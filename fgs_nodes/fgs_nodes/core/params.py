@@ -110,7 +110,14 @@ SCENARIO_SETTINGS: tuple[ParamSpec, ...] = (
     SEED, DURATION_S, DT_S, TIME_MODE, CAMERAS,
     _p("settle_s", "float", "[s] metrics ignore the first settle_s of the run", 0.0, min=0.0),
     LOOP_CLOSED,
+    _p("liveness_s", "float", "[s] node graph: a node silent this long (lockstep: no step progress this long) is "
+       "reported and, unless on_silent_node is continue, ends the run; 0: the default, max(5 s, 3 frame "
+       "intervals of the slowest camera)", 0.0, min=0.0),
+    _p("on_silent_node", "str", "node graph, realtime: what a silent node does to the run after its ERROR on "
+       "/diagnostics (stop: the run ends, exit 1; continue: it carries on); lockstep always stops", "stop",
+       choices=("stop", "continue")),
 )
+UNSET_UNLESS_GIVEN = ("liveness_s", "on_silent_node")   # left out of a resolved scenario that does not set them
 
 # Settings of the scenario block that a node receives as its own ROS parameters. A scenario sets
 # them once, in the scenario block; a node block that repeats one is an error.

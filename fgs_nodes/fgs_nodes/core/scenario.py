@@ -24,8 +24,8 @@ from typing import Any
 import yaml
 
 from .checks import node_problems
-from .params import (FROM_SCENARIO, OPTIONAL_NODE_TYPES, SCENARIO_NODE_TYPES, SCENARIO_SETTINGS, ParamSpec,
-                     own_table, spec_table)
+from .params import (FROM_SCENARIO, OPTIONAL_NODE_TYPES, SCENARIO_NODE_TYPES, SCENARIO_SETTINGS,
+                     UNSET_UNLESS_GIVEN, ParamSpec, own_table, spec_table)
 from .timebase import n_steps
 
 FIXED_NODES = tuple(t for t in SCENARIO_NODE_TYPES if t != "fsc_camera" and t not in OPTIONAL_NODE_TYPES)
@@ -33,6 +33,8 @@ OPTIONAL_NODES = OPTIONAL_NODE_TYPES  # a block named like the type adds the nod
 SCENARIO_KEYS: dict[str, ParamSpec] = {p.name: p for p in SCENARIO_SETTINGS}
 # scenario settings that nodes receive as parameters: set once, in the scenario block
 FROM_SCENARIO_KEYS = frozenset(p.name for specs in FROM_SCENARIO.values() for p in specs)
+LIVENESS_MIN_S = 5.0   # [s] the node graph's liveness bound at least (Scenario.liveness_bound_s)
+LIVENESS_FRAMES = 3    # and at least this many frame intervals of the slowest camera
 
 
 class ScenarioError(ValueError):
@@ -83,6 +85,21 @@ class Scenario:
     @property
     def time_mode(self) -> str:
         return self.settings["time_mode"]
+
+    @property
+    def liveness_bound_s(self) -> float:
+        """[s] the node graph's liveness bound: ``liveness_s`` when set, else max(:data:`LIVENESS_MIN_S`,
+        :data:`LIVENESS_FRAMES` frame intervals of the slowest camera)."""
+        given = float(self.settings.get("liveness_s") or 0.0)
+        if given > 0:
+            return given
+        rates = [float(self.nodes[c]["rate_hz"]) for c in self.cameras if self.nodes.get(c, {}).get("rate_hz")]
+        return max(LIVENESS_MIN_S, LIVENESS_FRAMES / min(rates)) if rates else LIVENESS_MIN_S
+
+    @property
+    def on_silent_node(self) -> str:
+        """``stop`` (default) or ``continue``: what a node silent past the liveness bound does to a realtime run."""
+        return str(self.settings.get("on_silent_node") or "stop")
 
     @property
     def n_steps(self) -> int:
@@ -397,7 +414,7 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None, 
 
 def _finish(where: str, settings: dict[str, Any], blocks: dict[str, dict[str, Any]], source: Path | None) -> Scenario:
     for key, spec in SCENARIO_KEYS.items():
-        if key not in settings:
+        if key not in settings and key not in UNSET_UNLESS_GIVEN:
             if spec.default is None:
                 raise ScenarioError(f"{where}: scenario.{key}: required key missing ({spec.description})")
             settings[key] = copy.deepcopy(spec.default)

@@ -308,7 +308,7 @@ def _catches(pid: int, sig: int) -> bool:
     return False
 
 
-def request_stacks(procs, *, wait_s: float = STACKS_WAIT_S, poll_s: float = 0.02) -> dict[str, bool]:
+def request_stacks(procs, *, wait_s: float = STACKS_WAIT_S, poll_s: float = 0.02, resume: bool = False) -> dict[str, bool]:
     """Ask each running process that dumps its Python stacks on SIGUSR1 (every node: :func:`fgs_nodes.nodes.signals.
     watch_signals`) for them, and wait until they are in its log (``log_path``), at most ``wait_s`` [s] for all.
 
@@ -318,6 +318,9 @@ def request_stacks(procs, *, wait_s: float = STACKS_WAIT_S, poll_s: float = 0.02
         Objects with ``name``, ``popen`` and ``log_path`` (:class:`NodeProcess`); others are left out.
     wait_s, poll_s : float
         Keyword only: the longest wait [s] for every dump together; how often [s] the logs are read.
+    resume : bool
+        Keyword only: also send SIGCONT after the SIGUSR1, so that a stopped process (SIGSTOP, a debugger's
+        stop) handles it (a process that runs ignores SIGCONT).
 
     Returns
     -------
@@ -332,6 +335,8 @@ def request_stacks(procs, *, wait_s: float = STACKS_WAIT_S, poll_s: float = 0.02
         try:
             offset = os.path.getsize(log)
             os.kill(p.popen.pid, signal.SIGUSR1)   # the node's process only: its children may not catch it
+            if resume:
+                os.kill(p.popen.pid, signal.SIGCONT)
         except OSError:
             continue
         asked[p.name] = [p, offset, None]   # None: no dump seen yet; then (size, time) when it last grew
@@ -363,7 +368,8 @@ def stop(procs, *, sigint_timeout_s: float = SIGINT_TIMEOUT_S, sigterm_timeout_s
          stacks_wait_s: float = STACKS_WAIT_S) -> dict[str, str]:
     """Stop processes like ROS 2 launch: SIGINT, then SIGTERM, then SIGKILL to those still running.
 
-    Each signal goes to the process's session (its children too); the next
+    Each signal goes to the process's session (its children too), with SIGCONT (a stopped process acts on
+    a signal only once continued); the next
     stage starts when the stage's timeout [s] has passed with some still alive.
     Before the SIGTERM and the SIGKILL, each node still running is asked for its
     Python stacks (:func:`request_stacks`), which land in its log: why it did not stop.
@@ -409,6 +415,8 @@ def stop(procs, *, sigint_timeout_s: float = SIGINT_TIMEOUT_S, sigterm_timeout_s
             break
         for p in alive:
             _signal_group(p.popen, sig)
+            if sig != signal.SIGKILL:
+                _signal_group(p.popen, signal.SIGCONT)   # a stopped process (SIGSTOP) acts on it only once continued
             how[p.name] = stage
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and any(p.popen.poll() is None for p in alive):

@@ -92,6 +92,9 @@ def summarise(sc, mode, run_dir, domain_id, procs, how, events, failed, message,
         'exit_code': code, 'bag': None if conflict else str(bag_path), 'recorder': events.get('recorder_done'),
         'cpu_affinity': {p.name: list(getattr(p, 'cpus', ())) for p in procs},   # as the OS had it at the start
         'conflict': events.get('conflict') if conflict else None,
+        'stalled': events.get('stalled'),   # the coordinator's GRAPH_STALLED: the nodes silent past the liveness bound
+        # every node reported silent (realtime with on_silent_node continue: the run carried on)
+        'silent_nodes': (events.get('stalled') or {}).get('silent') or cd.get('silent_nodes') or [],
         # {node: {topic: {reason: n}}}: received messages each node rejected (its last /diagnostics)
         'input_rejections': rejections,
         'rejected_messages': (sum(n for t in rejections.values() for r in t.values() for n in r.values())

@@ -6,7 +6,9 @@ The rules said once:
   the bag, the time ran out): :func:`supervise`;
 * a domain that already carries another graph (the coordinator's
   ``GRAPH_CONFLICT``): :func:`await_domain_clear`, :func:`supervise`,
-  :func:`conflict_message`.
+  :func:`conflict_message`;
+* a node that fell silent (the coordinator's ``GRAPH_STALLED``, its liveness bound): :func:`stall_outcome`,
+  which has the silent nodes' Python stacks dumped to their logs before the graph is stopped.
 """
 from __future__ import annotations
 
@@ -18,12 +20,13 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 from .domain import domain_holder
-from .processes import NodeProcess
+from .processes import NodeProcess, request_stacks
 from .specs import CLOCK_NODE
 
 RECORDER_GRACE_S = 30.0
 RECORDER_NODE = 'recorder'
 CONFLICT_EXIT = 4              # the coordinator's exit code after GRAPH_CONFLICT (another graph on the domain)
+STALL_EXIT = 5                 # the coordinator's exit code after GRAPH_STALLED (a node silent past the liveness bound)
 PROBE_ENV = 'FGS_DOMAIN_PROBE_S'   # the coordinator's env: watch the domain alone this long [s], then DOMAIN_CLEAR
 SHARE_PROBE_S = 3.0            # [s] the probe of a --share-domain run: Fast DDS discovery of a busy graph took
 #                                up to 2.1 s on 2 loaded cores (time until a new participant saw every node)
@@ -37,7 +40,8 @@ class GraphEvents:
     ``RECORDER_DONE`` (``why``), ``connected``: ``GRAPH_CONNECTED`` (``wait_s``),
     ``conflict``: ``GRAPH_CONFLICT`` (the coordinator found another graph on the domain:
     ``scenario``, ``reason``, ``nodes``, ...), ``clear``: ``DOMAIN_CLEAR`` (its probe, alone on
-    the domain, found no other FGS publisher: ``probe_s``).
+    the domain, found no other FGS publisher: ``probe_s``), ``stalled``: ``GRAPH_STALLED`` (a node silent past
+    the liveness bound: ``why``, ``silent``, ``nodes``, ``step``, ``bound_s``, ...).
 
     Parameters
     ----------
@@ -46,7 +50,8 @@ class GraphEvents:
         not echoed raw. Default: progress lines are echoed like any other.
     """
     TAGS = {'progress': 'PROGRESS ', 'clock_done': 'CLOCK_DONE ', 'recorder_done': 'RECORDER_DONE ',
-            'connected': 'GRAPH_CONNECTED ', 'conflict': 'GRAPH_CONFLICT ', 'clear': 'DOMAIN_CLEAR '}
+            'connected': 'GRAPH_CONNECTED ', 'conflict': 'GRAPH_CONFLICT ', 'clear': 'DOMAIN_CLEAR ',
+            'stalled': 'GRAPH_STALLED '}
 
     def __init__(self, on_progress: Optional[Callable[[NodeProcess, dict], None]] = None):
         self._on_progress = on_progress
@@ -81,8 +86,9 @@ class Outcome:
 
     Attributes
     ----------
-    status : {"complete", "failed", "timeout", "conflict"}
-        ``conflict``: the domain already carries another graph (:func:`conflict_message`).
+    status : {"complete", "failed", "timeout", "conflict", "stalled"}
+        ``conflict``: the domain already carries another graph (:func:`conflict_message`); ``stalled``: a node
+        fell silent past the liveness bound (:func:`stall_outcome`).
     failed : tuple of str
         The nodes that failed (``("timeout",)`` on a timeout), empty if complete.
     message : str
@@ -95,6 +101,37 @@ class Outcome:
     @property
     def ok(self) -> bool:
         return self.status == 'complete'
+
+
+def procs_of(procs, nodes) -> list:
+    """The processes that run ``nodes`` (a node process by its name, a composed one by its children's)."""
+    want, out = set(nodes), []
+    for p in procs:
+        children = {c.name for c in (getattr(getattr(p, 'spec', None), 'children', None) or ())}
+        if p.name in want or children & want:
+            out.append(p)
+    return out
+
+
+def stall_outcome(procs, stalled: dict, *, stacks_wait_s: float = 2.0) -> Outcome:
+    """The run's :class:`Outcome` (``stalled``) from the coordinator's ``GRAPH_STALLED`` payload, once the silent
+    nodes' Python stacks are in their logs: each is sent SIGUSR1 (and SIGCONT, so a stopped process acts on it;
+    :func:`~.processes.request_stacks`). ``failed`` names the silent nodes (the coordinator when none is)."""
+    silent = list(stalled.get('silent') or [])
+    dumped = request_stacks(procs_of(procs, silent), wait_s=stacks_wait_s, resume=True) if silent else {}
+    logs = {p.name: str(p.log_path) for p in procs if getattr(p, 'log_path', None) is not None}
+    parts = []
+    for n in silent:
+        r = (stalled.get('nodes') or {}).get(n) or {}
+        did = ('it never sent a heartbeat' if not r.get('heard') else
+               f"its last callback {r['last_callback']} (#{r.get('callbacks')})" if r.get('last_callback')
+               else 'no callback of it had returned')
+        host = next((p.name for p in procs_of(procs, [n])), n)
+        where = (f'its Python stacks are in {logs[host]}' if dumped.get(host) else
+                 f'its stacks did not reach {logs[host]}' if host in logs else 'not a process of this launcher')
+        parts.append(f"node {n} silent for {float(r.get('silent_s', 0)):.1f} s ({did}); {where}")
+    message = f"{stalled.get('why', 'the graph stalled')}: " + ('; '.join(parts) or 'no node silent (every heartbeat came)')
+    return Outcome('stalled', tuple(silent) or (CLOCK_NODE,), message)
 
 
 def conflict_message(domain_id, conflict: dict, holder: Optional[dict] = None) -> str:
@@ -119,6 +156,9 @@ def _clock_outcome(clock: NodeProcess, events: GraphEvents, domain_id) -> Option
     rc = clock.poll()
     if rc is None:
         return None
+    if rc == STALL_EXIT:
+        clock.wait_output(2.0)   # its GRAPH_STALLED line may still be in the pipe
+        return Outcome('stalled', (), '')   # completed by supervise (stall_outcome: it has the processes)
     if rc == 0:
         if events.get('clock_done') is None:
             clock.wait_output(2.0)  # its CLOCK_DONE line may still be in the pipe
@@ -162,7 +202,9 @@ def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, s
               poll_s: float = 0.05, recorder_grace_s: float = RECORDER_GRACE_S, domain_id=None) -> Outcome:
     """Wait until the run is over; the caller then stops the processes (:func:`~.processes.stop`).
 
-    The rules: the run fails as soon as a node other than the clock and the
+    The rules: the run ends ``stalled`` when the clock reports a node silent past the liveness bound
+    (``GRAPH_STALLED``, exit code ``STALL_EXIT``: :func:`stall_outcome`, the silent nodes' stacks dumped
+    first); it fails as soon as a node other than the clock and the
     recorder exits (any code), the recorder exits without having reported a
     complete bag (``RECORDER_DONE {"why": "complete"}`` and code 0), or the
     clock exits non-zero (``conflict`` if it found another graph on the domain:
@@ -203,6 +245,8 @@ def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, s
         out = _clock_outcome(clock, events, domain_id)
         if out is not None and out.status == 'conflict':
             return out
+        if out is not None and out.status == 'stalled':
+            return stall_outcome(procs, events.get('stalled') or {})
         dead = [p for p in others if p.poll() is not None]
         if dead:
             return Outcome('failed', tuple(p.name for p in dead),

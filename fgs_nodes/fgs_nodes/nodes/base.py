@@ -93,6 +93,12 @@ class FgsNode(Node):
             callback = block_reading(callback, reject, topic, None if raw else msg_type)
             from fgs_msgs.msg import StepBlock
             msg_type, raw = StepBlock, True
+        inner_any, noted = callback, name
+
+        def callback(msg, _inner=inner_any):   # what this node last did, for its heartbeat (_start_alive)
+            _inner(msg)
+            self._last_in = noted
+            self._n_in += 1
         if _profiling():
             inner = callback
 
@@ -207,7 +213,29 @@ class FgsNode(Node):
             self._applied_pub = self.topic_publisher(ParameterEvent, T.APPLIED_PARAMETERS)
         if not self.lockstep and self.node_type != 'lockstep_clock':
             self._start_matched_reports()
+        if self.node_type != 'lockstep_clock':
+            self._start_alive()
         self._running = True
+
+    # ------------------------------------------------------------ liveness: the heartbeat
+
+    _last_in = None   # the topic of the last subscription callback that returned
+    _n_in = 0         # how many returned
+
+    def _start_alive(self) -> None:
+        """Publish a heartbeat on ``topics.GRAPH_ALIVE`` every ``topics.ALIVE_PERIOD_S`` on the steady clock
+        (sim time stops when the graph does), from this node's executor: a node whose executor hangs falls
+        silent, and the coordinator names it (``lockstep_clock``: the liveness bound). JSON: ``node``, ``in``
+        (the topic of its last callback, as sent: a lockstep block topic), ``n`` (callbacks so far)."""
+        from rclpy.clock import Clock, ClockType
+        from std_msgs.msg import String
+        self._alive_pub = self.topic_publisher(String, T.GRAPH_ALIVE)
+        name = self.get_name()
+
+        def beat():
+            self._alive_pub.publish(String(data=json.dumps({'node': name, 'in': self._last_in, 'n': self._n_in})))
+        beat()
+        self._alive_timer = self.create_timer(T.ALIVE_PERIOD_S, beat, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # ------------------------------------------------------------ realtime: how connected this node is
 
@@ -219,7 +247,7 @@ class FgsNode(Node):
         /rosout and /parameter_events left out). A publisher matched with every subscriber it should have
         delivers from its first message: what a realtime run needs before time starts, since its sensor
         topics are volatile (a message sent before the match is lost)."""
-        ns, skip = self.get_namespace(), {'/rosout', '/parameter_events', T.GRAPH_MATCHED}
+        ns, skip = self.get_namespace(), {'/rosout', '/parameter_events', T.GRAPH_MATCHED, T.GRAPH_ALIVE}
         pubs = {T.canonical(p.topic_name, ns): p.get_subscription_count() for p in self.publishers}
         subs = {T.canonical(s.topic_name, ns): s.get_publisher_count() for s in self.subscriptions}
         return {'pubs': {t: n for t, n in sorted(pubs.items()) if t not in skip},

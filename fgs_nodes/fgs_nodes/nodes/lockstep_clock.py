@@ -26,6 +26,12 @@
    realtime: publishes one /clock message carrying the wall-clock start time
    t0 (the start signal; nodes run on the wall clock), then waits for the
    run's duration.
+4. Liveness: every other node sends a heartbeat on /fgs/graph/alive (:meth:`FgsNode._start_alive`, steady
+   clock). lockstep: no step progress for the scenario's liveness bound (``Scenario.liveness_bound_s``)
+   ends the run: ``GRAPH_STALLED {json}`` names the nodes silent meanwhile and what each last did, and the
+   coordinator exits with ``STALL_EXIT`` (5). realtime: a node silent past the bound is reported on
+   /diagnostics (ERROR, status ``lockstep_clock/liveness``, ``hardware_id`` the node) and, unless the
+   scenario's ``on_silent_node`` is ``continue``, ends the run the same way.
 Prints ``PROGRESS``/``CLOCK_DONE`` lines (JSON) for the launcher.
 """
 from __future__ import annotations
@@ -56,6 +62,9 @@ REALTIME_START_DELAY_S = 0.5
 REALTIME_CLOCK_PERIOD_S = 0.1  # [s] realtime: /clock carries the wall time from t0 on at 10 Hz (the first
 #                                message, t0 itself, is the start signal the nodes take their epoch from)
 CONFLICT_EXIT = 4            # = graph.supervise.CONFLICT_EXIT
+STALL_EXIT = 5               # = graph.supervise.STALL_EXIT: a node fell silent (GRAPH_STALLED)
+LIVENESS_CHECK_S = 0.25      # [s] how often the heartbeats and the progress are looked at (steady clock)
+START_GRACE_S = 20.0         # [s] lockstep: a node's first heartbeat may come this long (+ the bound) after the start
 PROBE_ENV = 'FGS_DOMAIN_PROBE_S'
 NAME_WAIT_S = 10.0           # [s] how long a conflict waits for the other run's /fgs/scenario (to name it):
 #                              discovery of a busy graph took up to 2.1 s on 2 cores, longer under a full test run;
@@ -107,6 +116,14 @@ def scenario_endpoints(sc, *, recorder: bool = True) -> dict[str, tuple[int, int
                               kalman_gyro=kalman and gyro and est['gyro_aided'], lockstep=sc.time_mode == 'lockstep')
 
 
+def silent_nodes(last_heard: dict, nodes, now: float, since: float, min_silent_s: float) -> dict[str, float]:
+    """``{node: seconds silent}`` of each of ``nodes`` not heard for more than ``min_silent_s`` [s]:
+    ``last_heard[node]`` the ``time.monotonic()`` of its last heartbeat, a node never heard counted from
+    ``since`` (the run's start)."""
+    ages = {n: now - max(last_heard.get(n, since), since) for n in sorted(nodes)}
+    return {n: a for n, a in ages.items() if a > min_silent_s}
+
+
 def unmatched_endpoints(reports: dict, expected: dict, nodes) -> list[str]:
     """What keeps a realtime graph from starting: each of ``nodes`` must have reported (``reports[node]``, a
     node's :meth:`FgsNode.matched_counts`) every publisher on an FGS topic matched with at least that topic's
@@ -137,6 +154,11 @@ class LockstepClock(FgsNode):
         self.K = sc.n_steps
         self.recorder = self.p['expect_recorder']
         self.expected = scenario_endpoints(sc, recorder=self.recorder)
+        if not self.lockstep:   # this node reports silent nodes on /diagnostics
+            npub, nsub = self.expected[T.DIAGNOSTICS]
+            self.expected[T.DIAGNOSTICS] = (npub + 1, nsub)
+        self.bound_s = sc.liveness_bound_s
+        self.on_silent = sc.on_silent_node
         q = self.time_mode
         self.clock_pub = self.topic_publisher(Clock, T.CLOCK)
         self.scenario_pub = self.topic_publisher(String, T.SCENARIO)
@@ -156,6 +178,12 @@ class LockstepClock(FgsNode):
         self.t_counted = None
         if not self.lockstep:
             self.matched_sub = self.topic_subscription(String, T.GRAPH_MATCHED, self.on_matched)
+            from diagnostic_msgs.msg import DiagnosticArray
+            self.diag_pub = self.topic_publisher(DiagnosticArray, T.DIAGNOSTICS)
+        self.heard: dict[str, float] = {}    # node -> time.monotonic() of its last heartbeat
+        self.last_did: dict[str, dict] = {}  # node -> its last heartbeat
+        self.reported: set[str] = set()      # realtime: the silent nodes already reported
+        self.alive_sub = self.topic_subscription(String, T.GRAPH_ALIVE, self.on_alive)
         self.completed = 0
         self.recorded = 0 if self.recorder else self.K  # no recorder: nothing paces the clock but the loop
         self.clock_step = -1
@@ -258,6 +286,13 @@ class LockstepClock(FgsNode):
               flush=True)
         self.scenario_pub.publish(String(data=self.scenario_text))
         self.started = time.monotonic()
+        from rclpy.clock import Clock as RosClock, ClockType
+        self.t_progress, self.seen_completed = self.started, self.completed
+        # the nodes whose heartbeats are watched: those this coordinator sees (a node on another domain, behind
+        # a bridge, cannot send them here), and any heard later
+        self.watched = self.reporting_nodes()
+        self.live_timer = self.create_timer(LIVENESS_CHECK_S, self._check_alive,
+                                            clock=RosClock(clock_type=ClockType.STEADY_TIME))
         if self.lockstep:
             self._tick()
             self._seen = -1
@@ -281,6 +316,83 @@ class LockstepClock(FgsNode):
             self.matched[str(r['node'])] = {k: dict(r.get(k) or {}) for k in ('pubs', 'subs')}
         except (ValueError, KeyError, TypeError, AttributeError):
             pass  # not a node's report: ignored (nothing else publishes here)
+
+    def on_alive(self, msg: String) -> None:
+        try:
+            r = json.loads(msg.data)
+            node = str(r['node'])
+        except (ValueError, KeyError, TypeError):
+            return   # not a node's heartbeat
+        self.heard[node] = time.monotonic()
+        self.last_did[node] = r
+
+    def _what(self, node: str, silent_s: float) -> dict:
+        r = self.last_did.get(node) or {}
+        return {'silent_s': round(silent_s, 3), 'last_callback': r.get('in'), 'callbacks': r.get('n'),
+                'heard': node in self.heard}
+
+    def _describe(self, node: str, silent_s: float) -> str:
+        r = self.last_did.get(node)
+        did = ('never sent a heartbeat' if r is None else
+               f"its last callback: {r.get('in')} (#{r.get('n')})" if r.get('in') else 'no callback returned yet')
+        return f'node {node} silent for {silent_s:.1f} s ({did})'
+
+    def _check_alive(self) -> None:
+        """The liveness bound (module docstring, 4.)."""
+        if self.done.done():
+            return
+        now = time.monotonic()
+        if self.completed != self.seen_completed:
+            self.seen_completed, self.t_progress = self.completed, now
+        since = self.started
+        if self.lockstep:
+            watched = self.watched | (set(self.heard) & self.graph_nodes)
+            missing = watched - set(self.heard)
+            if missing:   # a node still starting (the recorder makes its bag writer after the graph connected)
+                if now - since > self.bound_s + START_GRACE_S:
+                    self._stalled({n: now - since for n in sorted(missing)},
+                                  f'no heartbeat for {now - since:.1f} s since the start (liveness bound {self.bound_s:g} s '
+                                  f'+ {START_GRACE_S:g} s of start-up)', now - since)
+                self.t_progress = now   # the bound counts once every node runs
+                return
+            stalled_s = now - self.t_progress
+            if stalled_s <= self.bound_s:
+                return
+            silent = silent_nodes(self.heard, watched, now, since, max(1.0, 0.5 * self.bound_s))
+            why = f'no step progress for {stalled_s:.1f} s (liveness bound {self.bound_s:g} s) after step {self.completed}'
+            self._stalled(silent, why, stalled_s)
+            return
+        silent = silent_nodes(self.heard, self.watched | (set(self.heard) & self.graph_nodes), now, since, self.bound_s)
+        new = {n: a for n, a in silent.items() if n not in self.reported}
+        if not new:
+            return
+        self.reported |= set(new)
+        self._report_silent(new)
+        if self.on_silent == 'stop':
+            self._stalled(new, f'silent past the liveness bound of {self.bound_s:g} s', max(new.values()))
+
+    def _report_silent(self, silent: dict) -> None:
+        """Realtime: one ERROR status per silent node on /diagnostics."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        arr = DiagnosticArray()
+        arr.header.stamp = to_time(time.time())
+        for node, age in silent.items():
+            st = DiagnosticStatus(level=DiagnosticStatus.ERROR, name='lockstep_clock/liveness', hardware_id=node,
+                                  message=f'{self._describe(node, age)}; liveness bound {self.bound_s:g} s')
+            st.values = [KeyValue(key=k, value=str(v)) for k, v in self._what(node, age).items()]
+            arr.status.append(st)
+            self.get_logger().error(st.message)
+        self.diag_pub.publish(arr)
+
+    def _stalled(self, silent: dict, why: str, stalled_s: float) -> None:
+        """End the run: ``GRAPH_STALLED`` for the launcher (which dumps the silent nodes' stacks and stops the graph)."""
+        report = {'why': why, 'silent': sorted(silent), 'step': self.completed, 'steps': self.K,
+                  'bound_s': self.bound_s, 'stalled_s': round(stalled_s, 3), 'mode': self.time_mode,
+                  'nodes': {n: self._what(n, a) for n, a in silent.items()}}
+        names = '; '.join(self._describe(n, a) for n, a in silent.items()) or 'no node silent'
+        print('GRAPH_STALLED ' + json.dumps(report), flush=True)
+        self.get_logger().error(f'{why}: {names}')
+        self.done.set_result(STALL_EXIT)
 
     def _rt_clock(self) -> None:
         """Realtime: /clock is a clock, the wall time (the stamps' time base) every 0.1 s from t0 on."""
@@ -323,7 +435,11 @@ class LockstepClock(FgsNode):
     def _rt_check(self) -> None:
         now = time.time()
         late = now > self.epoch + self.duration + 5.0
-        if self.completed >= self.K or late:
+        if self.reported and now > self.epoch + self.duration + 1.0:
+            # on_silent_node continue: the run's time is over; a silent camera's last steps never come (the
+            # estimator holds the last RT_SKIP_STEPS for its ack), so the run ends here, complete
+            self._finish(late=False, accept=True)
+        elif self.completed >= self.K or late:
             self._finish(late=late)
         elif self.K and self.completed >= self.next_report * self.K:
             print('PROGRESS ' + json.dumps({'step': self.completed, 'steps': self.K, 'sim_s': self.completed * self.dt,
@@ -331,15 +447,17 @@ class LockstepClock(FgsNode):
             while self.completed >= self.next_report * self.K:
                 self.next_report += 0.1
 
-    def _finish(self, late: bool = False) -> None:
+    def _finish(self, late: bool = False, accept: bool = False) -> None:
+        """End the run: exit 0 when every step completed (or ``accept``: realtime, silent nodes carried on), else 3."""
         if self.done.done():
             return
         wall = time.monotonic() - self.started
         # the final tick must reach every reliable subscriber (the recorder) before this process exits
         self.clock_pub.wait_for_all_acked(Duration(seconds=5.0))
         print('CLOCK_DONE ' + json.dumps({'steps': self.completed, 'expected_steps': self.K, 'wall_s': wall,
-                                          'sim_s': self.completed * self.dt, 'late': late}), flush=True)
-        self.done.set_result(0 if self.completed >= self.K else 3)
+                                          'sim_s': self.completed * self.dt, 'late': late,
+                                          'silent_nodes': sorted(self.reported)}), flush=True)
+        self.done.set_result(0 if self.completed >= self.K or accept else 3)
 
     def on_fsm(self, msg: FsmState) -> None:
         self.completed = max(self.completed, msg.step)
