@@ -2,7 +2,7 @@
 
 ``setup.py`` installs each as a console script under ``<prefix>/lib/fgs_nodes/<name>`` (where ``ros2 run
 fgs_nodes <name>`` finds it); the launcher's fork server (:mod:`fgs_nodes.graph.forkserver`) calls the same
-function in a forked child. Plain data: no imports.
+function in a forked child (:mod:`fgs_nodes.forking`). Plain data: no imports.
 """
 
 CONSOLE_SCRIPTS = {
@@ -18,6 +18,5 @@ CONSOLE_SCRIPTS = {
     'recorder': 'fgs_nodes.nodes.recorder:main',
     'lockstep_clock': 'fgs_nodes.nodes.lockstep_clock:main',
     'composed': 'fgs_nodes.nodes.composed:main',
-    'fgs_forkserver': 'fgs_nodes.graph.forkserver:main',   # the launcher's fork server
     'replay': 'fgs_nodes.cli.replay:node_main',
 }

@@ -1,11 +1,11 @@
 """The launcher's fork server: node processes forked from one interpreter that has imported numpy and
 the ROS-free part of ``fgs_nodes`` once, instead of each node importing them again.
 
-Every node process used to spend about 0.4 s of CPU importing before it did anything (numpy, the core
-models, the raw-CDR readers, the console script's entry-point lookup): eight of them at once, 3 s of
-CPU, the largest part of a graph run's fixed cost on a 2-core machine. :class:`ForkServer` starts one
-``fgs_forkserver`` process per run (:func:`serve`, the server side) that imports those modules and then
-forks a child per node on request; the child becomes the node process exactly as the executable would
+A node process started as its executable spends about 0.4 s of CPU importing before it does anything
+(numpy, the core models, the raw-CDR readers, the console script's entry-point lookup): eight of them at
+once, 3 s of CPU, most of a graph run's fixed cost on a 2-core machine. :class:`ForkServer` starts one
+server process per run (``python -m fgs_nodes.forking``, :mod:`fgs_nodes.forking`) that imports those
+modules once and then forks a child per node on request; the child becomes the node process exactly as the executable would
 (own session, its own environment, argv, working directory and CPUs, stdin ``/dev/null``, stdout and
 stderr into the launcher's pipe, the domain claim fd held, ``PR_SET_PDEATHSIG``) and calls the
 executable's function (:data:`fgs_nodes.executables.CONSOLE_SCRIPTS`). ``rclpy`` is imported in the
@@ -24,206 +24,37 @@ path is started with ``subprocess`` as before; ``ros2 run`` and ``ros2 launch`` 
 """
 from __future__ import annotations
 
-import importlib
 import io
 import json
 import os
-import selectors
 import shutil
 import signal
 import socket
 import subprocess
-import sys
 import tempfile
 import threading
-import traceback
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator, Optional
 
-from ..executables import CONSOLE_SCRIPTS
+from ..forking import FORKED, MAX_MESSAGE, _send
 
-SERVER_EXE = 'fgs_forkserver'
+SERVER_NAME = 'fgs_forkserver'      # its process name to the launcher, and its log: logs/fgs_forkserver.log
+SERVER_MODULE = 'fgs_nodes.forking'
 FORKSERVER_ENV = 'FGS_FORKSERVER'   # 0: every node process is started with subprocess (an executable each)
-MAX_MESSAGE = 1 << 20   # [bytes] the largest message (a spawn request carries the node's whole environment)
-MAX_FDS = 16
-# imported once in the server, before any fork: ROS-free (no rclpy, no Fast DDS, no threads but BLAS's)
-PRELOAD = ('numpy', 'yaml', 'fgs_nodes.core.engine', 'fgs_nodes.core.kalman', 'fgs_nodes.core.gate',
-           'fgs_nodes.core.estimator', 'fgs_nodes.core.gyro', 'fgs_nodes.core.camera', 'fgs_nodes.core.checks',
-           'fgs_nodes.cdr', 'fgs_nodes.topics', 'fgs_nodes.trace', 'fgs_nodes.bag', 'fgs_nodes.bag.write')
-FORKED = tuple(name for name in CONSOLE_SCRIPTS if name not in ('fgs', SERVER_EXE))   # executables it starts
-_setproctitle = None   # the server's setproctitle.setproctitle (:func:`serve`)
 
 
-def _send(sock: socket.socket, msg: dict, fds=()) -> None:
-    data = json.dumps(msg).encode()
-    if fds:
-        socket.send_fds(sock, [data], list(fds))
-    else:
-        sock.send(data)
+def node_interpreter() -> str:
+    """The Python the node executables run under: the ``#!`` line of one of them (:func:`~.specs.executable`)."""
+    from .specs import executable
+    exe = executable('recorder')
+    with open(exe, 'rb') as f:
+        first = f.readline().decode(errors='replace').strip()
+    if not first.startswith('#!') or not first[2:].strip():
+        raise RuntimeError(f'{exe}: no #! line naming its Python interpreter')
+    return first[2:].split()[0]
 
 
-# --------------------------------------------------------------------------------------------- server side
-def _exit_code(value) -> int:
-    """What ``sys.exit(value)`` makes the exit status."""
-    if value is None:
-        return 0
-    if isinstance(value, int):
-        return value & 0xff
-    print(value, file=sys.stderr)
-    return 1
-
-
-def _become_node(req: dict, fds: list, server_pid: int) -> None:
-    """In the forked child: become the node process ``req`` describes, run it, and exit (never returns)."""
-    code = 1
-    try:
-        from .processes import _c_signal, _prctl, PR_SET_PDEATHSIG
-        for sig in (signal.SIGTERM, signal.SIGCHLD, signal.SIGUSR1):
-            signal.signal(sig, signal.SIG_DFL)
-        signal.signal(signal.SIGINT, signal.default_int_handler)   # as a fresh interpreter has it
-        signal.pthread_sigmask(signal.SIG_SETMASK, ())
-        os.setsid()
-        if _prctl is not None:
-            _prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-        if os.getppid() != server_pid:   # the server died between the fork and the prctl
-            os._exit(128 + int(signal.SIGTERM))
-        out, keep = fds[0], fds[1:]
-        null = os.open(os.devnull, os.O_RDONLY)
-        os.dup2(null, 0)
-        os.dup2(out, 1)
-        os.dup2(out, 2)
-        for fd in (null, out):
-            if fd > 2:
-                os.close(fd)
-        for fd in keep:   # the domain claim: held open, as a spawned node inherits it
-            os.set_inheritable(fd, True)
-        sys.stdin = io.TextIOWrapper(io.FileIO(0, 'r', closefd=False), encoding='utf-8')
-        sys.stdout = io.TextIOWrapper(io.FileIO(1, 'w', closefd=False), encoding='utf-8',
-                                      errors='backslashreplace', line_buffering=True)
-        sys.stderr = io.TextIOWrapper(io.FileIO(2, 'w', closefd=False), encoding='utf-8',
-                                      errors='backslashreplace', line_buffering=True, write_through=True)
-        sys.__stdout__, sys.__stderr__, sys.__stdin__ = sys.stdout, sys.stderr, sys.stdin
-        if _setproctitle is not None:   # /proc/<pid>/cmdline: the node's command line, not the server's
-            _setproctitle(' '.join(req['argv']))
-        os.chdir(req['cwd'])
-        os.environ.clear()
-        os.environ.update(req['env'])
-        sys.argv = list(req['argv'])
-        module, func = CONSOLE_SCRIPTS[req['exe']].split(':')
-        code = _exit_code(getattr(importlib.import_module(module), func)())
-    except SystemExit as exc:
-        code = _exit_code(exc.code)
-    except KeyboardInterrupt:   # as the interpreter does: the traceback, then die by SIGINT
-        traceback.print_exc()
-        for stream in (sys.stdout, sys.stderr):
-            stream.flush()
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
-        os.kill(os.getpid(), signal.SIGINT)
-    except BaseException:
-        traceback.print_exc()
-        code = 1
-    finally:
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(code)
-
-
-def serve(fd: int) -> int:
-    """The server: preload, then fork a node per request on socket ``fd`` and report every exit, until the
-    launcher closes its end (children still running then get SIGTERM when the server exits)."""
-    global _setproctitle
-    sock = socket.socket(fileno=fd)
-    try:   # set up here, before a child changes its environment (setproctitle moves it on first use)
-        from setproctitle import setproctitle as _setproctitle
-        _setproctitle(' '.join(sys.argv))
-    except ImportError:  # pragma: no cover - pinned in requirements.txt
-        _setproctitle = None
-    failed = {}
-    for name in PRELOAD:
-        try:
-            importlib.import_module(name)
-        except Exception as exc:   # the node imports it again, and says what is wrong itself
-            failed[name] = f'{type(exc).__name__}: {exc}'
-    wake_r, wake_w = os.pipe()
-    os.set_blocking(wake_r, False)
-    os.set_blocking(wake_w, False)
-    signal.set_wakeup_fd(wake_w)
-    signal.signal(signal.SIGCHLD, lambda *_: None)
-    me = os.getpid()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    _send(sock, {'op': 'ready', 'pid': me, 'failed': failed})
-    sel = selectors.DefaultSelector()
-    sel.register(sock, selectors.EVENT_READ)
-    sel.register(wake_r, selectors.EVENT_READ)
-    children: set[int] = set()
-    open_ = True
-    while open_:
-        for key, _ in sel.select():
-            if key.fileobj is wake_r:
-                try:
-                    while os.read(wake_r, 512):
-                        pass
-                except BlockingIOError:
-                    pass
-                continue
-            data, fds, _flags, _addr = socket.recv_fds(sock, MAX_MESSAGE, MAX_FDS)
-            if not data:
-                open_ = False
-                break
-            req = json.loads(data)
-            try:
-                if req.get('exe') not in FORKED:
-                    raise ValueError(f'{req.get("exe")!r} is not an executable the fork server starts')
-                pid = os.fork()
-            except Exception as exc:
-                for f in fds:
-                    os.close(f)
-                _send(sock, {'op': 'error', 'message': f'{type(exc).__name__}: {exc}'})
-                continue
-            if pid == 0:
-                sock.close()
-                signal.set_wakeup_fd(-1)
-                os.close(wake_r)
-                os.close(wake_w)
-                _become_node(req, fds, me)
-            for f in fds:
-                os.close(f)
-            children.add(pid)
-            if req.get('cpus'):   # here, before the reply: the launcher reads the child's CPUs once it has the pid
-                try:
-                    os.sched_setaffinity(pid, req['cpus'])
-                except OSError:
-                    pass
-            _send(sock, {'op': 'spawned', 'pid': pid})
-        while children:   # reap: every exit reported
-            try:
-                pid, status = os.waitpid(-1, os.WNOHANG)
-            except ChildProcessError:
-                break
-            if pid == 0:
-                break
-            children.discard(pid)
-            try:
-                _send(sock, {'op': 'exit', 'pid': pid, 'returncode': os.waitstatus_to_exitcode(status)})
-            except OSError:
-                open_ = False
-    return 0
-
-
-def main() -> int:
-    """``fgs_forkserver FD``: started by :class:`ForkServer`, not by hand."""
-    if len(sys.argv) != 2 or not sys.argv[1].isdigit():
-        print('usage: fgs_forkserver FD (started by the fgs launcher)', file=sys.stderr)
-        return 2
-    return serve(int(sys.argv[1]))
-
-
-# ------------------------------------------------------------------------------------------- launcher side
 class ForkedPopen:
     """A node process forked by the server: the part of ``subprocess.Popen`` the launcher uses.
 
@@ -276,7 +107,6 @@ class ForkServer:
 
     def __init__(self, env: dict, log_path):
         from .processes import NodeProcess
-        from .specs import executable
         self._sock, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self._lock = threading.Lock()
         self._replies: list = []
@@ -288,8 +118,8 @@ class ForkServer:
         self.failed: dict = {}
         self.log_hint = str(log_path)   # where its log is once the run is over
         try:
-            self.process = NodeProcess(SERVER_EXE, [executable(SERVER_EXE), theirs.fileno()], env=env,
-                                       log_path=log_path, inherit_fds=(theirs.fileno(),))
+            self.process = NodeProcess(SERVER_NAME, [node_interpreter(), '-m', SERVER_MODULE, theirs.fileno()],
+                                       env=env, log_path=log_path, inherit_fds=(theirs.fileno(),))
         except BaseException:
             self._sock.close()
             raise
@@ -411,7 +241,7 @@ def run_fork_server(run_dir, extra_env: Optional[dict] = None) -> Iterator[Optio
     except BaseException:
         os.unlink(tmp)
         raise
-    server.log_hint = str(Path(run_dir) / 'logs' / f'{SERVER_EXE}.log')
+    server.log_hint = str(Path(run_dir) / 'logs' / f'{SERVER_NAME}.log')
     try:
         yield server
     finally:
@@ -419,7 +249,7 @@ def run_fork_server(run_dir, extra_env: Optional[dict] = None) -> Iterator[Optio
         logs = Path(run_dir) / 'logs'
         try:
             if logs.is_dir():
-                shutil.move(tmp, logs / f'{SERVER_EXE}.log')
+                shutil.move(tmp, logs / f'{SERVER_NAME}.log')
             else:
                 os.unlink(tmp)
         except OSError:
