@@ -57,7 +57,7 @@ def test_a_higher_integral_gain_costs_its_margins_and_past_them_the_loop_is_unst
     base = build_loop(integrator_plus_delay(), sim_s=20.0)
     m1 = margins(base, 'x')
     sc = integrator_plus_delay().with_overrides({'fsm_controller.ki_x_rad_per_mm_s': KI['x'] * 10 ** (m1['gain_margin_db'] / 20) * 1.05})
-    m2 = margins(build_loop(sc, kernels=base.kernels), 'x')
+    m2 = margins(build_loop(sc, timing=base.timing), 'x')
     assert m2['gain_margin_db'] == pytest.approx(-20 * math.log10(1.05), abs=1e-6)
     assert not m2['stable'] and m1['stable']
 
@@ -80,7 +80,7 @@ def test_measured_sensitivity_agrees_with_the_model_superbit_multi(measured_mult
     assert s['max_abs_diff_db'] <= 2.0 and s['agree']
     # the comparison can fail: the model of a loop with a third of the gains does not agree
     other = model.scenario.with_overrides({'fsm_controller.gain_scale': 1 / 3})
-    wrong = estimate_s(build_loop(other, kernels=model.kernels), r.attitude_rad, r.camera_truth_mm,
+    wrong = estimate_s(build_loop(other, timing=model.timing), r.attitude_rad, r.camera_truth_mm,
                        list(r.cameras), nperseg=512)
     assert summary(wrong)[axis]['max_abs_diff_db'] > 2.0
 

@@ -20,7 +20,7 @@ GROUPS = (   # (module, its add-parsers function, the commands it adds), in ``fg
     ('replay', 'add_parsers', ('replay', 'hil', 'attitude-csv')),
     ('data', 'add_parsers', ('import', 'export')),
     ('sweep', 'add_sweep_parser', ('sweep',)),
-    ('loop', 'add_parsers', ('loop',)),
+    ('loop', 'add_parsers', ('loop', 'tune')),
 )
 
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .args import SET_HELP, nonneg_float, one_line_errors, override, positive_float, positive_int
+from .args import SET_HELP, nonneg_float, nonneg_int, one_line_errors, override, positive_float, positive_int
 
 
 def _scenario(args):
@@ -78,3 +78,85 @@ def add_parsers(sub) -> None:
     p.add_argument("--nperseg", type=positive_int, default=1024, help="with --measure: Welch segment [steps]")
     p.add_argument("--quiet", action="store_true", help="no per-node output (--graph)")
     p.set_defaults(func=cmd_loop)
+    add_tune_parser(sub)
+
+
+def _factors(text: str) -> tuple[float, ...]:
+    """A comma list of numbers > 0."""
+    try:
+        return tuple(positive_float(t) for t in text.split(","))
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"expected a comma list of numbers > 0: {exc}") from None
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    import json
+    from ..loop.figures import search_figure
+    from ..loop.model import LoopError
+    from ..loop.run import _json_ready
+    from ..loop.tune import overlay_yaml, tune
+    out = Path(args.out)
+    try:
+        sc = _scenario(args)
+        res = tune(sc, min_gm_db=args.min_gain_margin_db, min_pm_deg=args.min_phase_margin_deg,
+                   estimator=args.estimator, duration_s=args.duration_s, refine=args.refine,
+                   **({"ratio_factors": args.ratios} if args.ratios else {}),
+                   **({"gain_fractions": args.fractions} if args.fractions else {}),
+                   log=lambda s: print(s, file=sys.stderr, flush=True))
+    except LoopError as exc:
+        print(f"fgs tune: {exc}", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    tuned_path = out / "tuned.yaml"
+    tuned_path.write_text(overlay_yaml(res, args.scenario, tuned_path))
+    tuned_sc = res.pop("tuned_scenario")
+    if args.graph_check:
+        from ..graph.run import run_and_evaluate
+        m, s = run_and_evaluate(tuned_sc.with_overrides(duration_s=res["duration_s"]), out_dir=out / "graph",
+                                time_mode="lockstep", progress=False)
+        if m is None:
+            print(f"fgs tune: the graph check failed: {s.message} (see {out / 'graph'})", file=sys.stderr)
+            return 1
+        res["graph_check"] = {"sigma_sci_arcsec": m["sigma_sci_arcsec"], "bag": m["bag"],
+                              "equals_engine": m["sigma_sci_arcsec"] == res["best"]["sigma_sci_arcsec"]}
+    (out / "tune.json").write_text(json.dumps(_json_ready(res), indent=2) + "\n")
+    search_figure(res, out / "tune.png")
+    b, st = res["best"], res["start"]
+    print(f"fgs tune {res['scenario']}: sigma_sci {st['sigma_sci_arcsec']:.4f}\" -> {b['sigma_sci_arcsec']:.4f}\" "
+          f"({res['duration_s']:g} s, reference engine); gain x{b['gain_factor']:.3g}, integral ratio "
+          f"x{b['ratio_factor']:.3g}" + (f", decay {b['decay_s']:.3g} s" if res["estimator"] else "")
+          + f"; GM {st['margins']['gain_margin_db']:.2f} -> {b['margins']['gain_margin_db']:.2f} dB, "
+          f"PM {st['margins']['phase_margin_deg']:.1f} -> {b['margins']['phase_margin_deg']:.1f} deg")
+    if "graph_check" in res:
+        g = res["graph_check"]
+        print(f"  node graph (lockstep): sigma_sci {g['sigma_sci_arcsec']:.4f}\" "
+              f"({'equal to' if g['equals_engine'] else 'DIFFERS from'} the engine's)")
+    print(f"  {tuned_path} (fgs run takes it), {out / 'tune.json'}, {out / 'tune.png'}")
+    return 0
+
+
+def add_tune_parser(sub) -> None:
+    p = sub.add_parser("tune", help="PI gains (and the multi-star decay) minimising sigma_sci under margin constraints",
+                       description="Search the PI gains (a factor on all four, a factor on the integral gains) and, "
+                                   "with --estimator, the multi-star decay that minimise sigma_sci on the scenario's "
+                                   "disturbance (reference engine), every point meeting the gain margin (the smaller "
+                                   "of the linear model's and the sampled-data one) and the phase margin. Writes "
+                                   "tuned.yaml (an overlay that extends the scenario), tune.json and tune.png.")
+    one_line_errors(p, "tune")
+    p.add_argument("scenario", type=Path, help="scenario YAML (estimator mode single or multi)")
+    p.add_argument("--out", type=Path, required=True, help="output folder (tuned.yaml, tune.json, tune.png)")
+    p.add_argument("--set", action="append", default=[], type=override, metavar="PATH=VALUE", help=SET_HELP)
+    p.add_argument("--min-gain-margin-db", type=nonneg_float, default=6.0, help="gain margin to keep [dB] (default 6)")
+    p.add_argument("--min-phase-margin-deg", type=nonneg_float, default=30.0,
+                   help="phase margin to keep [deg] (default 30)")
+    p.add_argument("--estimator", action="store_true", help="also tune the multi-star decay estimator.decay_s")
+    p.add_argument("--duration-s", type=positive_float, help="each run's length [s] (default the scenario's)")
+    p.add_argument("--ratios", type=_factors, help="integral-gain factors r of the grid, a comma list "
+                   "(default 0.25,1,4,16)")
+    p.add_argument("--fractions", type=_factors, help="fractions of the largest gain factor at each r, a comma "
+                   "list (default 0.1,0.3,0.55,0.8,1)")
+    p.add_argument("--refine", type=nonneg_int, default=8, help="engine runs refining the best grid point (default 8)")
+    p.add_argument("--graph-check", action="store_true",
+                   help="run the tuned scenario on the ROS 2 node graph in lockstep (bag under OUT/graph) and "
+                        "compare its sigma_sci with the engine's")
+    p.set_defaults(func=cmd_tune)

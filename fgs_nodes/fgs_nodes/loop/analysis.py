@@ -91,6 +91,68 @@ def margins(model: LoopModel, axis: str) -> dict:
     return out
 
 
+SAMPLED_STEPS = 12000                              # steps of the schedule the sampled-data margin is taken over
+SAMPLED_FACTORS = np.geomspace(0.05, 50.0, 121)     # loop-gain factors it tries
+
+
+def sampled_gain_margin(model: LoopModel, axis: str, factors=SAMPLED_FACTORS, n_steps: int = SAMPLED_STEPS):
+    """The gain margin of the loop as it is sampled: the factor on the loop gain at which the linear,
+    time-varying loop over the simulated frame schedule (``model.timing.steps``: each frame's own exposure,
+    latency, hold until the next jittered frame and the multi-star weights at every step) grows, in dB.
+
+    The LTI model averages the hold over the frames; the loop itself sees each frame's full value, held,
+    so its stability is that of the sampled-data loop (a correction per frame), which the average misses.
+    Every factor is run at once: the PI, the FSM and the history of the applied angle as arrays over the
+    factors, renormalised every 50 steps; the growth rate per step is the mean log growth over the second
+    half, and the margin is where it crosses zero (interpolated in log factor).
+
+    Returns
+    -------
+    float or None
+        [dB] ``20 log10`` of the factor (None: stable at every factor tried; ``-inf`` is never returned:
+        a loop unstable at the smallest factor gives ``20 log10`` of it or less, interpolated).
+    """
+    a = model.axes[axis]
+    steps = model.timing.steps[:n_steps]
+    K = len(steps)
+    g = np.asarray(factors, float)
+    dt = model.dt_s
+    al = 1.0 - math.exp(-dt / model.tau_s)
+    sgn = SIGN[axis]
+    B = a.plant_mm_per_rad
+    lag = max((hi for row in steps for (_, _, _, hi) in row), default=0) + 1
+    hist = np.zeros((K + 1, len(g)))
+    u = np.ones(len(g))
+    integ = np.zeros(len(g))
+    kp, ki = a.kp_rad_per_mm * g, a.ki_rad_per_mm_s * g
+    logs = np.zeros(len(g))
+    half = K // 2
+    for k in range(K):
+        hist[k] = u
+        c = 0.0
+        for i, wn, lo, hi in steps[k]:
+            c = c + (wn * B[i]) * hist[max(k - hi, 0):k - lo + 1].sum(axis=0)
+        integ = integ + c * dt
+        u = u + al * (sgn * (kp * c + ki * integ) - u)
+        if k % 50 == 49:
+            j0 = max(k - lag, 0)
+            nrm = np.maximum(np.abs(hist[j0:k + 1]).max(axis=0), np.abs(u)) + 1e-300
+            hist[j0:k + 1] /= nrm
+            u, integ = u / nrm, integ / nrm
+            if k >= half:
+                logs += np.log(nrm)
+    rate = logs / max(K - half, 1)
+    up = np.nonzero(rate > 0)[0]
+    if not len(up):
+        return None
+    j = up[0]
+    if j == 0:
+        return float(20 * math.log10(g[0]))
+    x0, x1 = math.log(g[j - 1]), math.log(g[j])
+    x = x0 + (x1 - x0) * (0 - rate[j - 1]) / (rate[j] - rate[j - 1])
+    return float(20 * math.log10(math.exp(x)))
+
+
 def report(model: LoopModel) -> dict:
     """``loop.json``: the scenario, the model's parts (plant gains, the cameras' kernels summarised, PI,
     FSM) and each axis's margins (:func:`margins`)."""
@@ -107,6 +169,7 @@ def report(model: LoopModel) -> dict:
     for ax in AXES:
         a = model.axes[ax]
         m = margins(model, ax)
+        m["gain_margin_sampled_db"] = sampled_gain_margin(model, ax)
         m.update({"kp_rad_per_mm": a.kp_rad_per_mm, "ki_rad_per_mm_s": a.ki_rad_per_mm_s,
                   "plant_mm_per_rad": list(a.plant_mm_per_rad),
                   "loop_gain_proportional": float(-SIGN[ax] * a.kp_rad_per_mm * np.dot(w, a.plant_mm_per_rad)),
@@ -116,6 +179,8 @@ def report(model: LoopModel) -> dict:
         out["axes"][ax] = m
     ok = [out["axes"][ax] for ax in AXES]
     out["gain_margin_db"] = min((m["gain_margin_db"] for m in ok if m["gain_margin_db"] is not None), default=None)
+    out["gain_margin_sampled_db"] = min((m["gain_margin_sampled_db"] for m in ok
+                                         if m["gain_margin_sampled_db"] is not None), default=None)
     out["phase_margin_deg"] = min((m["phase_margin_deg"] for m in ok if m["phase_margin_deg"] is not None),
                                   default=None)
     out["stable"] = all(m["stable"] for m in ok)

@@ -10,7 +10,7 @@ Per focal-plane axis (x: the FSM's tilt, y: its tip) the loop is, at the plant's
   ``delay_steps`` after its readout, held (zero-order hold) until the camera's next frame, weighted
   by the estimator (single-star: 1 on the active camera; multi-star: ``w~_i exp(−τ_i/τ_d)``
   normalised). ``h_i`` is measured on a seeded simulation of the cameras' own frame schedule
-  (:func:`camera_kernels`: jittered intervals, readout on the step grid, exposure, latency, the ages
+  (:func:`camera_timing`: jittered intervals, readout on the step grid, exposure, latency, the ages
   and weights at every step), so it holds the mean age of every camera and the share each camera has
   of the estimate; ``H_i(z) = Σ_m h_i[m] z^{−m}`` is a FIR;
 * **PI**: ``C(z) = κp + κi Δt z/(z − 1)`` (the integral includes the current estimate), sign ``s`` of
@@ -50,7 +50,7 @@ class LoopError(ValueError):
 
 @dataclass(frozen=True)
 class CameraKernel:
-    """One estimator input's part of the estimate, time-averaged (:func:`camera_kernels`).
+    """One estimator input's part of the estimate, time-averaged (:func:`camera_timing`).
 
     Attributes
     ----------
@@ -81,8 +81,26 @@ class CameraKernel:
     latency_steps: int
 
 
-def camera_kernels(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S, seed: int | None = None) -> list[CameraKernel]:
-    """The time-averaged estimator kernel of each input camera, from a simulation of the frame schedule.
+@dataclass(frozen=True)
+class Timing:
+    """The cameras' and the estimator's timing, from a simulated frame schedule (:func:`camera_timing`).
+
+    Attributes
+    ----------
+    kernels : tuple of CameraKernel
+        The time-averaged kernel of each input (the LTI model's estimator).
+    steps : list of list of (int, float, int, int)
+        At every simulated step after the burn-in, the estimate as it is made: for each input with a
+        weight, ``(input index, weight / samples, first lag, last lag)``: the estimate at step ``k`` is
+        ``Σ weight/samples · p_i[k − m]`` over ``m`` from the first to the last lag (the frame's exposure).
+    """
+
+    kernels: tuple[CameraKernel, ...]
+    steps: list
+
+
+def camera_timing(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S, seed: int | None = None) -> Timing:
+    """The estimator's timing from a simulation of the cameras' frame schedule: per step and time-averaged.
 
     The cameras' schedules are stepped as the engine steps them (:func:`fgs_nodes.core.camera.is_exposing`,
     :func:`~fgs_nodes.core.camera.readout_due`, :func:`~fgs_nodes.core.camera.draw_interval_s`,
@@ -101,8 +119,8 @@ def camera_kernels(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S, seed: int
 
     Returns
     -------
-    list of CameraKernel
-        One per estimator input, in ``inputs`` order.
+    Timing
+        The kernels, one per estimator input in ``inputs`` order, and the per-step estimate.
     """
     ep = estimator_params(scenario)
     if ep.mode not in MODES:
@@ -113,8 +131,7 @@ def camera_kernels(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S, seed: int
     n_steps = int(round(sim_s / dt))
     burn = int(round(KERNEL_BURN_S / dt))
     inputs = list(ep.inputs)
-    # per camera: the held frame at every step: (stamp step, first exposure step, samples), frames' stats
-    held = []
+    held = []    # per camera: the held frame at every step, (readout step, first exposure step, samples)
     stats = []
     for name in inputs:
         c = cams[name]
@@ -147,6 +164,7 @@ def camera_kernels(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S, seed: int
     age_sum = np.zeros(len(inputs))
     used = 0
     active = inputs.index(ep.active_camera) if ep.mode == "single" else -1
+    steps = []
     for k in range(burn, n_steps):
         t = k * dt
         w = np.zeros(len(inputs))
@@ -161,15 +179,19 @@ def camera_kernels(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S, seed: int
             elif ages[i] <= ep.max_age_s:
                 w[i] = ep.weights[i] * math.exp(-max(ages[i], 0.0) / ep.decay_s)
         if w.sum() <= 0.0:
+            steps.append([])
             continue
         w /= w.sum()
         used += 1
+        row = []
         for i in range(len(inputs)):
             if w[i] > 0.0:
                 kr, k0, n = held[i][k][:3]
                 m_hi, m_lo = k - k0, k - kr     # samples k0..kr, m = k - j
                 taps[i, m_lo:m_hi + 1] += w[i] / n
                 age_sum[i] += w[i] * ages[i]
+                row.append((i, float(w[i] / n), m_lo, m_hi))
+        steps.append(row)
     if used == 0:
         raise LoopError("no estimate in the simulated schedule (no input camera delivers a frame)")
     taps /= used
@@ -183,7 +205,7 @@ def camera_kernels(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S, seed: int
         out.append(CameraKernel(name, h, wt, float(age_sum[i] / used / wt) if wt > 0 else math.nan,
                                 float((m * h).sum() / wt * dt) if wt > 0 else math.nan,
                                 stats[i][0], stats[i][1], stats[i][2]))
-    return out
+    return Timing(tuple(out), steps)
 
 
 @dataclass(frozen=True)
@@ -218,8 +240,12 @@ class LoopModel:
     scenario: Scenario
     dt_s: float
     tau_s: float
-    kernels: tuple[CameraKernel, ...]
+    timing: Timing
     axes: dict[str, AxisModel] = field(default_factory=dict)
+
+    @property
+    def kernels(self) -> tuple[CameraKernel, ...]:
+        return self.timing.kernels
 
     # -- polynomials in z^-1 / z, evaluated exactly on the unit circle ---------------------------------
     def response(self, axis: str, f_hz: NDArray[np.float64]) -> dict[str, NDArray[np.complex128]]:
@@ -282,17 +308,16 @@ class LoopModel:
         return np.roots(den + n)
 
 
-def build_loop(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S,
-               kernels: tuple[CameraKernel, ...] | None = None) -> LoopModel:
+def build_loop(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S, timing: Timing | None = None) -> LoopModel:
     """The linear model of ``scenario``'s loop.
 
     Parameters
     ----------
     scenario : Scenario
     sim_s : float
-        Simulated schedule the kernels are averaged over [s] (:func:`camera_kernels`).
-    kernels : tuple of CameraKernel, optional
-        The kernels of a scenario with the same cameras and estimator (only the gains differ): reused,
+        Simulated schedule the kernels are averaged over [s] (:func:`camera_timing`).
+    timing : Timing, optional
+        The timing of a scenario with the same cameras and estimator (only the gains differ): reused,
         not simulated again.
 
     Raises
@@ -302,7 +327,8 @@ def build_loop(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S,
     """
     if not scenario.settings.get("loop_closed", True):
         raise LoopError("scenario.loop_closed is false: there is no loop to model")
-    kernels = tuple(camera_kernels(scenario, sim_s=sim_s)) if kernels is None else tuple(kernels)
+    timing = camera_timing(scenario, sim_s=sim_s) if timing is None else timing
+    kernels = timing.kernels
     plant = scenario_plant_model(scenario)
     cp = controller_params(scenario)
     names = list(plant.camera_names)
@@ -326,4 +352,4 @@ def build_loop(scenario: Scenario, *, sim_s: float = KERNEL_SIM_S,
         ki = cp.ki_x_rad_per_mm_s if ax == "x" else cp.ki_y_rad_per_mm_s
         axes[ax] = AxisModel(ax, tuple(float(J[i, ai, col]) for i in idx), tuple(float(D[i, ai, q]) for i in idx),
                              q, kp, ki)
-    return LoopModel(scenario, scenario.dt_s, cp.tau_s, tuple(kernels), axes)
+    return LoopModel(scenario, scenario.dt_s, cp.tau_s, timing, axes)
