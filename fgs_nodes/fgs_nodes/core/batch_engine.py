@@ -172,7 +172,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     perm = [order.index(i) for i in range(C)]
     cams = CameraBatch(cparams, [s.seed for s in scs], s0.duration_s, xp)
     steps = CameraStepTrace(plants, xp) if traced else None
-    field = FieldTrace([p.optics for p in plants], xp)
+    field = FieldTrace([p.optics for p in plants], xp, first=len(traced))
     rsc_k = xp.asarray(np.array([p.rsc_mm_per_rad for p in plants], dtype=float).reshape(B, len(rolls)))
 
     # the estimator: holds (B, I), each point's mode, weights, ages
@@ -193,7 +193,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     corr = f_arr(lambda e: (e.correction_x_mm, e.correction_y_mm)).reshape(B, 2)
     held = xp.zeros((B, I, 2))                       # the held centroids (x, y) [mm]
     hstamp = xp.zeros((B, I))
-    hvalid = has = xp.zeros((B, I), dtype=bool)
+    hvalid = xp.zeros((B, I), dtype=bool)
     identity = cam_of == list(range(C))
 
     # the controller (core.control) on (B, 2) arrays, columns (tip, tilt) driven by (y, x): tilt =
@@ -216,6 +216,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     roll_zero = xp.zeros((B, len(rolls)))
     mixed = any_multi or any_rigid
     raw = total = None
+    next_event = float((cams.next_readout - cams.exposure).min())
 
     for k0 in range(0, K, chunk):
         k1 = min(K, k0 + chunk)
@@ -228,9 +229,9 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             k = k0 + kk
             t = k * dt
             # 3. cameras: the truth with the applied FSM state u_k; integrate; read out where due
-            due = cams.due(t)
-            expo = due if cams.instantaneous else cams.exposing(t)
-            if bool(expo.any()):
+            if t >= next_event - cam.TIME_EPS_S:   # some camera's shutter is open (the scalar engine's gate)
+                due = cams.due(t)
+                expo = due if cams.instantaneous else cams.exposing(t)
                 parts = []
                 if steps is not None:
                     parts.append(steps.step(rays_r[:, kk], rays_p[:, kk], u[:, 0], u[:, 1]))
@@ -253,10 +254,11 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                     held = xp.where(p_in[..., None], mm, held)
                     hstamp = xp.where(p_in, t, hstamp)
                     hvalid = xp.where(p_in, fr["valid"] if identity else fr["valid"][:, cam_of], hvalid)
-                    has = has | p_in
+                next_event = float((cams.next_readout if cams.instantaneous else
+                                    cams.next_readout - cams.exposure).min())
             # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
-            age = xp.where(has, t - hstamp, t)
-            usable = has & hvalid & (age <= max_age)
+            age = t - hstamp                 # an input with no frame yet: stamp 0, age t (its weight is 0)
+            usable = hvalid & (age <= max_age)   # hvalid: false before an input's first frame
             valid = xp.take(xp.reshape(usable, (-1,)), act_flat)
             e = xp.where(valid[:, None], xp.take(xp.reshape(held, (-1, 2)), act_flat, axis=0), 0.0)   # (B, 2) x, y
             if mixed:
@@ -280,7 +282,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             # 5. controller and FSM (core.control.pi_update, fsm_update)
             fsm_blk.append(u)
             if closed:
-                use = (valid & xp.isfinite(e).all(axis=-1))[:, None]
+                use = valid[:, None]         # e is finite: the hold keeps only finite centroids
                 ey = e[:, ::-1]                                          # (y, x)
                 i_new = integ + ey * dt
                 c_new = kp * ey + ki * i_new
@@ -301,7 +303,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         fsm_a, cmd_a = xp.stack(fsm_blk), xp.stack(cmd_blk)                            # (T, B, 2)
         for j0 in range(0, k1 - k0, sub):
             j1 = min(k1 - k0, j0 + sub)
-            sci = field.displacement_mm(att[j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1])[:, :, n_traced:]
+            sci = field.displacement_mm(att[j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1])
             parts = []
             if steps is not None:
                 parts.append(steps.step(rays_r[:, j0:j1], rays_p[:, j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1]))

@@ -95,8 +95,9 @@ class RunStats:
             self.cmd_sq, self.cmd_min, self.cmd_max = (self.cmd_sq + sq, xp.minimum(self.cmd_min, lo),
                                                        xp.maximum(self.cmd_max, hi))
         d = science_mm
-        dm = d - d.mean(axis=2, keepdims=True)
-        omega = (dm * self.perp).sum(axis=(2, 3)) / self.perp2                  # (T, B)
+        # ω from the rotational part (core.metrics.rotation_centre_mm); the positions are centred (Σ perp = 0), so
+        # the displacements need not be: Σ (d - d̄)·perp = Σ d·perp up to rounding
+        omega = (d * self.perp).sum(axis=(2, 3)) / self.perp2                   # (T, B)
         trans = d.mean(axis=2) - omega[..., None] * self.pbar                   # (T, B, 2)
         if not every:
             omega = xp.where(keep, omega, 0.0)

@@ -112,7 +112,7 @@ class PlantModel:
     @cached_property
     def _field_trace(self):
         from .raytrace import FieldTrace
-        return FieldTrace([self.optics])
+        return FieldTrace([self.optics], first=len(self.traced))
 
     def camera_truth_fast_mm(self, attitude_rad, tip_rad: float, tilt_rad: float) -> list[tuple[float, float]]:
         """:meth:`camera_truth_mm` for one step in plain floats (the engine's hot path)."""
@@ -132,9 +132,8 @@ class PlantModel:
         att = att.reshape(-1, 3)
         tip = np.broadcast_to(np.asarray(tip_rad, float), att.shape[:1])
         tilt = np.broadcast_to(np.asarray(tilt_rad, float), att.shape[:1])
-        n = len(self.traced)
         out = np.concatenate([self._field_trace.displacement_mm(att[i:i + TRACE_BLOCK, None], tip[i:i + TRACE_BLOCK, None],
-                                                                tilt[i:i + TRACE_BLOCK, None])[:, 0, n:]
+                                                                tilt[i:i + TRACE_BLOCK, None])[:, 0]
                               for i in range(0, len(att), TRACE_BLOCK)]) if len(att) else \
             np.zeros((0, len(self.science_mm), 2))
         return out[0] if one else out

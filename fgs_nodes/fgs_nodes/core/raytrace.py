@@ -55,6 +55,7 @@ class CameraStepTrace:
         self.p_rel = _stack(xp, [[[q[j] for q in fi[1]] for fi in f] for j in range(3)])
         self.pb = _stack(xp, [[[fi[2][j]] for fi in f] for j in range(3)])
         self.cbm = [[_stack(xp, [fi[3][i][j] for fi in f]) for j in range(3)] for i in range(3)]   # (B,) each
+        self.cbm3 = xp.stack([xp.stack(row) for row in self.cbm])                                    # (3, 3, B)
         self.nfp = _stack(xp, [[[fi[4][j]] for fi in f] for j in range(3)])                           # (3, B, 1)
         self.pfp = _stack(xp, [[[fi[5][j]] for fi in f] for j in range(3)])
         self.axes = [[_stack(xp, [[fi[6][i][j]] for fi in f]) for j in range(3)] for i in range(2)]  # (B, 1)
@@ -86,9 +87,9 @@ class CameraStepTrace:
         else:
             z = xp.zeros_like(tip)
             ct, st, cp, sp = xp.cos(z), xp.sin(z), xp.cos(z), xp.sin(z)
-        m0, m1, m2 = ct * cp, ct * sp, -st * cp
-        cb = self.cbm
-        n = xp.stack([cb[i][0] * m0 + cb[i][1] * m1 + cb[i][2] * m2 for i in range(3)])[..., None]   # (3, B, 1)
+        m = xp.stack([ct * cp, ct * sp, -st * cp])                                       # (3, ..., B)
+        cb = xp.reshape(self.cbm3, (3, 3) + (1,) * (m.ndim - 2) + self.cbm3.shape[2:])
+        n = (cb * m[None]).sum(axis=1)[..., None]          # ((c0 m0 + c1 m1) + c2 m2) per row: (3, ..., B, 1)
         lead = (3,) + (1,) * (r.ndim - 3) + self.pfp.shape[1:]     # a block's step axis, if any
         pfp, nfp = xp.reshape(self.pfp, lead), xp.reshape(self.nfp, lead)
         rn = (r * n).sum(axis=0)
@@ -132,15 +133,18 @@ class FieldTrace:
     optics : sequence of OpticsPlant, length B
         With the same number of points.
     xp : module
+    first : int
+        Trace the points from this one on (the science stars follow the cameras in a plant's optics).
     """
 
-    def __init__(self, optics, xp=np):
+    def __init__(self, optics, xp=np, first: int = 0):
         self.xp = xp
         ops = list(optics)
         self.exact = ops[0].params.projection == "exact"
         col = lambda f: _stack(xp, [f(o) for o in ops])   # noqa: E731
-        self.r0 = [col(lambda o, j=j: o._r_in0[:, j]) for j in range(3)]                  # (B, N) each
+        self.r0 = [col(lambda o, j=j: o._r_in0[first:, j]) for j in range(3)]             # (B, N) each
         self.pb = [col(lambda o, j=j: o._pb[j])[:, None] for j in range(3)]                # (B, 1)
+        self.on_axis = not any(np.any(o._pb) for o in ops)   # p_b = 0: w = 0 (the terms in w add zeros)
         self.cbm = [[col(lambda o, i=i, j=j: o._c_bm[i, j]) for j in range(3)] for i in range(3)]   # (B,)
         self.nfp = [col(lambda o, j=j: o._n_fp[j]) for j in range(3)]                      # (B,)
         self.ex = [col(lambda o, j=j: o._axes[0, j]) for j in range(3)]
@@ -170,15 +174,21 @@ class FieldTrace:
             return u[0] * self.r0[0] + u[1] * self.r0[1] + u[2] * self.r0[2]
 
         rn, rf, rex, rey = (dot_c(v) for v in vecs)
-        w = [self.pb[i][:, 0] - (c[i][0] * self.pb[0][:, 0] + c[i][1] * self.pb[1][:, 0] + c[i][2] * self.pb[2][:, 0])
-             for i in range(3)]                                                             # (T, B)
-        wv = [(w[0] * v[0] + w[1] * v[1] + w[2] * v[2])[..., None] for v in vecs]
         nv = [(n[0] * v[0] + n[1] * v[1] + n[2] * v[2])[..., None] for v in vecs]
-        alpha = wv[0] / rn
-        t = (self.d - wv[1] + alpha * rf) / (rf - 2.0 * rn * nv[1])
+        tr = 2.0 * rn
         out = []
-        for e, we, ne, pe in ((rex, wv[2], nv[2], self.pfp_e[0]), (rey, wv[3], nv[3], self.pfp_e[1])):
-            out.append((we - alpha * e) + t * (e - 2.0 * rn * ne) - pe)
+        if self.on_axis:   # the general case's arithmetic with w = 0, whose terms add (signed) zeros: the same bits
+            t = self.d / (rf - tr * nv[1])
+            for e, ne, pe in ((rex, nv[2], self.pfp_e[0]), (rey, nv[3], self.pfp_e[1])):
+                out.append(t * (e - tr * ne) - pe)
+        else:
+            w = [self.pb[i][:, 0] - (c[i][0] * self.pb[0][:, 0] + c[i][1] * self.pb[1][:, 0]
+                                     + c[i][2] * self.pb[2][:, 0]) for i in range(3)]   # (T, B)
+            wv = [(w[0] * v[0] + w[1] * v[1] + w[2] * v[2])[..., None] for v in vecs]
+            alpha = wv[0] / rn
+            t = (self.d - wv[1] + alpha * rf) / (rf - tr * nv[1])
+            for e, we, ne, pe in ((rex, wv[2], nv[2], self.pfp_e[0]), (rey, wv[3], nv[3], self.pfp_e[1])):
+                out.append((we - alpha * e) + t * (e - tr * ne) - pe)
         raw = xp.stack(out, axis=-1)
         return raw if self.nominal is None else raw - self.nominal
 

@@ -101,9 +101,10 @@ class OpticsPlant(FgsNode):
             self.last_att = tuple(att)
             atts.append(att)
         # the cameras' points per step in plain floats (what a frame waits for: lockstep sends them at once, on
-        # topics.CAMERA_TRUTH), then the science stars in one vectorised trace over the steps, as the engine's over
-        # the run (bit-equal to its, step by step; the plain-float path agrees only to 1e-10 mm, which moves metrics
-        # fitted to the science stars by more than their tests allow)
+        # topics.CAMERA_TRUTH), then the science stars in one trace over the steps, the engine's own
+        # (core.raytrace.FieldTrace: elementwise, so bit-equal to the engine's over the run, step by step; a trace
+        # arranged otherwise agrees only to its rounding, which moves metrics fitted to the science stars by more
+        # than their tests allow)
         cams = []
         for (a, (tip, tilt)), att in zip(steps, atts):
             cam = self.model.camera_truth_fast_mm(att, tip, tilt)

@@ -1,0 +1,154 @@
+"""Batched reference engine against the scalar one, in one run, on one core (points of 300 s, exact projection).
+
+1. ``focal-plane-size``: the sweep preset's 48 points (8 geometries x 3 seeds x single/multi), in this process:
+   the scalar engine on ``--scalar-points`` of them (its points/s), the batched engine on all 48 in one batch;
+   the ratio of points/s (CPU time of this process, which other load on the machine inflates less than wall
+   time; wall time printed too); every batched point's metrics against the scalar ones run.
+2. ``fgs sweep --preset focal-plane-size`` end to end (a fresh process: planning, Dask, the batches, the table
+   and figure), wall time.
+3. ``fgs batch -n 100 --seed 1 --no-bags`` end to end, wall time; with ``--batch-scalar`` also the same command
+   with ``--engine scalar`` and the two tables compared.
+4. A ``fgs batch`` Monte Carlo of ``--exposures`` (default 1000) SuperBIT exposures (random roll phases and
+   amplitudes, the study's histograms), in this process: the batched engine on all, the scalar path (run,
+   record, read back, analyse: ``fgs batch --engine scalar``'s task) on the first ``--scalar-exposures``; the
+   ratio of exposures/s per core, the rows of the exposures both ran compared (equal but for σ̄_sci's last
+   digits), the histograms' counts of those rows compared, and the peak RSS of this process.
+
+Run:  . ros2_ws/env.sh && python benchmarks/batch_engine.py [--duration-s 300] [--scalar-points 4]
+          [--exposures 1000] [--scalar-exposures 8] [--batch-scalar] [--skip-cli]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / 'fgs_nodes'))
+
+from fgs_nodes import sweep as S  # noqa: E402
+from fgs_nodes.core.batch_engine import run_batch  # noqa: E402
+from fgs_nodes.core.engine import run  # noqa: E402
+from fgs_nodes.core.scenario import from_document, load_scenario, parse_yaml  # noqa: E402
+from fgs_nodes.evaluate import batch as EB  # noqa: E402
+
+
+def timed(f):
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = f()
+    return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+def worst_rel(a: dict, b: dict) -> float:
+    """Largest relative difference of the floats of two metrics tables (same layout)."""
+    def flat(d, p=''):
+        if isinstance(d, dict):
+            for k, v in d.items():
+                yield from flat(v, f'{p}/{k}')
+        elif isinstance(d, list):
+            for i, v in enumerate(d):
+                yield from flat(v, f'{p}[{i}]')
+        else:
+            yield p, d
+    fa, fb = dict(flat(a)), dict(flat(b))
+    return max((abs(fa[k] - v) / abs(v) for k, v in fb.items() if isinstance(v, float) and v), default=0.0)
+
+
+def focal_plane(duration_s: float, n_scalar: int) -> None:
+    base, axes = S.focal_plane_size()
+    pts = S.plan(base, axes, zip_axes=True, seeds=(1, 2, 3), duration_s=duration_s)
+    scs = [from_document(parse_yaml(p.scenario_yaml)) for p in pts]
+    pick = np.linspace(0, len(scs) - 1, n_scalar).round().astype(int)
+    scalar, sw, sc_cpu = timed(lambda: [run(scs[i]).metrics() for i in pick])
+    res, bw, b_cpu = timed(lambda: run_batch(scs))
+    worst = max(worst_rel(res.metrics[i], m) for i, m in zip(pick, scalar))
+    s_rate, b_rate = n_scalar / sc_cpu, len(scs) / b_cpu
+    print(f'focal-plane-size, {len(scs)} points of {duration_s:g} s, exact projection, one core:')
+    print(f'  scalar  {n_scalar} points: {sc_cpu:.2f} s CPU ({sw:.2f} s wall)  {s_rate:.3f} points/s')
+    print(f'  batched {len(scs)} points: {b_cpu:.2f} s CPU ({bw:.2f} s wall)  {b_rate:.3f} points/s')
+    print(f'  ratio {b_rate / s_rate:.1f}x (CPU); {(len(scs) / bw) / (n_scalar / sw):.1f}x (wall); '
+          f'metrics worst relative difference {worst:.1e}')
+
+
+def cli(args: list[str], cwd: Path) -> tuple[float, str]:
+    w0 = time.perf_counter()
+    r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', *args], capture_output=True, text=True, cwd=cwd)
+    if r.returncode:
+        raise SystemExit(f'fgs {" ".join(args)} failed:\n{r.stderr}')
+    return time.perf_counter() - w0, r.stdout
+
+
+def cli_runs(batch_scalar: bool) -> None:
+    with tempfile.TemporaryDirectory() as d:
+        wall, _ = cli(['sweep', '--preset', 'focal-plane-size', '--out', f'{d}/sweep'], REPO)
+        print(f'fgs sweep --preset focal-plane-size: {wall:.1f} s end to end')
+        wall, out = cli(['batch', '-n', '100', '--seed', '1', '--no-bags', '--out', f'{d}/b'], REPO)
+        print(f'fgs batch -n 100 --seed 1 --no-bags: {wall:.1f} s end to end')
+        if batch_scalar:
+            wall_s, out_s = cli(['batch', '-n', '100', '--seed', '1', '--no-bags', '--engine', 'scalar',
+                                 '--out', f'{d}/s'], REPO)
+            same = out.split('wrote')[0] == out_s.split('wrote')[0]
+            print(f'  --engine scalar: {wall_s:.1f} s; the tables {"are the same" if same else "DIFFER"}')
+
+
+def monte_carlo(n: int, n_scalar: int, duration_s: float = 60.0) -> None:
+    bases = [load_scenario(REPO / 'scenarios' / s) for s in ('superbit_single_rsc.yaml', 'superbit_single_fsc1_rsc.yaml')]
+    rng = np.random.default_rng(1)
+    drawn = [EB.draw_scenario(bases[i % 2], rng, i, seed=1, duration_s=duration_s, roll_amplitude_arcsec=(0.5, 2.0),
+                              roll_frequency_hz=(0.4, 0.6), slow_amplitude_arcsec=(2.0, 6.0)) for i in range(n)]
+    scs = [sc for sc, _ in drawn]
+
+    def batched():
+        res = run_batch(scs)
+        return [EB.exposure_rows(i, scs[i], res.cameras[i], res.metrics[i]['sigma_sci_arcsec'], drawn[i][1], None)
+                for i in range(n)]
+    rows, bw, b_cpu = timed(batched)
+    with tempfile.TemporaryDirectory() as d:
+        scalar, sw, s_cpu = timed(lambda: [EB.run_exposure((i, scs[i].to_yaml(), drawn[i][1], f'{d}/{i}', False))
+                                           for i in range(n_scalar)])
+    rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    b_rate, s_rate = n / b_cpu, n_scalar / s_cpu
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in ('bag', 'sigma_sci_arcsec')} for r in rs]   # noqa: E731
+    same = all(strip(a) == strip(b) for a, b in zip(rows, scalar))
+    sig = max(abs(a['sigma_sci_arcsec'] - b['sigma_sci_arcsec']) / b['sigma_sci_arcsec']
+              for ra, rb in zip(rows, scalar) for a, b in zip(ra, rb))
+    flat = [r for rs in rows[:n_scalar] for r in rs]
+    flat_s = [r for rs in scalar for r in rs]
+    bins = np.linspace(0, 1, 21)
+    hist_same = all(np.array_equal(np.histogram([abs(r[k]) for r in a], bins=bins if k == 'rho' else 24)[0],
+                                   np.histogram([abs(r[k]) for r in b], bins=bins if k == 'rho' else 24)[0])
+                    for k in ('rho', 'k_fit', 'rsc_rms_px') for a, b in ((flat, flat_s),))
+    print(f'fgs batch Monte Carlo, SuperBIT, {n} exposures of {duration_s:g} s, one core:')
+    print(f'  batched {n}: {b_cpu:.1f} s CPU ({bw:.1f} s wall)  {b_rate:.2f} exposures/s')
+    print(f'  scalar (run, bag, read back, analyse) {n_scalar}: {s_cpu:.1f} s CPU ({sw:.1f} s wall)  '
+          f'{s_rate:.3f} exposures/s')
+    print(f'  ratio {b_rate / s_rate:.0f}x per core (CPU); rows of the {n_scalar} both ran '
+          f'{"equal" if same else "DIFFER"} (sigma_sci to {sig:.1e} relative), histogram counts '
+          f'{"equal" if hist_same else "DIFFER"}; peak RSS {rss_gb:.2f} GB')
+    print(json.dumps({'batched_exposures_per_s': b_rate, 'scalar_exposures_per_s': s_rate, 'peak_rss_gb': rss_gb}))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--duration-s', type=float, default=300.0, help='focal-plane-size points [s] (default 300)')
+    ap.add_argument('--scalar-points', type=int, default=4, help='focal-plane-size points run on the scalar engine')
+    ap.add_argument('--exposures', type=int, default=1000, help='Monte Carlo exposures (default 1000)')
+    ap.add_argument('--scalar-exposures', type=int, default=8, help='of them run on the scalar path too')
+    ap.add_argument('--batch-scalar', action='store_true', help='also fgs batch -n 100 --engine scalar (about 100 s)')
+    ap.add_argument('--skip-cli', action='store_true', help='skip the fgs sweep and fgs batch command lines')
+    a = ap.parse_args()
+    focal_plane(a.duration_s, a.scalar_points)
+    if not a.skip_cli:
+        cli_runs(a.batch_scalar)
+    monte_carlo(a.exposures, a.scalar_exposures)
+
+
+if __name__ == '__main__':
+    main()
