@@ -84,7 +84,8 @@ def test_fgs_sweep_guide_star_trade_preset(tmp_path):
                         '--modes', 'multi', '--seeds', '1', '--duration-s', '5', '--workers', '1', '--out', str(out)],
                        capture_output=True, text=True, timeout=280, cwd=REPO_ROOT)
     assert r.returncode == 0, r.stderr
-    assert 'sweep points: 16/16 (100 %)' in r.stderr
+    assert 'sweep: 16 points in ' in r.stderr and '(0 on the scalar engine)' in r.stderr, r.stderr   # batched
+    assert 'sweep batches: ' in r.stderr and '(100 %)' in r.stderr
     trade = json.loads((out / 'trade.json').read_text())
     assert trade['margin'] == S.TRADE_USABLE_MARGIN and trade['min_snr'] == S.TRADE_MIN_SNR
     assert len(trade['curves']) == 8

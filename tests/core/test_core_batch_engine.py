@@ -94,6 +94,23 @@ def test_roll_sensor_uniform_projection_settle_and_star_loss():
     assert len(batch.results[2].cameras["fsc2"].stamp_s) < len(batch.results[0].cameras["fsc2"].stamp_s)
 
 
+def test_photometric_cameras_with_a_latency():
+    """Photometric noise, the ROI readout and a processing latency: frames published steps after their readout."""
+    scs = [load_scenario(SCEN / "superbit_multi_photometric.yaml", duration_s=3.0, seed=3),
+           load_scenario(SCEN / "superbit_multi_photometric.yaml", {"fsc1.processing_latency_s": 0.13,
+                                                                    "fsc2.guide_star_mag": 11.0}, duration_s=3.0, seed=4),
+           load_scenario(SCEN / "superbit_multi_photometric.yaml", {"estimator.mode": "single",
+                                                                    "fsc2.processing_latency_s": 0.3},
+                         duration_s=3.0, seed=5)]
+    batch = run_batch(scs, trajectories=True)
+    for sc, got, m in zip(scs, batch.results, batch.metrics):
+        want = run(sc)
+        assert_same_run(got, want)
+        assert_metrics_close(m, want.metrics())
+    c = batch.results[2].cameras["fsc2"]
+    assert np.all(c.step > np.round(c.stamp_s / scs[2].dt_s))    # published after the readout step
+
+
 def test_structure_and_what_the_batch_leaves_to_the_scalar_engine():
     a = load_scenario(SCEN / "superbit_single.yaml", duration_s=1.0)
     assert structure_key(a) == structure_key(load_scenario(SCEN / "superbit_rigid.yaml", duration_s=1.0, seed=9))

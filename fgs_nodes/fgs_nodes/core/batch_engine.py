@@ -20,9 +20,10 @@ displacement) and the sums run block by block, not over the whole run as ``numpy
 whose metrics are the scalar engine's to the bit (small batches).
 
 What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): the
-``kalman`` estimator, cameras with dropouts, guiding modes or flux events, a recorded attitude series and
-cameras with a latency. The array module is looked up once (``xp``, default numpy) and the loop uses
-only the numpy API, no in-place updates.
+``kalman`` estimator, cameras with dropouts, guiding modes or flux events, and a recorded attitude series.
+Frames of cameras with a latency wait in a pool until their publication step. The array module is looked up
+once (``xp``, default numpy) and the loop uses only the numpy API, no in-place updates (but for the scatter
+of frames published late, with a latency).
 """
 from __future__ import annotations
 
@@ -68,8 +69,6 @@ def unsupported(sc: Scenario) -> str | None:
         return "a recorded attitude series"
     for c in camera_params(sc):
         why = camera_unsupported(c)
-        if why is None and c.latency_s > 0.0:
-            why = "a camera latency"
         if why:
             return f"{c.name}: {why}"
     return None
@@ -217,6 +216,9 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     mixed = any_multi or any_rigid
     raw = total = None
     next_event = float((cams.next_readout - cams.exposure).min())
+    latent = bool((cams.latency > 0.0).any())
+    pool, pool_min = xp.zeros((0, 10)), math.inf     # read out, not yet published: b, c, available, k, fields
+    slot_of = np.array([inputs.index(n) if n in inputs else -1 for n in names])
 
     for k0 in range(0, K, chunk):
         k1 = min(K, k0 + chunk)
@@ -246,16 +248,32 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                     fr = cams.read_out(due, t, xy)
                     pub = fr["frame"]
                     bi, ci = xp.nonzero(pub)
-                    frames.append((k, bi, ci, xp.concatenate([fr["seq"][..., None], fr["valid"][..., None],
-                                                              fr["xy_px"], fr["xy_mm"]], axis=-1)[bi, ci]))
-                    # 3b. published at once (no latency): the zero-order hold of every input
-                    mm = fr["xy_mm"] if identity else fr["xy_mm"][:, cam_of]
-                    p_in = (pub if identity else pub[:, cam_of]) & xp.isfinite(mm).all(axis=-1)
-                    held = xp.where(p_in[..., None], mm, held)
-                    hstamp = xp.where(p_in, t, hstamp)
-                    hvalid = xp.where(p_in, fr["valid"] if identity else fr["valid"][:, cam_of], hvalid)
+                    fields = xp.concatenate([fr["seq"][..., None], fr["valid"][..., None], fr["xy_px"], fr["xy_mm"]],
+                                            axis=-1)[bi, ci]                         # (n, 6)
+                    if latent:   # read out, published at the first step at or after stamp + latency
+                        new = xp.concatenate([xp.stack([bi * 1.0, ci * 1.0, t + cams.latency[bi, ci],
+                                                        xp.full(bi.shape, float(k))], axis=-1), fields], axis=-1)
+                        pool = xp.concatenate([pool, new])
+                        pool_min = float(pool[:, 2].min()) if len(pool) else math.inf
+                    else:
+                        frames.append((k, bi, ci, k, fields))
+                        # 3b. published at once (no latency): the zero-order hold of every input
+                        mm = fr["xy_mm"] if identity else fr["xy_mm"][:, cam_of]
+                        p_in = (pub if identity else pub[:, cam_of]) & xp.isfinite(mm).all(axis=-1)
+                        held = xp.where(p_in[..., None], mm, held)
+                        hstamp = xp.where(p_in, t, hstamp)
+                        hvalid = xp.where(p_in, fr["valid"] if identity else fr["valid"][:, cam_of], hvalid)
                 next_event = float((cams.next_readout if cams.instantaneous else
                                     cams.next_readout - cams.exposure).min())
+            # 3b. (with a latency) the frames whose readout and processing are over by t_k, in readout order
+            if latent and t >= pool_min - cam.TIME_EPS_S:
+                now = t >= pool[:, 2] - cam.TIME_EPS_S
+                out_, pool = pool[now], pool[~now]
+                pool_min = float(pool[:, 2].min()) if len(pool) else math.inf
+                bi, ci = out_[:, 0].astype(np.int64), out_[:, 1].astype(np.int64)
+                frames.append((k, bi, ci, out_[:, 3].astype(np.int64), out_[:, 4:]))
+                held, hstamp, hvalid = _hold_latest(xp, held, hstamp, hvalid, bi, ci, out_[:, 3] * dt, out_[:, 5] > 0.5,
+                                                    out_[:, 8:10], slot_of, I)
             # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
             age = t - hstamp                 # an input with no frame yet: stamp 0, age t (its weight is 0)
             usable = hvalid & (age <= max_age)   # hvalid: false before an input's first frame
@@ -346,6 +364,32 @@ def _rigid(xp, raw, total, safe, ok, pos, held, corr, I):
     return xp.where(ok[:, None], xp.stack([x, y], axis=-1), 0.0), xp.where(ok, omega, 0.0), ok & roll_ok
 
 
+def _hold_latest(xp, held, hstamp, hvalid, bi, ci, stamp, valid, mm, slot_of, I):
+    """:func:`fgs_nodes.core.estimator.hold` of frames published at one step, in readout order (the latest per input
+    stays held): ``bi``, ``ci`` point and camera of each, ``stamp`` [s], ``valid``, ``mm`` (n, 2) [mm]."""
+    slot = np.asarray(slot_of)[np.asarray(ci)]
+    keep = (slot >= 0) & np.all(np.isfinite(np.asarray(mm)), axis=-1)
+    idx = np.asarray(bi)[keep] * I + slot[keep]
+    if not len(idx):
+        return held, hstamp, hvalid
+    last = len(idx) - 1 - np.unique(idx[::-1], return_index=True)[1]     # the latest of each input
+    sel = np.flatnonzero(keep)[last]
+    flat = lambda a: xp.reshape(a, (-1,) + a.shape[2:])   # noqa: E731
+    h, s_, v = flat(held), flat(hstamp), flat(hvalid)
+    upd = xp.zeros(h.shape[0], dtype=bool)
+    upd[idx[last]] = True      # a scatter (numpy, CuPy); only with a camera latency
+    vals = xp.zeros_like(h)
+    vals[idx[last]] = mm[sel]
+    st = xp.zeros_like(s_)
+    st[idx[last]] = stamp[sel]
+    vv = xp.zeros_like(v)
+    vv[idx[last]] = valid[sel]
+    h = xp.where(upd[:, None], vals, h)
+    s_ = xp.where(upd, st, s_)
+    v = xp.where(upd, vv, v)
+    return xp.reshape(h, held.shape), xp.reshape(s_, hstamp.shape), xp.reshape(v, hvalid.shape)
+
+
 def _record_estimate(xp, traj, e, valid, age, act, is_single, raw, total, rigid, B, I):
     """One step's estimator outputs for the trajectories (weights and ages as the scalar estimators report)."""
     onehot = (xp.arange(I)[None, :] == act).astype(float)
@@ -369,13 +413,15 @@ def _record_estimate(xp, traj, e, valid, age, act, is_single, raw, total, rigid,
 
 def _camera_records(frames, cparams, names, dt, B) -> list[dict]:
     """Every point's frames per camera, in publication order (:class:`fgs_nodes.core.engine.CameraRecord`);
-    ``frames``: per step with frames ``(k, point, camera, fields)``, fields (n, 6) seq, valid, x_px, y_px, x_mm, y_mm."""
+    ``frames``: per step with frames ``(k published, point, camera, k read out, fields)``, fields (n, 6) seq, valid,
+    x_px, y_px, x_mm, y_mm."""
     k = np.concatenate([np.full(len(f[1]), f[0], dtype=np.int64) for f in frames] or [np.zeros(0, np.int64)])
     bi = np.concatenate([np.asarray(f[1]) for f in frames] or [np.zeros(0, np.int64)])
     ci = np.concatenate([np.asarray(f[2]) for f in frames] or [np.zeros(0, np.int64)])
-    fields = np.concatenate([np.asarray(f[3]) for f in frames] or [np.zeros((0, 6))])
-    order = np.lexsort((k, ci, bi))
-    k, bi, ci, fields = k[order], bi[order], ci[order], fields[order]
+    kr = np.concatenate([np.broadcast_to(np.asarray(f[3]), (len(f[1]),)) for f in frames] or [np.zeros(0, np.int64)])
+    fields = np.concatenate([np.asarray(f[4]) for f in frames] or [np.zeros((0, 6))])
+    order = np.lexsort((kr, ci, bi))
+    k, bi, ci, kr, fields = k[order], bi[order], ci[order], kr[order], fields[order]
     bounds = np.searchsorted(bi * len(names) + ci, np.arange(B * len(names) + 1))
     out = []
     for b in range(B):
@@ -384,7 +430,7 @@ def _camera_records(frames, cparams, names, dt, B) -> list[dict]:
             s = slice(bounds[b * len(names) + c], bounds[b * len(names) + c + 1])
             p, f, n = cparams[b][c], fields[s], s.stop - s.start
             budget = p.budget
-            rec[name] = CameraRecord(name, p.camera_id, p.role, stamp_s=k[s] * dt, frame_seq=f[:, 0].astype(np.int64),
+            rec[name] = CameraRecord(name, p.camera_id, p.role, stamp_s=kr[s] * dt, frame_seq=f[:, 0].astype(np.int64),
                                      valid=f[:, 1].astype(bool), x_px=f[:, 2], y_px=f[:, 3], x_mm=f[:, 4],
                                      y_mm=f[:, 5], exposure_s=np.full(n, float(p.exposure_s)), step=k[s],
                                      mode=np.zeros(n, np.int64), snr=np.full(n, budget.snr if budget else 0.0),
