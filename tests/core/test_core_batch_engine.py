@@ -111,6 +111,22 @@ def test_photometric_cameras_with_a_latency():
     assert np.all(c.step > np.round(c.stamp_s / scs[2].dt_s))    # published after the readout step
 
 
+def test_guiding_modes_and_flux_events():
+    """The guider's ACQUIRE/TRACK/LOST as a masked state machine (its own stream), a cloud's flux events, a jump gate."""
+    scs = [load_scenario(SCEN / "superbit_multi_guiding.yaml", duration_s=8.0, seed=3),
+           load_scenario(SCEN / "superbit_multi_guiding.yaml", {"fsc2.guide_star_mag": 13.5, "fsc1.jump_gate_px": 0.2},
+                         duration_s=8.0, seed=4),
+           load_scenario(SCEN / "superbit_multi_guiding.yaml", {"estimator.mode": "single", "fsc2.acquire_frames": 1},
+                         duration_s=8.0, seed=5)]
+    batch = run_batch(scs, trajectories=True)
+    for sc, got, m in zip(scs, batch.results, batch.metrics):
+        want = run(sc)
+        assert_same_run(got, want)
+        assert_metrics_close(m, want.metrics())
+    modes = np.concatenate([c.mode for r in batch.results for c in r.cameras.values()])
+    assert set(modes.tolist()) == {0, 1, 2}    # every mode seen
+
+
 def test_structure_and_what_the_batch_leaves_to_the_scalar_engine():
     a = load_scenario(SCEN / "superbit_single.yaml", duration_s=1.0)
     assert structure_key(a) == structure_key(load_scenario(SCEN / "superbit_rigid.yaml", duration_s=1.0, seed=9))

@@ -96,6 +96,34 @@ class CameraBatch:
         self.snr = grid(lambda c: c.budget.snr if c.budget is not None else 0.0)
         self.flux = grid(lambda c: c.budget.star_e if c.budget is not None else 0.0)
         self.no_frames = grid(lambda c: bool(c.star_lost_intervals_s) and c.star_lost_mode == "no_frames", bool)
+        # flux events (core.camera.flux_factor): each event's budget, (B, C, E), padded with never-matching events
+        n_ev = max([len(c.flux_events) // 3 for row in params for c in row] + [0])
+        self.events = []
+        for e in range(n_ev):
+            def ev(c, j, e=e):
+                if 3 * e + 2 >= len(c.flux_events):
+                    return (np.inf, np.inf, 0.0, 0.0, 0.0, False)[j]
+                b = c.budget_at(c.flux_events[3 * e + 2])
+                return (c.flux_events[3 * e] - cam.TIME_EPS_S, c.flux_events[3 * e + 1] - cam.TIME_EPS_S,
+                        b.centroid_sigma_px, b.snr, b.star_e, b.saturated)[j]
+            self.events.append([grid(lambda c, j=j: ev(c, j), bool if j == 5 else float) for j in range(6)])
+        g = [[c.guiding for c in row] for row in params]
+        self.guiding = any(x.guiding_modes for row in g for x in row)
+        if self.guiding:
+            gg = lambda f, dtype=float: xp.asarray(np.array([[f(x) for x in row] for row in g], dtype=dtype))   # noqa: E731
+            self.g_on = gg(lambda x: x.guiding_modes, bool)
+            self.g_frames = gg(lambda x: x.acquire_frames)
+            self.g_acq_snr = gg(lambda x: x.acquire_snr_min)
+            self.g_trk_snr = gg(lambda x: x.track_snr_min)
+            self.g_flux = gg(lambda x: x.flux_change_max)
+            self.g_gate = gg(lambda x: x.jump_gate_px)
+            self.g_lost = gg(lambda x: x.lost_after_frames)
+            # the guider's state (core.guiding.GuideState); mode codes 0 track, 1 acquire, 2 lost
+            self.g_mode = xp.where(self.g_on, 1.0, 0.0)
+            z = xp.zeros((B, C))
+            self.g_n, self.g_snr_sum, self.g_flux_sum, self.g_ref, self.g_misses = z, z, z, z, z
+            self.g_last = xp.zeros((B, C, 2))
+            self.g_has = xp.zeros((B, C), dtype=bool)
         n_iv = max([len(c.star_lost_intervals_s) // 2 for row in params for c in row] + [0])
         self.lost_start = self.lost_end = None
         if n_iv:
@@ -106,6 +134,8 @@ class CameraBatch:
             self.lost_end = xp.asarray(iv[..., 1] - cam.TIME_EPS_S)
         frames = max(c.rate_hz + 4.0 * c.rate_sigma_hz for row in params for c in row) * duration_s
         self.draws = DrawBlocks(seeds, [c.name for c in c0], int(3.3 * frames) + 4 * BLOCK_MARGIN, xp)
+        self.guide_draws = DrawBlocks(seeds, [c.name for c in c0], int(1.1 * frames) + 4 * BLOCK_MARGIN, xp,
+                                      "/guiding") if self.guiding else None
         self.instantaneous = bool(np.all(np.asarray(self.exposure) == 0.0))   # every exposure 0: one sample
         self.pix2 = self.pix[..., None]
         self.sigma2 = self.sigma_px[..., None]
@@ -150,7 +180,12 @@ class CameraBatch:
             mean = xy_mm
         else:
             mean = self.sum / xp.where(due, self.n_samples, 1.0)[..., None]
-        xy_px = mean / self.pix2 + z3[..., :2] * self.sigma2
+        sigma, snr, star_e, clear = self.sigma_px, self.snr, self.flux, self.clear
+        for ev in reversed(self.events):   # the first event holding t_s: its budget
+            on = (ev[0] <= t_s) & (t_s < ev[1])
+            sigma, snr, star_e = xp.where(on, ev[2], sigma), xp.where(on, ev[3], snr), xp.where(on, ev[4], star_e)
+            clear = xp.where(on, ~ev[5], clear)
+        xy_px = mean / self.pix2 + z3[..., :2] * sigma[..., None]
         f = self.rate + self.rate_sigma * z3[..., 2]
         low = due & (f < self.min_rate)
         off = 2
@@ -163,12 +198,25 @@ class CameraBatch:
                 low = due & (f < self.min_rate)
         d.pos = xp.where(due, d.pos + (off + 1), d.pos)
         frame = due
-        valid = self.clear & (xp.abs(xy_px) <= self.half).all(axis=-1)
+        valid = clear & (xp.abs(xy_px) <= self.half).all(axis=-1)
+        lost = None
         if self.lost_start is not None:
             lost = ((self.lost_start <= t_s) & (t_s < self.lost_end)).any(axis=-1)
             frame = due & ~(lost & self.no_frames)
             valid = valid & ~lost
-        out = {"frame": frame, "valid": valid, "xy_px": xy_px, "xy_mm": xy_px * self.pix2, "seq": self.frame_seq}
+        mode = xp.zeros(due.shape)
+        if self.guiding:   # the measured SNR and flux (the guider's stream), then core.guiding.update
+            gd = self.guide_draws
+            gd.ensure(4)
+            n = gd.at(0)
+            gd.pos = xp.where(due, gd.pos + 1, gd.pos)
+            m_snr, m_flux = snr + n, star_e * (1.0 + n / snr)
+            if lost is not None:
+                m_snr, m_flux = xp.where(lost, n, m_snr), xp.where(lost, star_e * n / snr, m_flux)
+            snr, star_e = xp.where(self.g_on, m_snr, snr), xp.where(self.g_on, m_flux, star_e)
+            mode, valid = self._guide(frame & self.g_on, valid, snr, star_e, xy_px)
+        out = {"frame": frame, "valid": valid, "xy_px": xy_px, "xy_mm": xy_px * self.pix2, "seq": self.frame_seq,
+               "mode": mode, "snr": snr, "flux_e": star_e}
         self.next_readout = xp.where(due, self.next_readout + 1.0 / f, self.next_readout)
         self.frame_seq = xp.where(frame, self.frame_seq + 1.0, self.frame_seq)
         if not self.instantaneous:
@@ -178,12 +226,52 @@ class CameraBatch:
         return out
 
 
+    def _guide(self, on, usable, snr, flux, xy_px):
+        """:func:`fgs_nodes.core.guiding.update` of every (point, camera) where ``on`` (a frame of a camera with
+        modes), as masked arrays; returns the frames' mode codes and validity, the state moved on where ``on``."""
+        xp = self.xp
+        mode0, n0, ref = self.g_mode, self.g_n, self.g_ref
+        acq = mode0 != 0.0                       # ACQUIRE or LOST
+        # ACQUIRE / LOST
+        keep = (mode0 == 1.0) & (n0 > 0)
+        mean = self.g_flux_sum / xp.where(keep, n0, 1.0)
+        keep = keep & (mean > 0.0) & (xp.abs(flux / xp.where(keep & (mean > 0.0), mean, 1.0) - 1.0) <= self.g_flux)
+        n = xp.where(keep, n0, 0.0) + 1.0
+        snr_sum = xp.where(keep, self.g_snr_sum, 0.0) + snr
+        flux_sum = xp.where(keep, self.g_flux_sum, 0.0) + flux
+        short = n < self.g_frames
+        found = ~short & (snr_sum / xp.sqrt(n) >= self.g_acq_snr)
+        a_ok = acq & usable
+        # TRACK
+        jump = (self.g_gate > 0.0) & self.g_has & (xp.hypot(xy_px[..., 0] - self.g_last[..., 0],
+                                                           xy_px[..., 1] - self.g_last[..., 1]) > self.g_gate)
+        miss = (~usable | (snr < self.g_trk_snr)
+                | ((ref > 0.0) & (xp.abs(flux / xp.where(ref > 0.0, ref, 1.0) - 1.0) > self.g_flux)) | jump)
+        misses = self.g_misses + 1.0
+        to_lost = ~acq & miss & (misses >= self.g_lost)
+        # the frame's mode and validity
+        new_mode = xp.where(acq, xp.where(a_ok & found, 0.0, 1.0), xp.where(to_lost, 2.0, 0.0))
+        valid = xp.where(acq, a_ok & found, ~miss)
+        # the next state, field by field (GuideState: a reset keeps only flux_ref_e)
+        reset = (acq & ~(a_ok & short)) | to_lost          # fields back to their defaults (but the mode, flux_ref)
+        tracked = (acq & a_ok & found) | (~acq & ~miss)
+        upd = lambda new, old: xp.where(on, new, old)   # noqa: E731
+        self.g_n = upd(xp.where(acq & a_ok & short, n, xp.where(acq | to_lost, 0.0, n0)), n0)
+        self.g_snr_sum = upd(xp.where(acq & a_ok & short, snr_sum, xp.where(acq | to_lost, 0.0, self.g_snr_sum)),
+                             self.g_snr_sum)
+        self.g_flux_sum = upd(xp.where(acq & a_ok & short, flux_sum, xp.where(acq | to_lost, 0.0, self.g_flux_sum)),
+                              self.g_flux_sum)
+        self.g_ref = upd(xp.where(acq & a_ok & found, flux_sum / n, ref), ref)
+        self.g_misses = upd(xp.where(acq | to_lost | ~miss, 0.0, misses), self.g_misses)
+        self.g_last = xp.where(on[..., None], xp.where(tracked[..., None], xy_px,
+                                                       xp.where(reset[..., None], 0.0, self.g_last)), self.g_last)
+        self.g_has = upd(tracked | (~reset & ~acq & self.g_has), self.g_has)
+        self.g_mode = upd(new_mode, mode0)
+        return xp.where(on, new_mode, 0.0), xp.where(on, valid, usable)
+
+
 def unsupported(params: CameraParams) -> str | None:
     """Why the batch cannot run this camera as the scalar engine does (None: it can)."""
     if params.dropout_probability > 0.0:
         return "dropout_probability > 0 (its uniform draws interleave the normals)"
-    if params.guiding.guiding_modes:
-        return "guiding_modes"
-    if params.flux_events:
-        return "flux_events"
     return None

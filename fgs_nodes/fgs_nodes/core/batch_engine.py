@@ -1,9 +1,9 @@
 """Batched reference engine: one run advances ``B`` scenario points together.
 
 Every per-point state is an array with a leading batch axis: the attitude, the plant, the cameras'
-schedules, integration and readout (:mod:`.batch_camera`), the estimator's holds and weights (single,
-multi and rigid in one batch, each point its own mode), the PI controller and the FSM. The step is the
-scalar engine's (:func:`fgs_nodes.core.engine.run`, the same order: disturbance → plant → cameras →
+schedules, integration and readout (:mod:`.batch_camera`), the guider's modes as a masked state
+machine, the estimator's holds and weights (single, multi and rigid in one batch, each point its own
+mode), the PI controller and the FSM. The step is the scalar engine's (:func:`fgs_nodes.core.engine.run`, the same order: disturbance → plant → cameras →
 estimator → controller), each step function's arithmetic done on arrays in the scalar code's order, and
 each point draws the scalar engine's named random streams, so **each point's loop is the scalar engine's
 run of that point to the bit** (frames, estimates, commands, FSM angles).
@@ -20,7 +20,7 @@ displacement) and the sums run block by block, not over the whole run as ``numpy
 whose metrics are the scalar engine's to the bit (small batches).
 
 What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): the
-``kalman`` estimator, cameras with dropouts, guiding modes or flux events, and a recorded attitude series.
+``kalman`` estimator, cameras with dropouts and a recorded attitude series.
 Frames of cameras with a latency wait in a pool until their publication step. The array module is looked up
 once (``xp``, default numpy) and the loop uses only the numpy API, no in-place updates (but for the scatter
 of frames published late, with a latency).
@@ -217,7 +217,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     raw = total = None
     next_event = float((cams.next_readout - cams.exposure).min())
     latent = bool((cams.latency > 0.0).any())
-    pool, pool_min = xp.zeros((0, 10)), math.inf     # read out, not yet published: b, c, available, k, fields
+    pool, pool_min = xp.zeros((0, 13)), math.inf     # read out, not yet published: b, c, available, k, fields
     slot_of = np.array([inputs.index(n) if n in inputs else -1 for n in names])
 
     for k0 in range(0, K, chunk):
@@ -248,8 +248,9 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                     fr = cams.read_out(due, t, xy)
                     pub = fr["frame"]
                     bi, ci = xp.nonzero(pub)
-                    fields = xp.concatenate([fr["seq"][..., None], fr["valid"][..., None], fr["xy_px"], fr["xy_mm"]],
-                                            axis=-1)[bi, ci]                         # (n, 6)
+                    fields = xp.concatenate([fr["seq"][..., None], fr["valid"][..., None], fr["xy_px"], fr["xy_mm"],
+                                             xp.stack([fr["mode"], fr["snr"], fr["flux_e"]], axis=-1)],
+                                            axis=-1)[bi, ci]                         # (n, 9)
                     if latent:   # read out, published at the first step at or after stamp + latency
                         new = xp.concatenate([xp.stack([bi * 1.0, ci * 1.0, t + cams.latency[bi, ci],
                                                         xp.full(bi.shape, float(k))], axis=-1), fields], axis=-1)
@@ -413,13 +414,13 @@ def _record_estimate(xp, traj, e, valid, age, act, is_single, raw, total, rigid,
 
 def _camera_records(frames, cparams, names, dt, B) -> list[dict]:
     """Every point's frames per camera, in publication order (:class:`fgs_nodes.core.engine.CameraRecord`);
-    ``frames``: per step with frames ``(k published, point, camera, k read out, fields)``, fields (n, 6) seq, valid,
-    x_px, y_px, x_mm, y_mm."""
+    ``frames``: per step with frames ``(k published, point, camera, k read out, fields)``, fields (n, 9) seq, valid,
+    x_px, y_px, x_mm, y_mm, mode code, snr, flux_e."""
     k = np.concatenate([np.full(len(f[1]), f[0], dtype=np.int64) for f in frames] or [np.zeros(0, np.int64)])
     bi = np.concatenate([np.asarray(f[1]) for f in frames] or [np.zeros(0, np.int64)])
     ci = np.concatenate([np.asarray(f[2]) for f in frames] or [np.zeros(0, np.int64)])
     kr = np.concatenate([np.broadcast_to(np.asarray(f[3]), (len(f[1]),)) for f in frames] or [np.zeros(0, np.int64)])
-    fields = np.concatenate([np.asarray(f[4]) for f in frames] or [np.zeros((0, 6))])
+    fields = np.concatenate([np.asarray(f[4]) for f in frames] or [np.zeros((0, 9))])
     order = np.lexsort((kr, ci, bi))
     k, bi, ci, kr, fields = k[order], bi[order], ci[order], kr[order], fields[order]
     bounds = np.searchsorted(bi * len(names) + ci, np.arange(B * len(names) + 1))
@@ -429,12 +430,10 @@ def _camera_records(frames, cparams, names, dt, B) -> list[dict]:
         for c, name in enumerate(names):
             s = slice(bounds[b * len(names) + c], bounds[b * len(names) + c + 1])
             p, f, n = cparams[b][c], fields[s], s.stop - s.start
-            budget = p.budget
             rec[name] = CameraRecord(name, p.camera_id, p.role, stamp_s=kr[s] * dt, frame_seq=f[:, 0].astype(np.int64),
                                      valid=f[:, 1].astype(bool), x_px=f[:, 2], y_px=f[:, 3], x_mm=f[:, 4],
                                      y_mm=f[:, 5], exposure_s=np.full(n, float(p.exposure_s)), step=k[s],
-                                     mode=np.zeros(n, np.int64), snr=np.full(n, budget.snr if budget else 0.0),
-                                     flux_e=np.full(n, budget.star_e if budget else 0.0))
+                                     mode=f[:, 6].astype(np.int64), snr=f[:, 7], flux_e=f[:, 8])
         out.append(rec)
     return out
 
