@@ -56,7 +56,7 @@ from .. import topics as T
 from .base import FgsNode
 from .messages import to_time
 from .signals import signalled, watch_signals
-from .spin import exit_process, spin_node
+from .spin import exit_process, init_ros, spin_node
 
 REALTIME_START_DELAY_S = 0.5
 REALTIME_CLOCK_PERIOD_S = 0.1  # [s] realtime: /clock carries the wall time from t0 on at 10 Hz (the first
@@ -474,7 +474,7 @@ class LockstepClock(FgsNode):
 
 def main(args=None):
     watch_signals()
-    rclpy.init(args=args)
+    init_ros(args)
     node = LockstepClock()
     node.announce()
     interrupted = False

@@ -53,7 +53,7 @@ from ..msgtypes import message_class
 from .base import FgsNode
 from .messages import to_time
 from .signals import ignore_signals, watch_signals
-from .spin import exit_process, spin_node
+from .spin import exit_process, init_ros, spin_node
 
 FLUSH_S = 1.0          # [s] at most this much log time / wall time of messages is unflushed
 FLUSH_CHECK_S = 0.25   # [s] steady-clock timer period checking the wall-time bound
@@ -227,7 +227,7 @@ class Recorder(FgsNode):
 
 def main(args=None):
     watch_signals()
-    rclpy.init(args=args)
+    init_ros(args)
     try:
         node = Recorder()
         node.announce()

@@ -73,10 +73,23 @@ def spin_node(node: Node | list, *, until=None) -> None:
             ex.remove_node(n)
 
 
+def init_ros(args=None) -> None:
+    """``rclpy.init(args=args)``; a command line rcl refuses (a ``--params-file`` that is not a YAML parameter
+    file: rcl's message names it) ends the process with that message on one line and exit code 2, no traceback."""
+    from rclpy._rclpy_pybind11 import RCLError
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:
+        import os
+        import sys
+        print(f'{os.path.basename(sys.argv[0])}: ' + ' '.join(str(exc).split()), file=sys.stderr, flush=True)
+        exit_process(2)
+
+
 def spin_main(node_cls, args=None) -> None:
     """The jazzy-style main: init, construct, spin until Ctrl-C / shutdown, clean up."""
     watch_signals()
-    rclpy.init(args=args)
+    init_ros(args)
     node = None
     try:
         node = node_cls()
