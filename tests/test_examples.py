@@ -43,7 +43,6 @@ def test_every_example_is_run_here_and_documented():
         assert f'python examples/{name}' in (EXAMPLES / name).read_text(), f'{name}: its docstring says how to run it'
 
 
-@pytest.mark.timeout(240)
 @pytest.mark.parametrize('name', sorted(RUNS))
 def test_an_example_runs_and_prints_its_figures(name, tmp_path):
     options, expected = RUNS[name]

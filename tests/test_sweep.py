@@ -104,7 +104,6 @@ def small():
     return S.plan(BASE, [S.parse_set('optics_plant.science_extent_x_mm=36,54')], seeds=(1, 2), duration_s=5.0)
 
 
-@pytest.mark.timeout(180)
 def test_two_dask_workers_give_the_points_run_one_by_one(small, tmp_path):
     rows = S.run_sweep(small, tmp_path / 'sw', workers=2, engine='scalar', log=None)
     assert [r['key'] for r in rows] == [p.key for p in small]
@@ -122,7 +121,6 @@ def test_two_dask_workers_give_the_points_run_one_by_one(small, tmp_path):
     assert header[:4] == ['optics_plant.science_extent_x_mm', 'seed', 'mode', 'sigma_sci_arcsec']
 
 
-@pytest.mark.timeout(180)
 def test_a_batched_sweep_agrees_with_the_points_run_one_by_one(small, tmp_path):
     """The default engine runs the points of one structure as batches (both modes in one); points.csv agrees with
     --engine scalar's to 1e-12 relative, and a point the batch does not run (dropouts) goes to the scalar engine."""
@@ -147,7 +145,6 @@ def test_a_batched_sweep_agrees_with_the_points_run_one_by_one(small, tmp_path):
     assert batched[-1]['sigma_sci_arcsec'] == scalar[-1]['sigma_sci_arcsec']   # the scalar engine's own
 
 
-@pytest.mark.timeout(180)
 def test_an_interrupted_sweep_resumes_without_re_running_points(small, tmp_path):
     out = tmp_path / 'sw'
     first = S.run_sweep(small, out, workers=1, limit=3, log=None)
@@ -186,7 +183,6 @@ def test_fgs_sweep_focal_plane_size_preset(tmp_path):
     assert r2.returncode == 0 and '6 already in' in r2.stderr and '0 to run' in r2.stderr, r2.stderr
 
 
-@pytest.mark.timeout(240)
 def test_graph_sweep_equals_the_engine_bit_for_bit(tmp_path, procs):
     """``--graph``: 2 points (single, multi; 3 s, lockstep) on 2 workers, each a node graph on its own leased ROS
     domain, give the engine's metrics bit for bit, keep each point's bag under runs/<key>-<mode>, leave no node
@@ -281,7 +277,6 @@ def test_jobqueue_cluster_from_the_cli_options(system, extra, expected, tmp_path
     assert all(a in worker[0].split() for a in ('--nworkers', '4', '--nthreads', '1', '--nanny')), worker
 
 
-@pytest.mark.timeout(120)
 def test_a_jobqueue_sweep_runs_on_the_job_scripts_workers(small, tmp_path, monkeypatch):
     """dask-jobqueue 0.9.0 with the pinned distributed, through run_sweep's cluster path: the SLURM cluster's jobs
     are started here by hand from its job script (as the batch system would; loopback, nothing submitted), their
@@ -320,7 +315,6 @@ def test_a_jobqueue_sweep_runs_on_the_job_scripts_workers(small, tmp_path, monke
         assert r['sigma_sci_arcsec'] == alone['sigma_sci_arcsec'] and r['fsc_rms_arcsec'] == alone['fsc_rms_arcsec']
 
 
-@pytest.mark.timeout(120)
 def test_every_worker_runs_with_its_start_up_heap_frozen_on_a_local_cluster_and_behind_a_scheduler():
     """fgs_nodes.cluster.freeze_heap_plugin reaches each worker (benchmarks/sweep.py measures what it saves):
     on the LocalCluster it makes, and on a cluster made elsewhere whose scheduler it is given (and a second

@@ -103,7 +103,6 @@ LOCKSTEP_S = 150.0  # [s] simulated: 6-12 wall seconds at 12-25x real time, so t
                     # the run is on; 60 s lasted under 3 s at 20x (300 s: 45 s of CI on a slow day)
 
 
-@pytest.mark.timeout(240)
 def test_stray_step_acks_in_lockstep_are_dropped_counted_and_change_nothing(tmp_path):
     from fgs_nodes.graph import lease_domain, ros_env
     K = round(LOCKSTEP_S / 0.01)

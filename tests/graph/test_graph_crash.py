@@ -109,7 +109,6 @@ def _fgs(*args, env=None, timeout=120):
 
 
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
-@pytest.mark.timeout(240)
 def test_sigkill_of_the_recorder_loses_at_most_about_a_second(tmp_path, procs, ros_env, ros_domain, mode,
                                                               capsys):
     run_dir = tmp_path / 'run'
@@ -202,7 +201,6 @@ def mount(tmp_path):
         subprocess.run(['umount', '-l', str(d)], capture_output=True)
 
 
-@pytest.mark.timeout(180)
 def test_full_disk_is_a_clear_error_and_leaves_a_readable_bag(tmp_path, procs, ros_env, ros_domain, mount):
     full = mount('full', 'size=2m')
     run_dir = full / 'run'
@@ -227,7 +225,6 @@ def test_read_only_out_is_a_clear_error(tmp_path, ros_env, mount):
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
-@pytest.mark.timeout(180)
 def test_non_empty_out_refused_unless_force_and_a_bag_is_never_overwritten(tmp_path, ros_env):
     out = tmp_path / 'out'
     out.mkdir()

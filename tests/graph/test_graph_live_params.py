@@ -62,7 +62,6 @@ def _applied(log):
     return [float(x) for x in m]
 
 
-@pytest.mark.timeout(180)
 def test_set_at_run_time_applies_from_the_next_step_and_is_recorded(tmp_path, procs, ros_env, ros_domain):
     run_dir = tmp_path / 'run'
     p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', SCENARIO, '--out', run_dir, '--duration-s', '120',

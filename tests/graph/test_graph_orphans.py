@@ -242,7 +242,6 @@ def test_second_run_on_a_claimed_domain_is_refused_at_once(tmp_path, procs, ros_
     assert first.popen.poll() is None
 
 
-@pytest.mark.timeout(240)
 def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_clean(tmp_path, procs, ros_env,
                                                                                      capsys):
     """`--share-domain` skips the claim; the coordinator (started alone, before the other nodes) sees the

@@ -17,8 +17,7 @@ from fgs_nodes.graph.run import run_scenario
 DURATION_S = 30.0   # [s] 3000 steps, ~240 FSC1 and ~550 FSC2 frames (was 60 s: CI time)
 
 pytestmark = [pytest.mark.realtime,
-              pytest.mark.skipif(os.environ.get('FGS_SKIP_REALTIME') == '1', reason='FGS_SKIP_REALTIME=1'),
-              pytest.mark.timeout(180)]
+              pytest.mark.skipif(os.environ.get('FGS_SKIP_REALTIME') == '1', reason='FGS_SKIP_REALTIME=1')]
 
 
 def _rate(stamps_ns):

@@ -42,7 +42,7 @@ SIM = 'recorder,disturbance,optics_plant,fsc1,fsc2,lockstep_clock'
 LOCKSTEP_S = 10.0
 REALTIME_S = 8.0
 
-pytestmark = [pytest.mark.realtime, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.realtime]
 
 
 def _split(link):
