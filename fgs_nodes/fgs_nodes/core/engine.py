@@ -12,6 +12,9 @@ random streams, so the graph can be checked against it message by message:
    (``kalman``: first the gyro samples taken by t_k and the FSM state u_k, then
    the step's frames, :mod:`fgs_nodes.core.kalman`)
 5. controller: PI command u_c,k; the FSM advances to u_{k+1}
+6. with a ``roll_actuator`` block (:mod:`fgs_nodes.core.roll`): the roll controller's command from the
+   estimate's roll; the actuator advances to r_{k+1}. The plant (2.) applies r_k: on the science stars'
+   trace alone (derotator) or on every trace (roll stage)
 
 A scenario with a ``gyro`` block also samples the gyro (:mod:`fgs_nodes.core.gyro`)
 over the whole run, whatever the estimator (its samples are recorded).
@@ -33,8 +36,10 @@ from .gyro import GyroParams, samples_through
 from .kalman import Frame
 from .metrics import RunInfo, compute_metrics
 from .model import (camera_params, controller_params, disturbance_modes, estimator_params, kalman_filter,
-                    scenario_gyro_series, scenario_plant_model)
+                    roll_actuator_params, roll_boresight_per_image, scenario_gyro_series, scenario_plant_model)
 from .rng import stream
+from .roll import STREAM as ROLL_STREAM
+from .roll import RollActuator, RollPiState, corrected_attitude, roll_metrics, roll_pi_update
 from .scenario import Scenario
 
 
@@ -98,7 +103,9 @@ class Result:
     the estimator's image-roll estimate and ``roll_valid`` (K,) whether it is one
     (``core.estimator.EstimateOut``: only ``rigid`` and ``kalman`` estimate roll); with a gyro
     block, ``gyro_t_s`` (J,) [s] the sample times (``core.gyro.sample_ns``) and ``gyro_rate_rad_s``
-    (J, 3) [rad/s] the measured body rates (empty without one).
+    (J, 3) [rad/s] the measured body rates (empty without one); with a roll_actuator block,
+    ``roll_command_rad`` (K,) [rad] the roll controller's command and ``roll_actuator_rad`` (K,) [rad] the
+    actuator's applied image roll r_k (empty without one).
     """
 
     scenario: Scenario
@@ -122,12 +129,19 @@ class Result:
     roll_valid: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))  # (K,)
     gyro_t_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))         # (J,) [s]
     gyro_rate_rad_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))  # (J, 3) [rad/s]
+    roll_command_rad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))   # (K,) [rad]
+    roll_actuator_rad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))  # (K,) [rad] applied
 
     def metrics(self) -> dict:
-        """The spec's metrics as a JSON-ready dict (arcsec unless the key says otherwise)."""
-        return compute_metrics(RunInfo.from_scenario(self.scenario), self.t_s, self.camera_truth_mm,
-                               self.science_truth_mm, self.science_mm, self.command_rad,
-                               self.plate_scale_arcsec_per_mm, {n: c.stamp_s for n, c in self.cameras.items()})
+        """The spec's metrics as a JSON-ready dict (arcsec unless the key says otherwise); with a roll actuator
+        also ``roll_actuator`` (:func:`fgs_nodes.core.roll.roll_metrics`)."""
+        m = compute_metrics(RunInfo.from_scenario(self.scenario), self.t_s, self.camera_truth_mm,
+                            self.science_truth_mm, self.science_mm, self.command_rad,
+                            self.plate_scale_arcsec_per_mm, {n: c.stamp_s for n, c in self.cameras.items()})
+        if len(self.roll_actuator_rad):
+            m["roll_actuator"] = roll_metrics(self.t_s, self.roll_actuator_rad, self.roll_rad, self.roll_valid,
+                                              self.science_truth_mm, self.plate_scale_arcsec_per_mm, self.scenario)
+        return m
 
 
 def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) -> Result:
@@ -166,6 +180,13 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
     kalman_gyro = kf is not None and kf.model.gyro is not None
     gp = GyroParams.from_params(scenario.nodes["gyro"]) if kalman_gyro else None
     j_next = 1
+    rp = roll_actuator_params(scenario)
+    if rp is not None:
+        actuator = RollActuator(rp, stream(scenario.seed, ROLL_STREAM))
+        rpi = RollPiState()
+        roll_per_image = roll_boresight_per_image(scenario.nodes["optics_plant"])
+        roll_stage = rp.moves_guide_stars
+    roll_act_l, roll_cmd_l = [], []
 
     t_all = np.arange(K) * dt
     att_all = modes.attitude_rad(t_all) if K else np.zeros((0, 3))
@@ -180,6 +201,11 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
     for k in range(K):
         t = k * dt
         att = att_list[k]
+        if rp is not None:   # 2. the actuator's applied roll r_k (the guide stars see it on the roll stage only)
+            r_k = actuator.state.applied_rad
+            roll_act_l.append(r_k)
+            if roll_stage:
+                att = corrected_attitude(att, r_k * roll_per_image)
         step_frames = []
         if kf is not None:  # 4. (kalman) the gyro samples taken by t_k, then the applied FSM state u_k
             if kalman_gyro:
@@ -226,6 +252,11 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
             fsm = fsm_update(cp, fsm, pi.tip_rad, pi.tilt_rad, dt)
         cmd_l.append((pi.tip_rad, pi.tilt_rad))
         int_l.append((pi.integral_x_mm_s, pi.integral_y_mm_s))
+        if rp is not None:   # 6. roll controller and actuator
+            if closed:
+                rpi = roll_pi_update(rp, rpi, e.roll_valid, e.roll_rad, r_k, dt)
+                actuator.advance(rpi.command_rad, dt)
+            roll_cmd_l.append(rpi.command_rad)
         if progress is not None and (k + 1) >= next_report * K:
             progress((k + 1) / K)
             next_report += 0.1
@@ -239,8 +270,13 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
     roll_valid = np.array([e.roll_valid for e in est_l], dtype=bool).reshape(K)
     weights = np.array([e.weights for e in est_l], dtype=float).reshape(K, n_in)
     ages = np.array([e.ages_s for e in est_l], dtype=float).reshape(K, n_in)
-    camera_truth = plant.camera_truth_mm(att_all, fsm_rad[:, 0], fsm_rad[:, 1])
-    science_truth = plant.science_truth_mm(att_all, fsm_rad[:, 0], fsm_rad[:, 1])
+    att_cam = att_sci = att_all
+    if rp is not None:
+        att_sci = att_all.copy()
+        att_sci[:, 2] = att_all[:, 2] - np.array(roll_act_l, dtype=float) * roll_per_image
+        att_cam = att_sci if roll_stage else att_all
+    camera_truth = plant.camera_truth_mm(att_cam, fsm_rad[:, 0], fsm_rad[:, 1])
+    science_truth = plant.science_truth_mm(att_sci, fsm_rad[:, 0], fsm_rad[:, 1])
     records = {}
     for c, fr in zip(cams, frames):
         a = np.array(fr, dtype=float).reshape(-1, 11)
@@ -253,7 +289,8 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
                   records, camera_truth, science_truth, plant.science_mm, plant.plate_scale_arcsec_per_mm,
                   wall_s=time.perf_counter() - wall0, roll_rad=roll, roll_valid=roll_valid,
                   gyro_t_s=(gyro.t_ns * 1e-9) if gyro is not None else np.zeros(0),
-                  gyro_rate_rad_s=gyro.rate_rad_s if gyro is not None else np.zeros((0, 3)))
+                  gyro_rate_rad_s=gyro.rate_rad_s if gyro is not None else np.zeros((0, 3)),
+                  roll_command_rad=np.array(roll_cmd_l, dtype=float), roll_actuator_rad=np.array(roll_act_l, dtype=float))
 
 
 def print_progress(label: str) -> Callable[[float], None]:

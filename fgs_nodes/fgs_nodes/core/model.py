@@ -16,6 +16,7 @@ from .gyro import STREAM as GYRO_STREAM
 from .gyro import GyroParams, GyroSeries, gyro_series, run_samples
 from .optics import OpticsParams, OpticsPlant, science_layout_mm
 from .rng import stream
+from .roll import RollParams, image_roll_per_boresight_roll
 from .scenario import Scenario
 
 
@@ -194,3 +195,18 @@ def kalman_filter(scenario: Scenario):
 
 def controller_params(scenario: Scenario) -> ControllerParams:
     return ControllerParams.from_params(scenario.nodes["fsm_controller"])
+
+
+def roll_actuator_params(scenario: Scenario) -> RollParams | None:
+    """The ``roll_actuator`` block's parameters (None without one: no roll loop)."""
+    block = scenario.nodes.get("roll_actuator")
+    return None if block is None else RollParams.from_params(block)
+
+
+def roll_boresight_per_image(optics_plant: dict) -> float:
+    """``1 / g`` [rad/rad]: the boresight roll the plant applies per radian of the roll actuator's image roll,
+    ``g`` the image roll per boresight roll at the science stars (:func:`fgs_nodes.core.roll.image_roll_per_boresight_roll`)."""
+    p = optics_plant
+    sci = science_layout_mm(p["science_layout"], p["science_extent_x_mm"], p["science_extent_y_mm"],
+                            p["science_x_mm"], p["science_y_mm"])
+    return 1.0 / image_roll_per_boresight_roll(OpticsParams.from_params(p), sci)

@@ -129,10 +129,11 @@ FROM_SCENARIO: dict[str, tuple[ParamSpec, ...]] = {
     "estimator": RUN,
     "fsm_controller": RUN + (LOOP_CLOSED,),
     "gyro": RUN,
+    "roll_actuator": RUN + (LOOP_CLOSED,),
 }
-OPTIONAL_NODE_TYPES = ("gyro",)
+OPTIONAL_NODE_TYPES = ("gyro", "roll_actuator")
 """Node types a scenario may leave out: without its block the run has no such node (a gyro block adds the
-gyro node and its topic)."""
+gyro node and its topic; a roll_actuator block the roll actuator and its controller, core/roll.py)."""
 
 _AXIS = []
 for _ax in ("pitch", "cross_pitch", "roll"):
@@ -336,6 +337,27 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
            0.0, min=0.0, max=1.0),
         _p("bias_walk_rad_per_s_per_sqrt_s", "float", "[rad/s/sqrt(s)] bias random walk (rate random walk K): the bias "
            "moves by N(0, K^2 / rate_hz) per sample", 0.0, min=0.0, max=1.0),
+    ),
+    # the roll actuator and its PI roll controller (core/roll.py): angles are image roll on the focal plane
+    "roll_actuator": (
+        _p("architecture", "str", "Where the actuator acts: derotator = rotates the science field only (a science-"
+           "camera derotator; the guide stars do not see it); roll_stage = the gondola's roll stage takes the fine "
+           "roll correction (the whole boresight turns: guide stars, roll star camera and science field)",
+           "derotator", choices=("derotator", "roll_stage")),
+        _p("bandwidth_hz", "float", "[Hz] first-order actuator bandwidth (time constant 1 / (2 pi bandwidth_hz))",
+           10.0, min=0.0, min_exclusive=True, max=1e9),
+        _p("range_rad", "float", "[rad] actuator travel, +/- (image roll on the focal plane; the command is clipped "
+           "to it)", 0.01, min=0.0, min_exclusive=True, max=0.5),
+        _p("rate_limit_rad_per_s", "float", "[rad/s] actuator slew-rate limit (image roll); 0 = none", 0.0,
+           min=0.0, max=1e6),
+        _p("resolution_rad", "float", "[rad] applied angle quantised to this step (image roll); 0 = none", 0.0,
+           min=0.0, max=0.1),
+        _p("noise_rad", "float", "[rad] white noise sigma on the applied angle per step (image roll; seeded stream "
+           "roll_actuator); 0 = none", 0.0, min=0.0, max=0.1),
+        _p("kp_rad_per_rad", "float", "[rad/rad] roll controller proportional gain (command per image-roll error)",
+           0.0, min=0.0, max=1e3, read_only=False),
+        _p("ki_rad_per_rad_s", "float", "[rad/(rad s)] roll controller integral gain", 20.0, min=0.0, max=1e6,
+           read_only=False),
     ),
     # infrastructure nodes: they read the resolved scenario from scenario_file
     "recorder": (

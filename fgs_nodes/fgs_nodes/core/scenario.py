@@ -468,6 +468,11 @@ def _cross_check(where: str, settings: dict[str, Any], nodes: dict[str, dict[str
     if est["mode"] == "kalman" and est["gyro_aided"] and "gyro" not in nodes:
         raise ScenarioError(f"{where}: estimator.ros__parameters.gyro_aided: mode kalman with gyro_aided needs a gyro "
                             "block (the gyro's samples drive the filter); add one, or set gyro_aided: false")
+    roll = nodes.get("roll_actuator")
+    if roll is not None and roll["architecture"] == "roll_stage" and est["mode"] == "kalman":
+        raise ScenarioError(f"{where}: roll_actuator.ros__parameters.architecture: roll_stage with estimator mode "
+                            "kalman is not modelled (the filter's model and the gyro do not see the roll stage); "
+                            "use the derotator, or estimator mode rigid")
     gain = nodes.get("optics_plant", {}).get("empirical_gain")
     if est["mode"] == "kalman" and isinstance(gain, (int, float)) and gain == 0:
         raise ScenarioError(f"{where}: optics_plant.ros__parameters.empirical_gain: 0 moves no point of the focal "

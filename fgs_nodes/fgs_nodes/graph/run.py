@@ -67,6 +67,10 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     every scenario node in one process, :data:`COMPOSED_NODE` (:mod:`fgs_nodes.nodes.composed`), on one
     executor; the recorder and the coordinator stay processes of their own.
     """
+    if 'roll_actuator' in scenario.nodes:
+        from ..core.scenario import ScenarioError
+        raise ScenarioError(f'{scenario.name}: roll_actuator: the node graph has no roll actuator node; the roll '
+                            'loop runs on the reference engine (fgs engine-record, fgs estimators)')
     ns = T.normalize_namespace(namespace)
     scenario_file = str(Path(run_dir) / 'scenario.yaml')
     specs = [NodeSpec(RECORDER_NODE, 'recorder', {'scenario_file': scenario_file,
