@@ -12,6 +12,7 @@ slower camera's frame times, the faster one linearly interpolated there
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -195,3 +196,36 @@ def analyse_exposure(passive_t_s: ArrayLike, passive_x_px: ArrayLike, rsc_t_s: A
     return {"samples": int(len(t)), "rho": rho, "k_fit": kf.k, "k_fit_stderr": kf.stderr,
             "k_fit_residual_rms_px": kf.residual_rms_px, "alpha": float(alpha),
             "rsc_rms_px": float(np.std(np.asarray(rsc_x_px, float))), **sel.as_dict()}
+
+
+def analyse_cameras(cameras: Mapping[str, Any], pixel_um: Mapping[str, float]) -> dict | None:
+    """The flight-data analysis of one exposure's frames: every passive FSC (every FSC when none is passive)
+    against the roll star camera; None without one.
+
+    Parameters
+    ----------
+    cameras : mapping of str to camera record
+        ``{name: record}`` with ``role``, ``stamp_s``, ``valid`` and ``x_px`` (an engine run's
+        ``core.engine.CameraRecord`` or a bag's).
+    pixel_um : mapping of str to float
+        Each camera's pixel pitch [µm] (for α, :func:`pixel_ratio`).
+
+    Returns
+    -------
+    dict or None
+        ``rsc``, ``rsc_rms_px``, ``passive`` and ``by_fsc`` (``{name: analyse_exposure(...)}``).
+    """
+    rsc = [n for n, c in cameras.items() if c.role == "roll_sensor"]
+    if not rsc:
+        return None
+    r = cameras[rsc[0]]
+    fscs = {n: c for n, c in cameras.items() if c.role != "roll_sensor"}
+    passive = [n for n, c in fscs.items() if c.role == "passive"]
+    out = {"rsc": rsc[0], "rsc_rms_px": float(np.std(r.x_px[r.valid])), "passive": passive, "by_fsc": {}}
+    fsc_x = {n: c.x_px[c.valid] for n, c in fscs.items()}
+    for n in (passive or list(fscs)):
+        c = fscs[n]
+        alpha = pixel_ratio(pixel_um[rsc[0]], pixel_um[n])
+        out["by_fsc"][n] = analyse_exposure(c.stamp_s[c.valid], c.x_px[c.valid], r.stamp_s[r.valid],
+                                            r.x_px[r.valid], alpha, fsc_x)
+    return out

@@ -119,6 +119,25 @@ SCENARIO_SETTINGS: tuple[ParamSpec, ...] = (
 )
 UNSET_UNLESS_GIVEN = ("liveness_s", "on_silent_node")   # left out of a resolved scenario that does not set them
 
+# --- the optional ``calibration:`` block (core/calibration.py) ------------------------------------------
+FLIGHT_LOOPS = ("single", "fsm_off", "multi")
+CALIBRATION_SETTINGS: tuple[ParamSpec, ...] = (
+    _p("flight_k_fit", "float", "[-] the flight's mean |k_fit| (passive FSC against RSC x, spec §9); with this "
+       "block, optics_plant.empirical_gain is derived from it (core/calibration.py) and replaces the block's value",
+       min=0.0, min_exclusive=True, max=1e4),
+    _p("flight_fsc_separation_mm", "float", "[mm] FSC separation l of the instrument the flight data were taken "
+       "with (not the scenario's: GigaBIT takes SuperBIT's flight)", min=0.0, min_exclusive=True, max=1e4),
+    _p("flight_rsc_pixel_um", "float", "[um] pixel pitch of the flight's roll star camera", min=0.0,
+       min_exclusive=True, max=1000.0),
+    _p("flight_rsc_arcsec_per_px", "float", "[arcsec/px] plate scale of the flight's roll star camera (with its "
+       "pixel: the RSC focal length)", min=0.0, min_exclusive=True, max=1000.0),
+    _p("flight_loop", "str", "Loop state of the flight exposures: single = FSM locked on the other FSC's star "
+       "(lever arm l, the spec's k_geo = l / f_RSC); fsm_off or multi = the passive FSC's own lever arm l/2",
+       "single", choices=FLIGHT_LOOPS),
+)
+"""Keys of a scenario's optional ``calibration:`` block. It is not a node: no node type has these keys, and a
+scenario without the block resolves as before."""
+
 # Settings of the scenario block that a node receives as its own ROS parameters. A scenario sets
 # them once, in the scenario block; a node block that repeats one is an error.
 RUN = (SEED, DT_S, DURATION_S, TIME_MODE)

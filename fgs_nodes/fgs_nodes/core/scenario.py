@@ -10,6 +10,10 @@ Overrides name a parameter by its path, ``block.key`` (``estimator.decay_s``,
 block (``duration_s``): :meth:`Scenario.with_overrides`, :func:`load_scenario`
 and ``fgs sweep --set`` all resolve and check them here (:func:`set_value`,
 :func:`get_value`).
+
+An optional ``calibration:`` block (keys ``params.CALIBRATION_SETTINGS``, paths ``calibration.key``) derives
+``optics_plant.empirical_gain`` from a flight's |k_fit| and geometry (:func:`.calibration.flight_gain`); the
+derived value replaces the optics block's. A scenario without the block resolves exactly as before.
 """
 from __future__ import annotations
 
@@ -23,14 +27,17 @@ from typing import Any
 
 import yaml
 
+from .calibration import flight_gain
 from .checks import node_problems
-from .params import (FROM_SCENARIO, OPTIONAL_NODE_TYPES, SCENARIO_NODE_TYPES, SCENARIO_SETTINGS,
-                     UNSET_UNLESS_GIVEN, ParamSpec, own_table, spec_table)
+from .params import (CALIBRATION_SETTINGS, FROM_SCENARIO, OPTIONAL_NODE_TYPES, SCENARIO_NODE_TYPES,
+                     SCENARIO_SETTINGS, UNSET_UNLESS_GIVEN, ParamSpec, own_table, spec_table)
 from .timebase import n_steps
 
 FIXED_NODES = tuple(t for t in SCENARIO_NODE_TYPES if t != "fsc_camera" and t not in OPTIONAL_NODE_TYPES)
 OPTIONAL_NODES = OPTIONAL_NODE_TYPES  # a block named like the type adds the node (``gyro``)
 SCENARIO_KEYS: dict[str, ParamSpec] = {p.name: p for p in SCENARIO_SETTINGS}
+CALIBRATION_KEYS: dict[str, ParamSpec] = {p.name: p for p in CALIBRATION_SETTINGS}
+TOP_BLOCKS = ("scenario", "calibration")  # top-level blocks that are not nodes
 # scenario settings that nodes receive as parameters: set once, in the scenario block
 FROM_SCENARIO_KEYS = frozenset(p.name for specs in FROM_SCENARIO.values() for p in specs)
 LIVENESS_MIN_S = 5.0   # [s] the node graph's liveness bound at least (Scenario.liveness_bound_s)
@@ -58,6 +65,8 @@ class Scenario:
         dt_s, duration_s, time_mode, ...) copied in from ``settings``.
     node_types : dict
         ``{node_name: node_type}`` (cameras are ``fsc_camera``).
+    calibration : dict
+        The ``calibration:`` block, defaults filled in (empty without one: ``empirical_gain`` as given).
     """
 
     name: str
@@ -65,6 +74,7 @@ class Scenario:
     settings: dict[str, Any]
     nodes: dict[str, dict[str, Any]]
     node_types: dict[str, str] = field(default_factory=dict)
+    calibration: dict[str, Any] = field(default_factory=dict)
 
     @property
     def seed(self) -> int:
@@ -152,6 +162,8 @@ class Scenario:
         """The resolved scenario as a YAML-ready document (no ``extends``)."""
         settings = {k: v for k, v in self.settings.items() if k != "extends"}
         doc: dict[str, Any] = {"scenario": copy.deepcopy(settings)}
+        if self.calibration:
+            doc["calibration"] = copy.deepcopy(self.calibration)
         for node, params in self.nodes.items():
             doc[node] = {"ros__parameters": {k: copy.deepcopy(v) for k, v in params.items()
                                              if k not in FROM_SCENARIO_KEYS}}
@@ -280,6 +292,8 @@ def path_spec(doc: Mapping[str, Any], path: str) -> ParamSpec:
     block, key = split_path(path)
     if block == "scenario":
         table, what, kind = SCENARIO_KEYS, "the scenario block", ""
+    elif block == "calibration" and block in doc:
+        table, what, kind = CALIBRATION_KEYS, "the calibration block", ""
     elif block in doc:
         kind = _block_type(block)
         table, what, kind = own_table(kind), f"block {block!r}", (f"an {kind}; " if kind != block else "")
@@ -307,7 +321,7 @@ def get_value(doc: Mapping[str, Any], path: str) -> Any:
     """
     path_spec(doc, path)
     block, key = split_path(path)
-    src = doc.get("scenario", {}) if block == "scenario" else doc[block].get("ros__parameters") or {}
+    src = doc.get(block, {}) if block in TOP_BLOCKS else doc[block].get("ros__parameters") or {}
     if key not in src:
         raise ScenarioError(f"{path}: not set in the scenario")
     return src[key]
@@ -330,8 +344,8 @@ def set_value(doc: dict[str, Any], path: str, value: Any) -> None:
     except ValueError as exc:
         raise ScenarioError(f"{path}: {exc}") from None
     block, key = split_path(path)
-    if block == "scenario":
-        doc.setdefault("scenario", {})[key] = checked
+    if block in TOP_BLOCKS:
+        doc.setdefault(block, {})[key] = checked
     else:
         if not isinstance(doc[block].get("ros__parameters"), dict):
             doc[block]["ros__parameters"] = {}
@@ -351,7 +365,7 @@ def _blocks_of(where: str, doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """Node blocks of one document, each key checked against its node type's schema."""
     blocks: dict[str, dict[str, Any]] = {}
     for node, body in doc.items():
-        if node == "scenario":
+        if node in TOP_BLOCKS:
             continue
         if not isinstance(body, dict) or set(body) != {"ros__parameters"}:
             raise ScenarioError(f"{where}: {node}: expected a block with exactly one key 'ros__parameters'")
@@ -364,26 +378,37 @@ def _blocks_of(where: str, doc: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return blocks
 
 
-def _load_layers(path: Path, seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+def _calibration_of(where: str, doc: dict[str, Any]) -> dict[str, Any] | None:
+    """A document's ``calibration:`` block, its keys checked (None without one)."""
+    if "calibration" not in doc:
+        return None
+    return _check_block(f"{where}: calibration", doc["calibration"] or {}, CALIBRATION_KEYS)
+
+
+def _load_layers(path: Path, seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, dict[str, Any]],
+                                                               dict[str, Any] | None]:
     path = path.resolve()
     if path in seen:
         raise ScenarioError(f"{path}: 'extends' forms a cycle")
     doc = _read(path)
     settings = _check_block(f"{path}: scenario", doc.get("scenario", {}), SCENARIO_KEYS)
     blocks = _blocks_of(str(path), doc)
+    calibration = _calibration_of(str(path), doc)
     if settings.get("extends"):
-        base_settings, base_blocks = _load_layers(path.parent / settings["extends"], seen + (path,))
+        base_settings, base_blocks, base_cal = _load_layers(path.parent / settings["extends"], seen + (path,))
         for node, params in blocks.items():
             base_blocks[node] = {**base_blocks.get(node, {}), **params}
         settings, blocks = {**base_settings, **settings}, base_blocks
-    return settings, blocks
+        if base_cal is not None:
+            calibration = {**base_cal, **(calibration or {})}
+    return settings, blocks, calibration
 
 
 def from_document(doc: dict[str, Any], *, source: Path | None = None) -> Scenario:
     """Validate an in-memory scenario document (no ``extends``)."""
     where = str(source) if source else "<scenario>"
     settings = _check_block(f"{where}: scenario", doc.get("scenario", {}), SCENARIO_KEYS)
-    return _finish(where, settings, _blocks_of(where, doc), source)
+    return _finish(where, settings, _blocks_of(where, doc), source, _calibration_of(where, doc))
 
 
 def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None, /, **settings: Any) -> Scenario:
@@ -404,15 +429,37 @@ def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None, 
         Naming the file, the block and key (or the override's path), and what was expected.
     """
     path = Path(path)
-    settings_, blocks = _load_layers(path, ())
+    settings_, blocks, calibration = _load_layers(path, ())
     where = str(path.resolve())
-    doc: dict[str, Any] = {"scenario": settings_, **{n: {"ros__parameters": b} for n, b in blocks.items()}}
+    doc: dict[str, Any] = {"scenario": settings_, **({} if calibration is None else {"calibration": calibration}),
+                           **{n: {"ros__parameters": b} for n, b in blocks.items()}}
     apply_overrides(doc, overrides, **settings)
-    blocks = {n: b["ros__parameters"] for n, b in doc.items() if n != "scenario"}
-    return _finish(where, doc["scenario"], blocks, path.resolve())
+    blocks = {n: b["ros__parameters"] for n, b in doc.items() if n not in TOP_BLOCKS}
+    return _finish(where, doc["scenario"], blocks, path.resolve(), doc.get("calibration"))
 
 
-def _finish(where: str, settings: dict[str, Any], blocks: dict[str, dict[str, Any]], source: Path | None) -> Scenario:
+def _calibrate(where: str, calibration: dict[str, Any] | None, nodes: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The ``calibration:`` block with its defaults, and ``optics_plant.empirical_gain`` replaced by the gain it
+    derives (:func:`.calibration.flight_gain`); ``{}`` and nothing changed without a block."""
+    if calibration is None:
+        return {}
+    cal = dict(calibration)
+    for key, spec in CALIBRATION_KEYS.items():
+        if key not in cal:
+            if spec.default is None:
+                raise ScenarioError(f"{where}: calibration.{key}: required key missing ({spec.description})")
+            cal[key] = copy.deepcopy(spec.default)
+    gain = flight_gain(cal)
+    try:
+        gain = spec_table("optics_plant")["empirical_gain"].check(gain)
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: calibration: the derived optics_plant.empirical_gain: {exc}") from None
+    nodes["optics_plant"]["empirical_gain"] = gain
+    return cal
+
+
+def _finish(where: str, settings: dict[str, Any], blocks: dict[str, dict[str, Any]], source: Path | None,
+            calibration: dict[str, Any] | None = None) -> Scenario:
     for key, spec in SCENARIO_KEYS.items():
         if key not in settings and key not in UNSET_UNLESS_GIVEN:
             if spec.default is None:
@@ -444,10 +491,11 @@ def _finish(where: str, settings: dict[str, Any], blocks: dict[str, dict[str, An
                 if spec.default is None:
                     raise ScenarioError(f"{where}: {node}.ros__parameters.{key}: required key missing ({spec.description})")
                 nodes[node][key] = copy.deepcopy(spec.default)
+    cal = _calibrate(where, calibration, nodes)
     _cross_check(where, settings, nodes, node_types)
     optional = tuple(n for n in OPTIONAL_NODES if n in nodes)  # after the cameras: sensors, then estimator
     ordered = {n: nodes[n] for n in (*FIXED_NODES[:2], *cameras, *optional, *FIXED_NODES[2:])}
-    return Scenario(settings["name"], source, settings, ordered, node_types)
+    return Scenario(settings["name"], source, settings, ordered, node_types, cal)
 
 
 def _cross_check(where: str, settings: dict[str, Any], nodes: dict[str, dict[str, Any]],

@@ -226,30 +226,9 @@ def rsc_analysis(data: BagData, ctx: Context) -> dict | None:
 
 
 def flight_analysis(cameras, pixel_um) -> dict | None:
-    """Flight-data analysis (spec §9) of one exposure's frames: passive FSC(s) vs the RSC (None without one).
-
-    Parameters
-    ----------
-    cameras : mapping
-        Camera name -> frames with ``role``, ``stamp_s``, ``x_px`` and ``valid`` (a bag's, or an engine run's
-        :class:`fgs_nodes.core.engine.CameraRecord`).
-    pixel_um : mapping
-        Camera name -> pixel pitch [µm].
-    """
-    rsc = [n for n, c in cameras.items() if c.role == "roll_sensor"]
-    if not rsc:
-        return None
-    r = cameras[rsc[0]]
-    fscs = {n: c for n, c in cameras.items() if c.role != "roll_sensor"}
-    passive = [n for n, c in fscs.items() if c.role == "passive"]
-    out = {"rsc": rsc[0], "rsc_rms_px": float(np.std(r.x_px[r.valid])), "passive": passive, "by_fsc": {}}
-    fsc_x = {n: c.x_px[c.valid] for n, c in fscs.items()}
-    for n in (passive or list(fscs)):
-        c = fscs[n]
-        alpha = fa.pixel_ratio(pixel_um[rsc[0]], pixel_um[n])
-        out["by_fsc"][n] = fa.analyse_exposure(c.stamp_s[c.valid], c.x_px[c.valid], r.stamp_s[r.valid],
-                                               r.x_px[r.valid], alpha, fsc_x)
-    return out
+    """Flight-data analysis (spec §9) of one exposure's frames: passive FSC(s) vs the RSC (None without one);
+    :func:`fgs_nodes.core.flight_analysis.analyse_cameras` (a bag's frames, or an engine run's)."""
+    return fa.analyse_cameras(cameras, pixel_um)
 
 
 PER_STEP_SERIES = ("attitude_step", "truth_step", "estimate_step", "command_step")   # steps 0..K-1 each
