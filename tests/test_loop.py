@@ -93,7 +93,7 @@ def test_broadband_scenario_drives_pitch_and_cross_pitch_only():
 
 
 def test_fgs_loop_writes_the_report_and_figure(tmp_path, capsys):
-    assert main(['loop', f'{SC}/superbit_single.yaml', '--out', str(tmp_path)]) == 0
+    assert main(['loop', f'{SC}/superbit_single.yaml', '--out', str(tmp_path), '--schedule-s', '60']) == 0
     rep = json.loads((tmp_path / 'loop.json').read_text())
     assert rep['stable'] and set(rep['axes']) == {'x', 'y'} and (tmp_path / 'loop.png').stat().st_size > 10000
     for ax in 'xy':

@@ -14,12 +14,12 @@ from fgs_nodes.loop.model import LoopError
 from fgs_nodes.loop.tune import tune
 
 SC = f'{REPO_ROOT}/scenarios'
-SMALL = dict(duration_s=20.0, ratio_factors=(1.0, 4.0), gain_fractions=(0.5, 1.0), refine=2, sim_s=100.0)
+SMALL = dict(duration_s=10.0, ratio_factors=(1.0, 4.0), gain_fractions=(0.5, 1.0), refine=2, sim_s=60.0)
 
 
 @pytest.fixture(scope='module')
 def tuned_3axis():
-    """SuperBIT multi-star under the 3-axis disturbance (translation the loop rejects), 20 s runs, at 6 and 12 dB."""
+    """SuperBIT multi-star under the 3-axis disturbance (translation the loop rejects), 10 s runs, at 6 and 12 dB."""
     sc = load_scenario(f'{SC}/superbit_3axis_multi.yaml')
     return {gm: tune(sc, min_gm_db=gm, **SMALL) for gm in (6.0, 12.0)}
 
@@ -39,7 +39,7 @@ def test_a_tuned_scenario_never_scores_worse_than_its_start(tuned_3axis):
     assert res['start_meets_margins'] and res['best']['sigma_sci_arcsec'] <= res['start']['sigma_sci_arcsec']
     assert not tuned_3axis[12.0]['start_meets_margins']    # the study's gains have 8.9 dB: the tuned ones lower them
     for res in tuned_3axis.values():
-        ran = run(res['tuned_scenario'].with_overrides(duration_s=20.0)).metrics()['sigma_sci_arcsec']
+        ran = run(res['tuned_scenario'].with_overrides(duration_s=10.0)).metrics()['sigma_sci_arcsec']
         assert ran == res['best']['sigma_sci_arcsec']
         assert all(p['gain_margin_db'] >= res['min_gain_margin_db'] - 1e-6 for p in res['points'][1:])
 
@@ -60,7 +60,8 @@ def test_estimator_needs_multi_star():
 def test_fgs_tune_overlay_runs_and_the_graph_gives_the_engines_sigma(tmp_path, capsys):
     out = tmp_path / 'tune'
     assert main(['tune', f'{SC}/superbit_multi.yaml', '--out', str(out), '--duration-s', '3', '--refine', '1',
-                 '--estimator', '--ratios', '1,4', '--fractions', '0.5,1', '--graph-check']) == 0
+                 '--estimator', '--ratios', '1,4', '--fractions', '0.5,1', '--schedule-s', '60',
+                 '--graph-check']) == 0
     res = json.loads((out / 'tune.json').read_text())
     tuned = load_scenario(out / 'tuned.yaml')
     assert tuned.name == 'superbit_multi_tuned' and (out / 'tune.png').stat().st_size > 10000

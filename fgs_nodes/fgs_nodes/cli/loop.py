@@ -30,7 +30,7 @@ def cmd_loop(args: argparse.Namespace) -> int:
     try:
         rep = loop_report(_scenario(args), args.out, measure=args.measure, graph=args.graph,
                           duration_s=args.duration_s, rms_arcsec=args.rms_arcsec, band_hz=tuple(args.band_hz),
-                          nperseg=args.nperseg, progress=not args.quiet)
+                          nperseg=args.nperseg, sim_s=args.schedule_s, progress=not args.quiet)
     except LoopError as exc:
         print(f"fgs loop: {exc}", file=sys.stderr)
         return 2
@@ -76,6 +76,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--band-hz", type=nonneg_float, nargs=2, default=[0.05, 4.0], metavar=("LO", "HI"),
                    help="with --measure: the drive's flat band [Hz] (default 0.05 4: below FSC1's frame Nyquist)")
     p.add_argument("--nperseg", type=positive_int, default=1024, help="with --measure: Welch segment [steps]")
+    p.add_argument("--schedule-s", type=positive_float, default=400.0,
+                   help="simulated camera schedule the estimator's kernel and the sampled-data margin are taken "
+                        "over [s] (default 400)")
     p.add_argument("--quiet", action="store_true", help="no per-node output (--graph)")
     p.set_defaults(func=cmd_loop)
     add_tune_parser(sub)
@@ -99,7 +102,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     try:
         sc = _scenario(args)
         res = tune(sc, min_gm_db=args.min_gain_margin_db, min_pm_deg=args.min_phase_margin_deg,
-                   estimator=args.estimator, duration_s=args.duration_s, refine=args.refine,
+                   estimator=args.estimator, duration_s=args.duration_s, refine=args.refine, sim_s=args.schedule_s,
                    **({"ratio_factors": args.ratios} if args.ratios else {}),
                    **({"gain_fractions": args.fractions} if args.fractions else {}),
                    log=lambda s: print(s, file=sys.stderr, flush=True))
@@ -156,6 +159,9 @@ def add_tune_parser(sub) -> None:
     p.add_argument("--fractions", type=_factors, help="fractions of the largest gain factor at each r, a comma "
                    "list (default 0.1,0.3,0.55,0.8,1)")
     p.add_argument("--refine", type=nonneg_int, default=8, help="engine runs refining the best grid point (default 8)")
+    p.add_argument("--schedule-s", type=positive_float, default=400.0,
+                   help="simulated camera schedule the estimator's kernel and the sampled-data margin are taken "
+                        "over [s] (default 400)")
     p.add_argument("--graph-check", action="store_true",
                    help="run the tuned scenario on the ROS 2 node graph in lockstep (bag under OUT/graph) and "
                         "compare its sigma_sci with the engine's")
