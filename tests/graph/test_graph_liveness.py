@@ -8,7 +8,9 @@
   estimator (the default: the run ends non-zero naming it): an ERROR on /diagnostics names the node (in
   the bag).
 
-The coordinator's rules without a graph: ``silent_nodes`` here.
+The rules without a graph (stand-in processes, as tests/graph/test_graph_processes.py): the coordinator's
+``silent_nodes``; the launcher's ``supervise`` on the coordinator's ``GRAPH_STALLED`` (the silent node, stopped,
+gets its stacks dumped) and on a coordinator that is itself stopped.
 """
 import json
 import os
@@ -35,6 +37,64 @@ def test_silent_nodes_rule():
     # a node never heard counts from the start (5.0); 'fsc1' heard 2.5 s ago, the estimator 1 s ago
     assert silent_nodes(heard, ['estimator', 'fsc1', 'recorder'], 10.0, 5.0, 2.0) == {'fsc1': 2.5, 'recorder': 5.0}
     assert silent_nodes(heard, ['estimator', 'fsc1'], 10.0, 9.5, 2.0) == {}   # heard before the start: from it
+
+
+DEAF = f'{REPO_ROOT}/tests/helpers/deaf_node.py'   # SIGUSR1: its Python stacks (the nodes' own handler)
+
+
+def _stand_ins(tmp_path, bodies, lines, events):
+    from fgs_nodes.graph import NodeSpec, ros_env, spawn, write_params
+    (tmp_path / 'logs').mkdir(exist_ok=True)
+    out = []
+    for name, body in bodies.items():
+        script = tmp_path / f'{name}.sh'
+        script.write_text(f'#!/bin/sh\n{body}\n')
+        script.chmod(0o755)
+        spec = NodeSpec(name, str(script), {'x': 1.0})
+        out.append(spawn(spec, write_params(tmp_path, spec, time_mode='lockstep'), env=ros_env(0),
+                         log_path=tmp_path / 'logs' / f'{name}.log',
+                         on_line=lambda proc, line: lines.setdefault(proc.name, []).append(line) or events.on_line(proc, line)))
+    return out
+
+
+def test_supervise_a_stall_dumps_the_stacks_of_the_silent_node(tmp_path, started):
+    """The coordinator's GRAPH_STALLED (exit 5) naming a node that is stopped: the run ends ``stalled`` naming it,
+    its Python stacks in its log (SIGUSR1 with SIGCONT), and stop() ends it (SIGINT with SIGCONT, then on)."""
+    from fgs_nodes.graph.processes import stop
+    from fgs_nodes.graph.supervise import GraphEvents, supervise
+    events, lines = GraphEvents(), {}
+    stalled = json.dumps({'why': 'no step progress for 2.0 s', 'silent': ['estimator'], 'step': 7, 'bound_s': 2.0,
+                          'nodes': {'estimator': {'silent_s': 2.1, 'last_callback': '/fgs/lockstep/ack',
+                                                  'callbacks': 12, 'heard': True}}})
+    (tmp_path / 'go').unlink(missing_ok=True)
+    started += _stand_ins(tmp_path, {   # the coordinator stand-in says GRAPH_STALLED and exits 5 once told to
+        'recorder': 'exec sleep 30', 'estimator': f'exec {sys.executable} {DEAF}',
+        'lockstep_clock': f"while [ ! -e {tmp_path / 'go'} ]; do sleep 0.05; done; echo 'GRAPH_STALLED {stalled}'; exit 5"},
+        lines, events)
+    wait_for(lambda: 'ready' in lines.get('estimator', ()), 60, 'the stand-in to be ready')
+    os.kill(started[1].pid, signal.SIGSTOP)
+    (tmp_path / 'go').touch()
+    out = supervise(started, events, time_mode='lockstep', timeout_s=20.0, poll_s=0.02)
+    log = tmp_path / 'logs' / 'estimator.log'
+    assert (out.status, out.failed) == ('stalled', ('estimator',))
+    assert out.message == (f'no step progress for 2.0 s: node estimator silent for 2.1 s (its last callback '
+                           f'/fgs/lockstep/ack (#12)); its Python stacks are in {log}')
+    assert STACKS_MARK in log.read_text() and 'in wait_for_nothing' in log.read_text()
+    stop(started, sigint_timeout_s=0.5, sigterm_timeout_s=0.5)
+    assert all(p.poll() is not None for p in started)
+
+
+def test_supervise_a_stopped_coordinator_ends_the_run_naming_it(tmp_path, started):
+    from fgs_nodes.graph.supervise import GraphEvents, supervise
+    events, lines = GraphEvents(), {}
+    started += _stand_ins(tmp_path, {'recorder': 'exec sleep 30', 'estimator': 'exec sleep 30',
+                                     'lockstep_clock': 'echo up; kill -STOP $$; exec sleep 30'}, lines, events)
+    t0 = time.monotonic()
+    out = supervise(started, events, time_mode='lockstep', timeout_s=20.0, poll_s=0.02, liveness_s=0.5)
+    assert (out.status, out.failed) == ('stalled', ('lockstep_clock',)), out.message
+    assert out.message.startswith('stopped (process state T) for more than the liveness bound of 0.5 s: '
+                                  'node lockstep_clock silent for'), out.message
+    assert time.monotonic() - t0 < 5.0
 
 
 def _start(procs, ros_env, run_dir, mode, duration_s, *more):

@@ -375,6 +375,7 @@ def _run_scenario(scenario_or_path, *, out_dir, time_mode, domain_id, duration_s
                 if outcome.ok:
                     start_nodes(specs, env=env, env_for=env_for, **start)
                     outcome = supervise(procs, events, time_mode=mode, since=t0, domain_id=domain_id,
+                                        liveness_s=sc.liveness_bound_s,
                                         timeout_s=default_timeout_s(sc, mode) if timeout_s is None else timeout_s)
             except KeyboardInterrupt:
                 interrupted = True

@@ -113,6 +113,15 @@ def procs_of(procs, nodes) -> list:
     return out
 
 
+def process_stopped(pid: int) -> bool:
+    """Whether process ``pid`` is stopped (``T``: SIGSTOP, a terminal stop; ``t``: a debugger), from ``/proc``."""
+    try:
+        with open(f'/proc/{int(pid)}/stat', 'rb') as f:
+            return f.read().rsplit(b')', 1)[1].split()[0] in (b'T', b't')
+    except (OSError, IndexError, ValueError):
+        return False
+
+
 def stall_outcome(procs, stalled: dict, *, stacks_wait_s: float = 2.0) -> Outcome:
     """The run's :class:`Outcome` (``stalled``) from the coordinator's ``GRAPH_STALLED`` payload, once the silent
     nodes' Python stacks are in their logs: each is sent SIGUSR1 (and SIGCONT, so a stopped process acts on it;
@@ -199,7 +208,8 @@ def bag_complete(events: GraphEvents) -> bool:
 
 
 def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, since: Optional[float] = None,
-              poll_s: float = 0.05, recorder_grace_s: float = RECORDER_GRACE_S, domain_id=None) -> Outcome:
+              poll_s: float = 0.05, recorder_grace_s: float = RECORDER_GRACE_S, domain_id=None,
+              liveness_s: Optional[float] = None) -> Outcome:
     """Wait until the run is over; the caller then stops the processes (:func:`~.processes.stop`).
 
     The rules: the run ends ``stalled`` when the clock reports a node silent past the liveness bound
@@ -229,6 +239,10 @@ def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, s
         finish the bag after the clock is done (lockstep).
     domain_id : int, optional
         Keyword only: the run's domain, to name the other run of a conflict (:func:`domain_holder`).
+    liveness_s : float, optional
+        Keyword only: the liveness bound [s]; the coordinator applies it to the other nodes (``GRAPH_STALLED``),
+        and here to the coordinator itself, which nothing else watches: its process found stopped (SIGSTOP,
+        :func:`process_stopped`) this long ends the run ``stalled`` naming it. None: not checked.
 
     Returns
     -------
@@ -240,8 +254,24 @@ def supervise(procs, events: GraphEvents, *, time_mode: str, timeout_s: float, s
     clock, rec = by_name[CLOCK_NODE], by_name[RECORDER_NODE]
     others = [p for p in procs if p not in (clock, rec)]
     clock_exit_t = None
+    stopped_since: dict[str, float] = {}   # a process found stopped: since when (time.monotonic())
+    next_state_t = 0.0
     while True:
         time.sleep(poll_s)
+        now = time.monotonic()
+        if liveness_s is not None and now >= next_state_t:   # the coordinator stopped? every 0.25 s
+            next_state_t = now + 0.25
+            for p in (clock,):
+                if p.poll() is None and process_stopped(p.pid):
+                    stopped_since.setdefault(p.name, now)
+                else:
+                    stopped_since.pop(p.name, None)
+            late = sorted(n for n, t in stopped_since.items() if now - t > liveness_s)
+            if late:
+                return stall_outcome(procs, {
+                    'why': f'stopped (process state T) for more than the liveness bound of {liveness_s:g} s',
+                    'silent': late, 'nodes': {n: {'silent_s': now - stopped_since[n], 'heard': True}
+                                              for n in late}})
         out = _clock_outcome(clock, events, domain_id)
         if out is not None and out.status == 'conflict':
             return out
