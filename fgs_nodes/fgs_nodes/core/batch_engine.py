@@ -20,7 +20,7 @@ displacement) and the sums run block by block, not over the whole run as ``numpy
 whose metrics are the scalar engine's to the bit (small batches).
 
 What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): the
-``kalman`` estimator, cameras with dropouts and a recorded attitude series.
+``kalman`` estimator, cameras with dropouts, a recorded attitude series and a roll actuator.
 Frames of cameras with a latency wait in a pool until their publication step. The array module is looked up
 once (``xp``, default numpy) and the loop uses only the numpy API, no in-place updates (but for the scatter
 of frames published late, with a latency).
@@ -69,6 +69,8 @@ def unsupported(sc: Scenario) -> str | None:
         return f"estimator mode {mode}"
     if sc.nodes["disturbance"].get("attitude_csv"):
         return "a recorded attitude series"
+    if sc.nodes.get("roll_actuator") is not None:
+        return "a roll actuator"
     for c in camera_params(sc):
         why = camera_unsupported(c)
         if why:
