@@ -110,7 +110,8 @@ class CameraBatch:
         g = [[c.guiding for c in row] for row in params]
         self.guiding = any(x.guiding_modes for row in g for x in row)
         if self.guiding:
-            gg = lambda f, dtype=float: xp.asarray(np.array([[f(x) for x in row] for row in g], dtype=dtype))   # noqa: E731
+            def gg(f, dtype=float):
+                return xp.asarray(np.array([[f(x) for x in row] for row in g], dtype=dtype))
             self.g_on = gg(lambda x: x.guiding_modes, bool)
             self.g_frames = gg(lambda x: x.acquire_frames)
             self.g_acq_snr = gg(lambda x: x.acquire_snr_min)

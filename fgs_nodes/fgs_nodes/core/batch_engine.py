@@ -3,8 +3,9 @@
 Every per-point state is an array with a leading batch axis: the attitude, the plant, the cameras'
 schedules, integration and readout (:mod:`.batch_camera`), the guider's modes as a masked state
 machine, the estimator's holds and weights (single, multi and rigid in one batch, each point its own
-mode), the PI controller and the FSM. The step is the scalar engine's (:func:`fgs_nodes.core.engine.run`, the same order: disturbance → plant → cameras →
-estimator → controller), each step function's arithmetic done on arrays in the scalar code's order, and
+mode), the PI controller and the FSM. The step is the scalar engine's (:func:`fgs_nodes.core.engine.run`,
+the same order: disturbance → plant → cameras → estimator → controller), each step function's
+arithmetic done on arrays in the scalar code's order, and
 each point draws the scalar engine's named random streams, so **each point's loop is the scalar engine's
 run of that point to the bit** (frames, estimates, commands, FSM angles).
 
@@ -51,8 +52,8 @@ FIELD_ELEMENTS = 1 << 13   # the metrics trace this many (step, point, star) at 
 
 
 def structure_key(sc: Scenario) -> tuple:
-    """What the points of one batch share: step, steps, cameras and which are roll sensors, estimator inputs, projection,
-    loop closed (the estimator mode may differ between single, multi and rigid)."""
+    """What the points of one batch share: step, steps, cameras and which are roll sensors, estimator inputs,
+    projection, science layout, loop closed (the estimator mode may differ between single, multi and rigid)."""
     est = sc.nodes["estimator"]
     return (sc.dt_s, sc.n_steps, tuple(sc.cameras), tuple(sc.nodes[c]["role"] == "roll_sensor" for c in sc.cameras),
             tuple(est["inputs"]), sc.nodes["optics_plant"]["projection"], bool(sc.settings["loop_closed"]),
