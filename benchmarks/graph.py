@@ -13,12 +13,20 @@
    measured at the same time: the wake-up lag of a bare Python
    absolute-deadline loop at 100 Hz.
 
+With ``--foxglove``, instead: the Foxglove bridge's cost (``fgs run --foxglove``). Lockstep runs alternate
+without and with the bridge, a WebSocket client subscribed to every channel it serves (``--rounds`` rounds:
+sim-s per wall-s and CPU s per sim-s, the bridge's own CPU apart, medians), then one realtime run without and one
+with it: centroid-to-command latency beside the floor, and what the client received.
+
 Run:  . ros2_ws/env.sh && python benchmarks/graph.py [--lockstep-s 300] [--realtime-s 60] [--json out.json]
+      python benchmarks/graph.py --foxglove [--lockstep-s 60] [--rounds 3] [--realtime-s 30]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -30,11 +38,12 @@ import psutil
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'fgs_nodes'))
+sys.path.insert(0, str(REPO / 'tests' / 'helpers'))   # foxglove_client: the Foxglove protocol client of the tests
 
 from fgs_nodes.core.engine import run  # noqa: E402
 from fgs_nodes.core.scenario import load_scenario  # noqa: E402
 from fgs_nodes.evaluate.timing import lag_stats, realtime_timing  # noqa: E402
-from fgs_nodes.graph.run import run_scenario  # noqa: E402
+from fgs_nodes.graph.run import BRIDGE_NODE, run_scenario  # noqa: E402
 
 SCENARIO = REPO / 'scenarios' / 'superbit_multi.yaml'
 
@@ -98,20 +107,23 @@ class CpuSampler(threading.Thread):
                 for n in self.cpu}
 
 
-def lockstep_run(sc, run_dir, *, compose, extra_env=None, pin_cpus=False):
+def lockstep_run(sc, run_dir, *, compose, extra_env=None, pin_cpus=False, foxglove=None):
     """One lockstep run of ``sc``: its rate, wall times and graph CPU per simulated second (benchmarks/graph_ab.py
-    too; ``extra_env`` goes to the node processes; ``pin_cpus``: ``fgs run --pin-cpus``)."""
+    too; ``extra_env`` goes to the node processes; ``pin_cpus``: ``fgs run --pin-cpus``; ``foxglove``: ``(host,
+    port)`` of ``fgs run --foxglove``, the bridge's CPU given apart)."""
     sampler = CpuSampler(run_dir)
     sampler.start()
     s = run_scenario(sc, out_dir=run_dir, time_mode='lockstep', progress=False, compose=compose, extra_env=extra_env,
-                     pin_cpus=pin_cpus)
+                     pin_cpus=pin_cpus, foxglove=foxglove)
     sampler.stop = True
     sampler.join()
     if not s.ok:
         raise SystemExit(f'lockstep run failed ({"composed" if compose else "separate processes"}): {s.message}')
+    bridge = sampler.cpu.get(BRIDGE_NODE)
     return {'sim_s_per_wall_s': s.data['sim_s_per_wall_s'], 'run_wall_s': s.data['run_wall_s'],
             'total_wall_s_incl_startup': s.data['total_wall_s'],
-            'cpu_s_per_sim_s': sampler.cpu_s() / s.data['sim_s'], 'processes': len(sampler.cpu)}
+            'cpu_s_per_sim_s': sampler.cpu_s() / s.data['sim_s'], 'processes': len(sampler.cpu),
+            'bridge_cpu_s_per_sim_s': (bridge[1] - sampler.first[BRIDGE_NODE][1]) / s.data['sim_s'] if bridge else None}
 
 
 def bench_lockstep(duration_s, tmp):
@@ -130,15 +142,15 @@ def bench_lockstep(duration_s, tmp):
             'engine_over_graph': eng / sep['sim_s_per_wall_s']}
 
 
-def bench_realtime(duration_s, tmp, *, run_dir=None, extra_env=None):
+def bench_realtime(duration_s, tmp, *, run_dir=None, extra_env=None, foxglove=None):
     """A realtime run of ``duration_s`` beside the bare-loop floor: rates, timing, CPU per node (benchmarks/graph_ab.py
-    too; ``extra_env`` goes to the node processes)."""
+    too; ``extra_env`` goes to the node processes; ``foxglove``: as :func:`lockstep_run`)."""
     run_dir = run_dir or tmp / 'realtime'
     sampler = CpuSampler(run_dir)
     sampler.start()
     floor = subprocess.Popen([sys.executable, '-c', FLOOR_CODE, str(duration_s)], stdout=subprocess.PIPE, text=True)
     s = run_scenario(SCENARIO, out_dir=run_dir, time_mode='realtime', duration_s=duration_s, progress=False,
-                     extra_env=extra_env)
+                     extra_env=extra_env, foxglove=foxglove)
     sampler.stop = True
     floor_lags = json.loads(floor.communicate()[0])
     if not s.ok:
@@ -148,12 +160,88 @@ def bench_realtime(duration_s, tmp, *, run_dir=None, extra_env=None):
             'floor_bare_loop_100hz': lag_stats(floor_lags)}
 
 
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(('127.0.0.1', 0))
+        return sock.getsockname()[1]
+
+
+def watched(run, **kw):
+    """``run(..., foxglove=(host, port), **kw)`` with a Foxglove client subscribed to every channel of the bridge;
+    returns the run's result with ``viewer``: the messages and bytes the client received."""
+    from foxglove_client import FoxgloveClient
+    port = _free_port()
+    client = FoxgloveClient(port, None, connect_timeout_s=120.0, keep_payload=False)
+    client.start()
+    try:
+        r = run(foxglove=('127.0.0.1', port), **kw)
+    finally:
+        client.close()
+    if client.error is not None:
+        raise SystemExit(f'the Foxglove client failed: {client.error!r}')
+    r['viewer'] = {'messages': sum(len(v) for v in client.messages.values()), 'mbytes': client.bytes / 1e6,
+                   'channels': len(client.channels)}
+    return r
+
+
+def bench_foxglove(lockstep_s, realtime_s, rounds, tmp):
+    """Lockstep without / with the bridge (and a client on every channel), alternating; realtime without and with."""
+    sc = load_scenario(SCENARIO, duration_s=lockstep_s)
+    off, on = [], []
+    for k in range(rounds):
+        off.append(lockstep_run(sc, tmp / f'fox_off_{k}', compose=False))
+        on.append(watched(lockstep_run, sc=sc, run_dir=tmp / f'fox_on_{k}', compose=False))
+        print(f"  round {k + 1}: {off[-1]['sim_s_per_wall_s']:.2f} without, {on[-1]['sim_s_per_wall_s']:.2f} with the "
+              f"bridge [sim-s per wall-s]", file=sys.stderr, flush=True)
+    med = lambda rs, key: statistics.median(r[key] for r in rs)  # noqa: E731
+    out = {'lockstep_s': lockstep_s, 'rounds': rounds, 'off': off, 'on': on,
+           'median_off': {k: med(off, k) for k in ('sim_s_per_wall_s', 'cpu_s_per_sim_s')},
+           'median_on': {k: med(on, k) for k in ('sim_s_per_wall_s', 'cpu_s_per_sim_s', 'bridge_cpu_s_per_sim_s')}}
+    if realtime_s > 0:
+        out['realtime_off'] = bench_realtime(realtime_s, tmp, run_dir=tmp / 'fox_rt_off')
+        out['realtime_on'] = watched(bench_realtime, duration_s=realtime_s, tmp=tmp, run_dir=tmp / 'fox_rt_on')
+    return out
+
+
+def print_foxglove(fx) -> None:
+    mo, mn = fx['median_off'], fx['median_on']
+    print(f"\nFoxglove bridge, lockstep SuperBIT multi-star {fx['lockstep_s']:g} s, {fx['rounds']} rounds alternating "
+          f"(medians):")
+    print(f"  without the bridge   {mo['sim_s_per_wall_s']:7.2f} sim-s per wall-s   CPU {mo['cpu_s_per_sim_s']:.3f} s per sim-s")
+    print(f"  with it and a client {mn['sim_s_per_wall_s']:7.2f} sim-s per wall-s   CPU {mn['cpu_s_per_sim_s']:.3f} s per sim-s "
+          f"(the bridge {mn['bridge_cpu_s_per_sim_s']:.3f}); {mn['sim_s_per_wall_s'] / mo['sim_s_per_wall_s']:.2f}x")
+    v = fx['on'][-1]['viewer']
+    print(f"  the client got {v['messages']} messages ({v['mbytes']:.1f} MB) on {v['channels']} channels in the last run")
+    for key, label in (('realtime_off', 'realtime, without the bridge'), ('realtime_on', 'realtime, with it and a client')):
+        if key in fx:
+            rt = fx[key]
+            c, f = rt['centroid_to_command'], rt['floor_bare_loop_100hz']
+            print(f"  {label:<32} centroid -> command p50 {c['p50_ms']:.3f} ms p99 {c['p99_ms']:.3f} ms "
+                  f"(floor p99 {f['p99_ms']:.3f} ms; n={c['n']})")
+    if 'realtime_on' in fx:
+        print(f"  the client got {fx['realtime_on']['viewer']['messages']} messages in the realtime run; bridge CPU "
+              f"{fx['realtime_on']['cpu_percent'].get(BRIDGE_NODE, float('nan')):.1f} % of one core")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--lockstep-s', type=float, default=300.0)
-    ap.add_argument('--realtime-s', type=float, default=60.0)
+    ap.add_argument('--lockstep-s', type=float, default=None, help='default 300 s (--foxglove: 60 s)')
+    ap.add_argument('--realtime-s', type=float, default=None, help='default 60 s (--foxglove: 30 s)')
+    ap.add_argument('--foxglove', action='store_true', help="the Foxglove bridge's cost instead (see above)")
+    ap.add_argument('--rounds', type=int, default=3, help='--foxglove: lockstep rounds without / with the bridge')
     ap.add_argument('--json', type=Path)
     args = ap.parse_args(argv)
+    if args.foxglove:
+        with tempfile.TemporaryDirectory(prefix='fgs-bench-') as d:
+            print('Foxglove bridge: lockstep without / with, then realtime ...', file=sys.stderr, flush=True)
+            fx = bench_foxglove(args.lockstep_s or 60.0, 30.0 if args.realtime_s is None else args.realtime_s,
+                                args.rounds, Path(d))
+        print_foxglove(fx)
+        if args.json:
+            args.json.write_text(json.dumps({'foxglove': fx}, indent=2, default=str))
+        return 0
+    args.lockstep_s = args.lockstep_s or 300.0
+    args.realtime_s = 60.0 if args.realtime_s is None else args.realtime_s
     with tempfile.TemporaryDirectory(prefix='fgs-bench-') as d:
         tmp = Path(d)
         print(f'lockstep: SuperBIT multi-star, {args.lockstep_s:g} s ...', file=sys.stderr, flush=True)

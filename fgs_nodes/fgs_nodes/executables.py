@@ -17,6 +17,7 @@ CONSOLE_SCRIPTS = {
     'fsm_controller': 'fgs_nodes.nodes.fsm_controller:main',
     'recorder': 'fgs_nodes.nodes.recorder:main',
     'lockstep_clock': 'fgs_nodes.nodes.lockstep_clock:main',
+    'foxglove_bridge': 'fgs_nodes.nodes.foxglove_bridge:main',
     'composed': 'fgs_nodes.nodes.composed:main',
     'replay': 'fgs_nodes.cli.replay:node_main',
 }

@@ -15,6 +15,7 @@ Publishers and subscribers of a topic use :func:`qos_for` (topic names in
   RELIABLE + TRANSIENT_LOCAL depth 1 in both modes (late joiners get it);
   the nodes' realtime connection reports (/fgs/graph/matched) the same, deeper; their heartbeats
   (/fgs/graph/alive) best effort and volatile in both modes.
+* an observer (the Foxglove bridge, :func:`viewer_qos`): best effort, volatile, in both modes.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from .core.gyro import MAX_SAMPLES_PER_STEP
 from .topics import CLOCK, COMMAND_TOPICS, GRAPH_ALIVE, GRAPH_MATCHED, GYRO, SCENARIO
 
 LOCKSTEP_DEPTH = 2000
+VIEWER_DEPTH = 100   # an observer's subscriptions (viewer_qos)
 GYRO_LOCKSTEP_DEPTH = LOCKSTEP_DEPTH * MAX_SAMPLES_PER_STEP
 """The gyro topic carries up to ``core.gyro.MAX_SAMPLES_PER_STEP`` samples per step, so its lockstep depth is that
 many times the per-step topics' (the samples of the run-ahead and of the recorder's lag fit with the same margin)."""
@@ -69,6 +71,14 @@ def command_qos(time_mode: str) -> QoSProfile:
         return _lockstep()
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def viewer_qos() -> QoSProfile:
+    """An observer that must not hold the loop back (the Foxglove bridge), in both time modes: best effort,
+    volatile, shallow. It matches the reliable, transient-local writers of lockstep too, and no writer waits
+    for its acknowledgements or keeps history for it: what it cannot take in time is dropped for it alone."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=VIEWER_DEPTH,
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 
 
 def qos_for(topic: str, time_mode: str) -> QoSProfile:

@@ -177,6 +177,18 @@ SENSOR_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, GYRO)  # + centroid topics
 COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS, APPLIED_PARAMETERS, RECORDER_PROGRESS)
 
 
+VIEWED_TOPICS = (ESTIMATE, FSM_COMMAND, FSM_STATE, PLANT_TRUTH, DIAGNOSTICS, SCENARIO)  # + centroid topics
+"""What the Foxglove bridge serves (``fgs run --foxglove``), with every camera's centroids: the loop's signals, the
+science-field residual (the science stars' displacements in PlantTruth), the nodes' checks and the scenario."""
+
+
+def viewed_topics(cameras) -> dict[str, str]:
+    """``{topic: type}`` the Foxglove bridge serves for these cameras (:data:`VIEWED_TOPICS`), centroids first."""
+    out = {centroid_topic(c): CENTROID_TYPE for c in cameras}
+    out.update((t, MSG_TYPES[t]) for t in VIEWED_TOPICS)
+    return out
+
+
 def all_topics(cameras) -> dict[str, str]:
     """``{topic: type}`` of every FGS topic for these cameras (what the recorder records)."""
     out = dict(MSG_TYPES)

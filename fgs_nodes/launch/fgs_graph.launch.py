@@ -3,7 +3,8 @@ nodes and parameters as ``fgs run``.
 
     ros2 launch fgs_nodes fgs_graph.launch.py scenario:=/path/to/superbit_multi.yaml \
         out:=/tmp/run [time_mode:=lockstep] [duration_s:=30] [force:=true] [namespace:=bench1] \
-        [domain:=42] [record:=false] [log_level:=warn] [log_levels:=estimator=debug,recorder=info]
+        [domain:=42] [record:=false] [log_level:=warn] [log_levels:=estimator=debug,recorder=info] \
+        [foxglove:=8765]
 
 Parameters are generated from the scenario exactly as the project's launcher
 does: ``fgs_nodes.graph.graph_nodes`` -> ``fgs_nodes.graph.write_params`` (params
@@ -16,6 +17,7 @@ as by ``fgs run`` (``force:=true`` uses it; an existing bag is never overwritten
 * ``domain``: ``ROS_DOMAIN_ID`` of every node (default: the environment's).
 * ``record:=false``: no recorder (the coordinator is told not to wait for one); no bag.
 * ``log_level`` for every node, ``log_levels`` per node (``name=level,...``) over it.
+* ``foxglove:=[HOST:]PORT`` (``true``: 8765): the Foxglove bridge too, as ``fgs run --foxglove``.
 
 The run ends when the coordinator exits 0 (the recorder finalises the bag on
 the shutdown that follows). Any node that exits non-zero while the run is on
@@ -42,6 +44,7 @@ ARGUMENTS = (  # (name, default or None if required, description)
     ('record', 'true', 'false: no recorder, no bag'),
     ('log_level', 'info', 'log level of every node (debug, info, warn, error, fatal)'),
     ('log_levels', '', 'per-node log levels over log_level: name=level,name=level'),
+    ('foxglove', '', 'serve the topics to Foxglove over WebSocket: [HOST:]PORT, true for 8765; empty: no bridge'),
 )
 LOG_LEVELS = ('debug', 'info', 'warn', 'error', 'fatal')
 
@@ -88,7 +91,8 @@ def on_node_exit(name: str):
 
 def _nodes(context):
     from fgs_nodes import topics as T
-    from fgs_nodes.graph import graph_nodes, load_run_scenario, prepare_run_dir, write_params
+    from fgs_nodes.graph import graph_nodes, load_run_scenario, parse_foxglove, prepare_run_dir, write_params
+    from fgs_nodes.graph.run import FOXGLOVE_PORT
 
     def arg(name):
         return LaunchConfiguration(name).perform(context)
@@ -99,10 +103,14 @@ def _nodes(context):
     domain = arg('domain').strip()
     if domain and not (domain.isdigit() and 0 <= int(domain) <= 232):
         raise ValueError(f'domain:={domain!r}: expected a ROS_DOMAIN_ID, an integer 0..232')
+    fox = arg('foxglove').strip()
+    if fox.lower() in ('true', 'yes', 'on'):
+        fox = str(FOXGLOVE_PORT)
+    foxglove = parse_foxglove(fox) if fox and fox.lower() not in ('false', 'no', 'off') else None
     sc = load_run_scenario(arg('scenario'), float(dur) if dur else None, time_mode=arg('time_mode') or None)
     out = prepare_run_dir(arg('out'), sc, allow_non_empty=_flag(arg('force'), 'force'))
     actions, clock = [], None
-    for spec in graph_nodes(sc, out, namespace=ns, record=record):
+    for spec in graph_nodes(sc, out, namespace=ns, record=record, foxglove=foxglove):
         pf = write_params(out, spec, time_mode=sc.time_mode)
         extra = {'namespace': ns, 'remappings': [(T.CLOCK, T.resolved(T.CLOCK, ns))]} if ns != '/' else {}
         if domain:

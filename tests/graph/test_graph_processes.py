@@ -369,7 +369,15 @@ def test_launch_file_uses_graph_nodes_and_write_params(tmp_path, monkeypatch):
         'estimator': 'debug', 'disturbance': 'warn'}
     clock_pf = Path(next(n for n in nodes if n.kw['name'] == 'lockstep_clock').kw['parameters'][0])
     assert yaml.safe_load(clock_pf.read_text())['/**']['ros__parameters']['expect_recorder'] is False
+    # foxglove:= starts the bridge before the coordinator, with the address fgs run --foxglove gives it
+    fox = [a for a in mod._nodes({**args, 'out': str(tmp_path / 'fox'), 'foxglove': '0.0.0.0:9000'}) if isinstance(a, Node)]
+    assert [n.kw['name'] for n in fox] == [s.name for s in expect[:-1]] + ['foxglove_bridge', 'lockstep_clock']
+    bridge = yaml.safe_load(Path(fox[-2].kw['parameters'][0]).read_text())['/**']['ros__parameters']
+    assert (bridge['host'], bridge['port'], fox[-2].kw['executable']) == ('0.0.0.0', 9000, 'foxglove_bridge')
+    fox = [a for a in mod._nodes({**args, 'out': str(tmp_path / 'fox2'), 'foxglove': 'true'}) if isinstance(a, Node)]
+    assert yaml.safe_load(Path(fox[-2].kw['parameters'][0]).read_text())['/**']['ros__parameters']['port'] == 8765
     for bad, said in ((dict(record='maybe'), "record:='maybe': expected true or false"),
+                      (dict(foxglove='port'), "--foxglove 'port': expected [HOST:]PORT"),
                       (dict(log_level='loud'), "log_level: 'loud': expected one of debug"),
                       (dict(log_levels='estimator'), "log_levels: 'estimator': expected name=level"),
                       (dict(domain='300'), "domain:='300': expected a ROS_DOMAIN_ID"),

@@ -47,11 +47,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif args.any_geometry:
         print('fgs run: --any-geometry: only with --attitude-bag', file=sys.stderr)
         return 2
+    foxglove = None
+    if args.foxglove is not None:
+        from ..graph import parse_foxglove
+        try:
+            foxglove = parse_foxglove(args.foxglove)
+        except ValueError as exc:
+            print(f'fgs run: {exc}', file=sys.stderr)
+            return 2
     try:   # the domain is claimed, then the --out rule applied, before anything starts
         s = run_scenario(scenario, out_dir=args.out, time_mode=args.time_mode, duration_s=args.duration_s,
                          domain_id=did, progress=not args.quiet, share_domain=args.share_domain,
                          allow_non_empty=allow_non_empty, namespace=args.namespace, split=args.split,
-                         compose=args.compose, pin_cpus=args.pin_cpus, domain_source=('ROS_DOMAIN_ID from the environment; --domain-id N for another'
+                         compose=args.compose, pin_cpus=args.pin_cpus, foxglove=foxglove, domain_source=('ROS_DOMAIN_ID from the environment; --domain-id N for another'
                                         if did is not None and args.domain_id is None else None))
     except DomainBusy as exc:
         print(f'fgs run: {exc}', file=sys.stderr)
@@ -107,6 +115,10 @@ def add_run_parser(sub) -> None:
                         'camera) on the first CPU this command may use, the rest (recorder, coordinator, '
                         'disturbance, the other cameras) on the others; lockstep runs faster on few cores '
                         '(README, Performance); summary.json lists each process\'s CPUs')
+    p.add_argument('--foxglove', nargs='?', const='8765', metavar='[HOST:]PORT',
+                   help='serve the run live to Foxglove (WebSocket, ws://127.0.0.1:8765 by default; 0: a free port; '
+                        '0.0.0.0:PORT: every interface): centroids, estimate, FSM command and state, plant truth, '
+                        '/diagnostics, /fgs/scenario at simulated time; layout: docs/foxglove-layout.json')
     p.add_argument('--attitude-bag', type=Path, metavar='BAG',
                    help='drive the plant with the attitude recorded in BAG (/fgs/disturbance/attitude) instead of the '
                         "scenario's disturbance; refused if BAG was recorded with another geometry")

@@ -389,6 +389,13 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
         _p("expect_recorder", "bool", "the graph has a recorder (false: a launch with record:=false; the run "
            "is then not paced by the recorder and leaves no bag)", True),
     ),
+    "foxglove_bridge": (
+        _p("scenario_file", "str", "Resolved scenario YAML of the run (its cameras; served on /fgs/scenario)"),
+        _p("host", "str", "address the Foxglove WebSocket server listens on (0.0.0.0: every interface)",
+           "127.0.0.1"),
+        _p("port", "int", "[-] TCP port of the Foxglove WebSocket server (0: a free one, printed at the start)", 8765,
+           min=0, max=65535),
+    ),
 }
 
 SCENARIO_NODE_TYPES = tuple(FROM_SCENARIO)  # node types a scenario configures with a block

@@ -53,11 +53,25 @@ def load_run_scenario(scenario_or_path, duration_s=None, *, time_mode=None):
 
 
 COMPOSED_NODE = 'composed'   # the process of fgs run --compose (nodes/composed.py): every scenario node
+BRIDGE_NODE = 'foxglove_bridge'   # fgs run --foxglove (nodes/foxglove_bridge.py): the topics over Foxglove's WebSocket
+FOXGLOVE_PORT = 8765              # Foxglove's default port
+
+
+def parse_foxglove(text) -> tuple[str, int]:
+    """``(host, port)`` of ``fgs run --foxglove [HOST:]PORT`` / the launch file's ``foxglove:=``: ``'8765'``,
+    ``'0'`` (a free port), ``'0.0.0.0:8765'`` (every interface); the host defaults to ``127.0.0.1`` (this
+    machine only). ``ValueError`` naming what is wrong."""
+    host, sep, port = str(text).strip().rpartition(':')
+    host = host.strip('[]') if sep else '127.0.0.1'
+    if not port.isdigit() or not 0 <= int(port) <= 65535 or not host:
+        raise ValueError(f'--foxglove {text!r}: expected [HOST:]PORT, PORT 0..65535 (0: a free one), e.g. 8765 '
+                         f'or 0.0.0.0:8765')
+    return host, int(port)
 
 
 def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool = True,
-                compose: bool = False) -> list[NodeSpec]:
-    """Every process of the run, in start order: recorder, scenario nodes, coordinator.
+                compose: bool = False, foxglove=None) -> list[NodeSpec]:
+    """Every process of the run, in start order: recorder, scenario nodes, Foxglove bridge, coordinator.
 
     Scenario nodes get ``Scenario.ros_parameters`` (their ``params.SCHEMA``); the recorder and the
     coordinator read the run's ``<run_dir>/scenario.yaml`` (:func:`~.specs.prepare_run_dir`).
@@ -65,7 +79,10 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     ``record=False`` (keyword only; the launch file's ``record:=false``) leaves the recorder out and
     tells the coordinator not to wait for it. ``compose=True`` (keyword only; ``fgs run --compose``) puts
     every scenario node in one process, :data:`COMPOSED_NODE` (:mod:`fgs_nodes.nodes.composed`), on one
-    executor; the recorder and the coordinator stay processes of their own.
+    executor; the recorder and the coordinator stay processes of their own. ``foxglove`` (keyword only; ``fgs run
+    --foxglove``, the launch file's ``foxglove:=``): ``(host, port)`` of :func:`parse_foxglove`, the bridge
+    :data:`BRIDGE_NODE` serving the run's topics over the Foxglove WebSocket protocol (an observer: the coordinator
+    does not wait for it).
     """
     if 'roll_actuator' in scenario.nodes:
         from ..core.scenario import ScenarioError
@@ -78,6 +95,10 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     nodes = [NodeSpec(node, node_type, scenario.ros_parameters(node), namespace=ns)
              for node, node_type in scenario.node_types.items()]
     specs += [NodeSpec(COMPOSED_NODE, 'composed', namespace=ns, children=tuple(nodes))] if compose else nodes
+    if foxglove is not None:
+        host, port = foxglove
+        specs.append(NodeSpec(BRIDGE_NODE, BRIDGE_NODE, {'scenario_file': scenario_file, 'host': host, 'port': int(port)},
+                              namespace=ns))
     specs.append(NodeSpec(CLOCK_NODE, 'lockstep_clock', {'scenario_file': scenario_file, 'expect_recorder': bool(record)},
                           namespace=ns))
     return specs
@@ -236,7 +257,7 @@ def _stop_graph(procs, stacks=None, *, bag_closed: bool = False) -> dict:
 def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, duration_s=None,
                  progress=True, timeout_s=None, extra_env=None, share_domain=False,
                  allow_non_empty=True, domain_source=None, namespace=None, split=None,
-                 compose=False, pin_cpus=False) -> RunSummary:
+                 compose=False, pin_cpus=False, foxglove=None) -> RunSummary:
     """Run one scenario on the node graph; returns the :class:`RunSummary` (also in ``summary.json``).
 
     Parameters
@@ -284,6 +305,9 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     pin_cpus : bool
         Keyword only (``fgs run --pin-cpus``): each process on the CPUs of :func:`cpu_plan` (the loop on
         one CPU, the rest on the others); ``summary.json`` holds every process's CPUs (``cpu_affinity``).
+    foxglove : (str, int), optional
+        Keyword only (``fgs run --foxglove [HOST:]PORT``, :func:`parse_foxglove`): also start the Foxglove bridge
+        (:mod:`fgs_nodes.nodes.foxglove_bridge`) on that address; it fails the run if it cannot listen there.
 
     Returns
     -------
@@ -310,17 +334,17 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
                              duration_s=duration_s, progress=progress, timeout_s=timeout_s, extra_env=extra_env,
                              share_domain=share_domain, allow_non_empty=allow_non_empty,
                              domain_source=domain_source, namespace=namespace, split=split, compose=compose,
-                             pin_cpus=pin_cpus, forkserver=forkserver)
+                             pin_cpus=pin_cpus, foxglove=foxglove, forkserver=forkserver)
 
 
 def _run_scenario(scenario_or_path, *, out_dir, time_mode, domain_id, duration_s, progress, timeout_s, extra_env,
-                  share_domain, allow_non_empty, domain_source, namespace, split, compose, pin_cpus,
+                  share_domain, allow_non_empty, domain_source, namespace, split, compose, pin_cpus, foxglove,
                   forkserver) -> RunSummary:
     sc = load_run_scenario(scenario_or_path, duration_s, time_mode=time_mode)
     mode = sc.time_mode
     ns = T.normalize_namespace(namespace)
     prefixes = parse_split(split or (), [x.name for x in graph_nodes(sc, Path(out_dir), namespace=ns,
-                                                                     compose=compose)])
+                                                                     compose=compose, foxglove=foxglove)])
     if prefixes:
         extra_env = {**{k: v for k, v in SPLIT_ENV.items() if k not in os.environ}, **(extra_env or {})}
     trace_dir = (extra_env or {}).get(TRACE_ENV, os.environ.get(TRACE_ENV))
@@ -339,7 +363,7 @@ def _run_scenario(scenario_or_path, *, out_dir, time_mode, domain_id, duration_s
         lease.release()
         raise
     specs = [replace(x, prefix=prefixes.get(x.name, ())) for x in graph_nodes(sc, run_dir, namespace=ns,
-                                                                              compose=compose)]
+                                                                              compose=compose, foxglove=foxglove)]
     if pin_cpus:
         plan = cpu_plan(specs, loop_camera_order(sc), os.sched_getaffinity(0))
         specs = [replace(x, cpus=plan.get(x.name, ())) for x in specs]

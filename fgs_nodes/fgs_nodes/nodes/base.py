@@ -40,6 +40,7 @@ class FgsNode(Node):
     """
 
     node_type = ''
+    reports_matched = True   # realtime: reports its matched endpoints (the coordinator waits for them; not an observer)
 
     def __init__(self, default_name: str, **node_options):
         # node_options: rclpy Node keywords, e.g. cli_args (name, namespace and params file of a node in a
@@ -72,7 +73,8 @@ class FgsNode(Node):
         pub = self.create_publisher(msg_type, T.wire(topic), Q.qos_for(topic, self.time_mode))
         return pub if self.tracer is None else TR.TracedPublisher(pub, topic, self.tracer)
 
-    def topic_subscription(self, msg_type, topic: str, callback, *, raw: bool = False, read=None, checks=None):
+    def topic_subscription(self, msg_type, topic: str, callback, *, raw: bool = False, read=None, checks=None,
+                           qos=None):
         """A subscription to the canonical FGS ``topic``, relative name and QoS as :meth:`topic_publisher`
         (profiling, ``$FGS_PROFILE_DIR``: the samples it receives are counted, :data:`RECEIVED`).
 
@@ -82,7 +84,8 @@ class FgsNode(Node):
         ``callback`` gets each carried message as it would have got it alone (typed, raw or read), a block that
         does not parse is counted as malformed (:func:`block_reading`). In lockstep, after each callback the node's
         :meth:`after_callback` runs and its blocks are sent (:meth:`flush_blocks`); with ``$FGS_TRACE_DIR`` the
-        whole is traced (``cb0`` / ``cb1``, :mod:`fgs_nodes.trace`)."""
+        whole is traced (``cb0`` / ``cb1``, :mod:`fgs_nodes.trace`). ``qos``: another profile than the topic's
+        (an observer's, ``qos.viewer_qos``)."""
         reject = (lambda reason, detail: checks.reject(topic, reason, detail)) if checks is not None else \
             (lambda reason, detail: self.get_logger().warning(f'{topic}: dropped a {reason} message ({detail})'))
         if read is not None:
@@ -119,7 +122,8 @@ class FgsNode(Node):
                     trace('cb0', _name)
                     _inner(msg)
                     trace('cb1', _name)
-        return self.create_subscription(msg_type, T.wire(name), callback, Q.qos_for(topic, self.time_mode), raw=raw)
+        return self.create_subscription(msg_type, T.wire(name), callback, qos or Q.qos_for(topic, self.time_mode),
+                                        raw=raw)
 
     def after_callback(self) -> None:
         """lockstep: runs after each subscription callback, before the node's blocks are sent (a node that
@@ -211,7 +215,7 @@ class FgsNode(Node):
         if any(not spec.read_only for spec in self._specs.values()) and getattr(self, '_applied_pub', None) is None:
             from rcl_interfaces.msg import ParameterEvent
             self._applied_pub = self.topic_publisher(ParameterEvent, T.APPLIED_PARAMETERS)
-        if not self.lockstep and self.node_type != 'lockstep_clock':
+        if not self.lockstep and self.reports_matched:
             self._start_matched_reports()
         if self.node_type != 'lockstep_clock':
             self._start_alive()

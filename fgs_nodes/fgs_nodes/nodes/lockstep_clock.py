@@ -144,6 +144,7 @@ def unmatched_endpoints(reports: dict, expected: dict, nodes) -> list[str]:
 
 class LockstepClock(FgsNode):
     node_type = 'lockstep_clock'
+    reports_matched = False   # it is the one the reports go to
 
     def __init__(self):
         super().__init__('lockstep_clock')
