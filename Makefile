@@ -5,6 +5,7 @@
 #   make demo    setup + the SuperBIT single- vs multi-star study on the node graph, recorded and evaluated
 #                (DEMO_DURATION_S=30 for a shorter run)
 #   make clean   remove .venv and the colcon build/install/log trees
+#   make image   the container image built with podman and run: demo + a short test selection (tools/image-test.sh)
 #
 # FGS_SYSTEM_ROS=1 uses a system ROS 2 Jazzy (/opt/ros/jazzy, e.g. the
 # ros:jazzy-ros-base image) instead of the venv with the PyPI wheels.
@@ -19,10 +20,10 @@ PYTEST_WORKERS ?= 3
 DEMO_DURATION_S ?=
 ENV := . ros2_ws/env.sh
 
-.PHONY: help setup test demo clean
+.PHONY: help setup test demo clean image
 
 help:
-	@sed -n '2,10p' Makefile
+	@sed -n '2,11p' Makefile
 
 setup:
 	@echo "==> make setup: venv + pinned requirements + wheel repair + colcon build (tools/bootstrap.sh)"
@@ -43,3 +44,8 @@ demo: setup
 clean:
 	@echo "==> make clean: removing .venv ros2_ws/build ros2_ws/install ros2_ws/log"
 	rm -rf .venv ros2_ws/build ros2_ws/install ros2_ws/log ros2_ws/.deps-system.stamp
+
+image:
+	@echo "==> make image: podman build of the Dockerfile on a local Debian 12 base, make demo DEMO_DURATION_S=30 and"
+	@echo "    a short test selection inside, the figures (tools/image-test.sh; needs root or podman, several minutes)"
+	@tools/image-test.sh

@@ -177,9 +177,11 @@ SENSOR_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, GYRO)  # + centroid topics
 COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS, APPLIED_PARAMETERS, RECORDER_PROGRESS)
 
 
+VIEWER_NODE = 'foxglove_bridge'   # the Foxglove bridge (fgs run --foxglove): an observer of the graph
 VIEWED_TOPICS = (ESTIMATE, FSM_COMMAND, FSM_STATE, PLANT_TRUTH, DIAGNOSTICS, SCENARIO)  # + centroid topics
 """What the Foxglove bridge serves (``fgs run --foxglove``), with every camera's centroids: the loop's signals, the
-science-field residual (the science stars' displacements in PlantTruth), the nodes' checks and the scenario."""
+science-field residual (the science stars' displacements in PlantTruth), the nodes' checks and the scenario. It
+subscribes to each but /fgs/scenario (which it has from the run's scenario file)."""
 
 
 def viewed_topics(cameras) -> dict[str, str]:

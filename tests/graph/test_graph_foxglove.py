@@ -15,6 +15,7 @@ from conftest import REPO_ROOT, allocate_domain_id
 from foxglove_client import FoxgloveClient
 
 from fgs_nodes import bag as B
+from fgs_nodes import cdr
 from fgs_nodes import topics as T
 from fgs_nodes.bag.typestore import typestore
 from fgs_nodes.graph import parse_foxglove
@@ -65,9 +66,9 @@ def test_bridge_serves_the_topics_in_their_ros2_schemas_at_their_rates(live):
     raw = B.raw_messages(s.bag_path)
     rates = {T.ESTIMATE: 1.0 / sc.dt_s, T.centroid_topic('fsc2'): sc.nodes['fsc2']['rate_hz']}
     for topic in SUBSCRIBED:
-        # best effort at niceness 10 (nodes.foxglove_bridge): a loaded machine may cost the viewer some messages
+        # best effort at niceness 5 (nodes.foxglove_bridge): a loaded machine may cost the viewer some messages
         got = client.messages[topic]
-        assert len(got) >= 0.5 * len(raw[topic]), (topic, len(got), len(raw[topic]))
+        assert len(got) >= 0.5 * len(raw[topic]), (topic, len(got), len(raw[topic]), {t: len(v) for t, v in client.messages.items()})
         log_s = np.array([t * 1e-9 for t, _, _ in got])
         assert list(log_s) == [B.stamp_ns(p) * 1e-9 for _, _, p in got]   # log time = the header stamp
         assert 1.0 / np.median(np.diff(log_s)) == pytest.approx(rates[topic], rel=0.15), topic
@@ -76,6 +77,8 @@ def test_bridge_serves_the_topics_in_their_ros2_schemas_at_their_rates(live):
         bag_bytes = {bytes(b) for _, b in raw[topic]}
         assert all(p in bag_bytes for _, _, p in got), topic   # the very messages the bag holds
     assert not set(client.messages) - set(SUBSCRIBED)            # only what was subscribed to
+    # the coordinator started time once the bridge was connected: the live view has the run from its start
+    assert cdr.step_of(client.messages[T.ESTIMATE][0][2]) < 50
     times = np.asarray(client.times, float) * 1e-9
     assert len(times) > 10 and np.all(np.diff(times) >= 0)
     assert client.closed_by_server   # the bridge stops with the run

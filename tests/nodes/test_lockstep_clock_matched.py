@@ -66,3 +66,14 @@ def test_what_the_coordinator_subscribes_to_is_in_the_expected_graph(lockstep, r
     assert e[fsm][1] == fsm_subs
     assert all((T.block_topic(t) in e) == lockstep and (t in e) != lockstep for t in T.STEP_TOPICS), sorted(e)
     assert e[T.LOCKSTEP_ACK] == (2, 1 + int(recorder))   # the cameras' acks: the estimator (and the recorder) take them
+
+
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_a_foxglove_bridge_is_one_more_subscriber_of_what_it_serves(lockstep):
+    """fgs run --foxglove: the coordinator starts time once the bridge's subscriptions are connected too."""
+    plain = expected_endpoints(CAMS, CAMS, lockstep=lockstep)
+    viewed = expected_endpoints(CAMS, CAMS, lockstep=lockstep, viewer=True)
+    mode = 'lockstep' if lockstep else 'realtime'
+    served = {T.wire_topic(t, mode) for t in T.viewed_topics(CAMS) if t != T.SCENARIO}
+    assert served <= set(plain) and len(served) == len(CAMS) + 5
+    assert {t: (n[0], n[1] + (t in served)) for t, n in plain.items()} == viewed

@@ -388,6 +388,8 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
         _p("connect_timeout_s", "float", "[s] give up when the graph is not connected by then", 60.0, min=0.1),
         _p("expect_recorder", "bool", "the graph has a recorder (false: a launch with record:=false; the run "
            "is then not paced by the recorder and leaves no bag)", True),
+        _p("expect_viewer", "bool", "the graph has a Foxglove bridge (fgs run --foxglove): time starts once its "
+           "subscriptions are connected too", False),
     ),
     "foxglove_bridge": (
         _p("scenario_file", "str", "Resolved scenario YAML of the run (its cameras; served on /fgs/scenario)"),

@@ -53,7 +53,7 @@ def load_run_scenario(scenario_or_path, duration_s=None, *, time_mode=None):
 
 
 COMPOSED_NODE = 'composed'   # the process of fgs run --compose (nodes/composed.py): every scenario node
-BRIDGE_NODE = 'foxglove_bridge'   # fgs run --foxglove (nodes/foxglove_bridge.py): the topics over Foxglove's WebSocket
+BRIDGE_NODE = T.VIEWER_NODE   # fgs run --foxglove (nodes/foxglove_bridge.py): the topics over Foxglove's WebSocket
 FOXGLOVE_PORT = 8765              # Foxglove's default port
 
 
@@ -81,8 +81,8 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     every scenario node in one process, :data:`COMPOSED_NODE` (:mod:`fgs_nodes.nodes.composed`), on one
     executor; the recorder and the coordinator stay processes of their own. ``foxglove`` (keyword only; ``fgs run
     --foxglove``, the launch file's ``foxglove:=``): ``(host, port)`` of :func:`parse_foxglove`, the bridge
-    :data:`BRIDGE_NODE` serving the run's topics over the Foxglove WebSocket protocol (an observer: the coordinator
-    does not wait for it).
+    :data:`BRIDGE_NODE` serving the run's topics over the Foxglove WebSocket protocol; the coordinator starts time
+    once its subscriptions are connected too (``expect_viewer``), so a live view has the run from its start.
     """
     if 'roll_actuator' in scenario.nodes:
         from ..core.scenario import ScenarioError
@@ -99,8 +99,8 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
         host, port = foxglove
         specs.append(NodeSpec(BRIDGE_NODE, BRIDGE_NODE, {'scenario_file': scenario_file, 'host': host, 'port': int(port)},
                               namespace=ns))
-    specs.append(NodeSpec(CLOCK_NODE, 'lockstep_clock', {'scenario_file': scenario_file, 'expect_recorder': bool(record)},
-                          namespace=ns))
+    specs.append(NodeSpec(CLOCK_NODE, 'lockstep_clock', {'scenario_file': scenario_file, 'expect_recorder': bool(record),
+                                                          'expect_viewer': foxglove is not None}, namespace=ns))
     return specs
 
 

@@ -1,7 +1,9 @@
 """foxglove_bridge: the graph's topics served live over the Foxglove WebSocket protocol (``fgs run --foxglove``).
 
 An observer, not part of the loop: it subscribes best effort and volatile (``qos.viewer_qos``), so no writer of
-the graph waits for it or keeps history for it, and it publishes nothing on ROS. Every topic of
+the graph waits for it or keeps history for it, and it publishes nothing on ROS but, in realtime, its connection
+report (``topics.GRAPH_MATCHED``): the coordinator starts time once the bridge is connected too
+(``expect_viewer``), so a live view has the run from its first step. Every topic of
 ``topics.viewed_topics`` (each camera's centroids, the estimate, the FSM command and state, the plant truth with
 the science stars' displacements, /diagnostics, /fgs/scenario) is a channel of the same name in its own ROS 2
 schema (``ros2msg``, the text a bag's MCAP carries) with ``cdr`` encoding: the bytes go out as they came, so
@@ -12,7 +14,7 @@ stamp, so Foxglove's clock is the run's. A channel no client subscribes to costs
 no more. /fgs/scenario (published once by the coordinator) is sent to each client that subscribes to it, from
 the run's ``scenario_file``.
 
-The process runs at niceness :data:`NICE` (every thread, set before rclpy and the SDK start theirs):
+Once started, the process runs at niceness :data:`NICE` (every thread: DDS's, the SDK's, the executor's):
 where the CPUs are short, the loop's nodes run first and the bridge takes what is left, falling behind (and
 dropping, best effort) rather than slowing the run.
 
@@ -41,7 +43,7 @@ from .spin import exit_process, spin_node
 
 TIME_EVERY_NS = 50_000_000   # [ns] the server's time is sent when the stamps have moved on this much (20 Hz sim)
 RESEND_CHECK_S = 0.25        # [s] steady-clock period of the check for clients that want /fgs/scenario
-NICE = 10                    # [-] the bridge's niceness: the loop's nodes (0) get the CPUs first
+NICE = 5                     # [-] the bridge's niceness once started: the loop's nodes (0) get the CPUs first
 
 
 class _Listener:
@@ -62,11 +64,10 @@ class _Listener:
 
 
 class FoxgloveBridge(FgsNode):
-    node_type = 'foxglove_bridge'
-    reports_matched = False   # an observer: the coordinator does not wait for it
+    node_type = T.VIEWER_NODE
 
     def __init__(self):
-        super().__init__('foxglove_bridge')
+        super().__init__(T.VIEWER_NODE)
         sc = self.load_run_scenario()
         import foxglove
         from foxglove.websocket import Capability
@@ -132,9 +133,8 @@ class FoxgloveBridge(FgsNode):
 
 
 def _lower_priority(nice: int) -> None:
-    """Every thread of this process at niceness ``nice`` at least (Linux: niceness is per thread; the threads
-    started later, DDS's, the SDK's and the executor's, inherit it from the main thread; those the imports started,
-    numpy's, are set one by one)."""
+    """Every thread of this process at niceness ``nice`` at least (Linux: niceness is per thread, and a thread
+    started later inherits its creator's)."""
     try:
         tids = [int(t) for t in os.listdir('/proc/self/task')]
     except OSError:
@@ -149,7 +149,6 @@ def _lower_priority(nice: int) -> None:
 
 def main(args=None):
     watch_signals()
-    _lower_priority(NICE)
     rclpy.init(args=args)
     try:
         node = FoxgloveBridge()
@@ -158,6 +157,7 @@ def main(args=None):
         rclpy.try_shutdown()
         exit_process(1)
     node.announce()
+    _lower_priority(NICE)   # its start-up at the loop's priority: the coordinator waits for it
     try:
         spin_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):

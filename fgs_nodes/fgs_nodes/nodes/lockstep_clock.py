@@ -79,7 +79,7 @@ def paced_by_recorder(*, lockstep: bool, recorder: bool) -> bool:
 
 
 def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = False, kalman: bool = False,
-                       kalman_gyro: bool = False, lockstep: bool = True) -> dict[str, tuple[int, int]]:
+                       kalman_gyro: bool = False, lockstep: bool = True, viewer: bool = False) -> dict[str, tuple[int, int]]:
     """``{topic: (min publishers, min subscribers)}`` of the connected graph (the recorder, which
     subscribes to every recorded topic and publishes its progress, included unless ``recorder`` is false); in
     lockstep a per-step topic is counted on its block topic, where its messages travel (``topics.wire_topic``).
@@ -87,7 +87,8 @@ def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = F
     ``gyro``: the graph has a gyro node (it publishes /fgs/gyro/rate and takes /clock); ``kalman``: the
     estimator is a Kalman filter (it also takes /fgs/fsm/state) and ``kalman_gyro`` a gyro-aided one (it
     takes /fgs/gyro/rate); ``lockstep``: the time mode (the coordinator takes the recorder's progress or the
-    FsmState, :func:`paced_by_recorder`)."""
+    FsmState, :func:`paced_by_recorder`); ``viewer``: the graph has a Foxglove bridge (``topics.VIEWER_NODE``), one
+    more subscriber of each topic it serves (``topics.viewed_topics``, but /fgs/scenario)."""
     C, r, g, kf = len(cameras), int(bool(recorder)), int(bool(gyro)), int(bool(kalman))
     by_rec = int(paced_by_recorder(lockstep=lockstep, recorder=recorder))
     e = {
@@ -103,17 +104,22 @@ def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = F
         e[T.GYRO] = (1, r + int(bool(kalman_gyro)))
     if lockstep:   # the cameras read their truth from topics.CAMERA_TRUTH, the PlantTruth is the recorder's
         e[T.PLANT_TRUTH], e[T.CAMERA_TRUTH] = (1, r), (1, C)
+    if viewer:
+        for topic in T.viewed_topics(cameras):
+            if topic != T.SCENARIO:
+                e[topic] = (e[topic][0], e[topic][1] + 1)
     mode = 'lockstep' if lockstep else 'realtime'
     return {T.wire_topic(topic, mode): n for topic, n in e.items()}   # lockstep: the per-step topics' blocks
 
 
-def scenario_endpoints(sc, *, recorder: bool = True) -> dict[str, tuple[int, int]]:
+def scenario_endpoints(sc, *, recorder: bool = True, viewer: bool = False) -> dict[str, tuple[int, int]]:
     """:func:`expected_endpoints` of a run of scenario ``sc``."""
     est = sc.nodes['estimator']
     kalman = est['mode'] == 'kalman'
     gyro = 'gyro' in sc.nodes
     return expected_endpoints(sc.cameras, est['inputs'], recorder=recorder, gyro=gyro, kalman=kalman,
-                              kalman_gyro=kalman and gyro and est['gyro_aided'], lockstep=sc.time_mode == 'lockstep')
+                              kalman_gyro=kalman and gyro and est['gyro_aided'], lockstep=sc.time_mode == 'lockstep',
+                              viewer=viewer)
 
 
 def silent_nodes(last_heard: dict, nodes, now: float, since: float, min_silent_s: float) -> dict[str, float]:
@@ -154,7 +160,8 @@ class LockstepClock(FgsNode):
         self.connect_timeout = self.p['connect_timeout_s']
         self.K = sc.n_steps
         self.recorder = self.p['expect_recorder']
-        self.expected = scenario_endpoints(sc, recorder=self.recorder)
+        self.viewer = self.p['expect_viewer']
+        self.expected = scenario_endpoints(sc, recorder=self.recorder, viewer=self.viewer)
         if not self.lockstep:   # this node reports silent nodes on /diagnostics
             npub, nsub = self.expected[T.DIAGNOSTICS]
             self.expected[T.DIAGNOSTICS] = (npub + 1, nsub)
@@ -174,7 +181,9 @@ class LockstepClock(FgsNode):
                             self.topic_subscription(FsmState, T.FSM_STATE, self.on_fsm))
         # realtime: the sensor topics are volatile, so time starts only once every node's endpoints are matched
         # (each node reports its own counts; the ROS graph seen from here says only that the endpoints exist)
-        self.graph_nodes = {*sc.node_types, *(('recorder',) if self.recorder else ())}
+        self.graph_nodes = {*sc.node_types, *(('recorder',) if self.recorder else ()),
+                            *((T.VIEWER_NODE,) if self.viewer else ())}
+        self.live_nodes = self.graph_nodes - {T.VIEWER_NODE}   # liveness: an observer's silence never stops a run
         self.matched = {}
         self.t_counted = None
         if not self.lockstep:
@@ -291,7 +300,7 @@ class LockstepClock(FgsNode):
         self.t_progress, self.seen_completed = self.started, self.completed
         # the nodes whose heartbeats are watched: those this coordinator sees (a node on another domain, behind
         # a bridge, cannot send them here), and any heard later
-        self.watched = self.reporting_nodes()
+        self.watched = self.reporting_nodes() & self.live_nodes
         self.live_timer = self.create_timer(LIVENESS_CHECK_S, self._check_alive,
                                             clock=RosClock(clock_type=ClockType.STEADY_TIME))
         if self.lockstep:
@@ -347,7 +356,7 @@ class LockstepClock(FgsNode):
             self.seen_completed, self.t_progress = self.completed, now
         since = self.started
         if self.lockstep:
-            watched = self.watched | (set(self.heard) & self.graph_nodes)
+            watched = self.watched | (set(self.heard) & self.live_nodes)
             missing = watched - set(self.heard)
             if missing:   # a node still starting (the recorder makes its bag writer after the graph connected)
                 if now - since > self.bound_s + START_GRACE_S:
@@ -363,7 +372,7 @@ class LockstepClock(FgsNode):
             why = f'no step progress for {stalled_s:.1f} s (liveness bound {self.bound_s:g} s) after step {self.completed}'
             self._stalled(silent, why, stalled_s)
             return
-        silent = silent_nodes(self.heard, self.watched | (set(self.heard) & self.graph_nodes), now, since, self.bound_s)
+        silent = silent_nodes(self.heard, self.watched | (set(self.heard) & self.live_nodes), now, since, self.bound_s)
         new = {n: a for n, a in silent.items() if n not in self.reported}
         if not new:
             return
