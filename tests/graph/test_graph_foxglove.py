@@ -59,6 +59,9 @@ def test_bridge_serves_the_topics_in_their_ros2_schemas_at_their_rates(live):
     assert client.server_info['op'] == 'serverInfo' and 'time' in client.server_info['capabilities']
     ts = typestore()
     assert set(client.channels) == set(T.viewed_topics(sc.cameras))
+    # the first advertise holds every channel (they exist before the server listens: none is subscribed to before
+    # the server knows it)
+    assert sorted(client.advertises[0]) == sorted(T.viewed_topics(sc.cameras)), client.advertises
     for topic, ty in T.viewed_topics(sc.cameras).items():
         ch = client.channels[topic]
         assert (ch['encoding'], ch['schemaEncoding'], ch['schemaName']) == ('cdr', 'ros2msg', ty), topic

@@ -28,6 +28,8 @@ class FoxgloveClient(threading.Thread):
         The ``serverInfo`` message.
     channels : dict
         ``{topic: channel}`` of every ``advertise``d channel (``id``, ``encoding``, ``schemaName``, ...).
+    advertises : list of list of str
+        The topics of each ``advertise`` message, in order.
     messages : dict
         ``{topic: [(log_time_ns, receive_monotonic_s, payload), ...]}`` of the subscribed channels.
     times : list of int
@@ -51,6 +53,7 @@ class FoxgloveClient(threading.Thread):
         self.bytes = 0
         self.error = None
         self.closed_by_server = False
+        self.advertises: list[list[str]] = []
         self.connected = threading.Event()
         self.subscribed = threading.Event()
         self._halt = threading.Event()
@@ -96,6 +99,7 @@ class FoxgloveClient(threading.Thread):
                     if msg.get('op') == 'serverInfo':
                         self.server_info = msg
                     elif msg.get('op') == 'advertise':
+                        self.advertises.append([ch['topic'] for ch in msg['channels']])
                         new = []
                         for ch in msg['channels']:
                             self.channels[ch['topic']] = ch

@@ -73,19 +73,19 @@ class FoxgloveBridge(FgsNode):
         from foxglove.websocket import Capability
         self.topics = T.viewed_topics(sc.cameras)
         self.listener = _Listener()
+        ts = typestore()
+        self.channels = {}   # before the server: a client that connects gets every channel in its first advertise
+        for topic, ty in self.topics.items():
+            text, _ = ts.generate_msgdef(ty, ros_version=2)   # the schema a bag's MCAP carries for this type
+            self.channels[topic] = foxglove.Channel(
+                topic, message_encoding='cdr',
+                schema=foxglove.Schema(name=ty, encoding='ros2msg', data=text.encode()))
         try:
             self.server = foxglove.start_server(name=f'fgs {sc.name}', host=self.p['host'], port=self.p['port'],
                                                 capabilities=[Capability.Time], server_listener=self.listener,
                                                 supported_encodings=['cdr', 'json'])
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own errors for a port in use, a bad host
             self._fail(f'cannot serve Foxglove on {self.p["host"]}:{self.p["port"]}: {exc}')
-        ts = typestore()
-        self.channels = {}
-        for topic, ty in self.topics.items():
-            text, _ = ts.generate_msgdef(ty, ros_version=2)   # the schema a bag's MCAP carries for this type
-            self.channels[topic] = foxglove.Channel(
-                topic, message_encoding='cdr',
-                schema=foxglove.Schema(name=ty, encoding='ros2msg', data=text.encode()))
         self.latest_ns = 0
         self.sent_ns = -TIME_EVERY_NS
         self.subs = [self.topic_subscription(message_class(ty), topic, self._forward(topic), raw=True,
