@@ -165,10 +165,12 @@ CONFLICT = 'GRAPH_CONFLICT {"scenario": "superbit_multi", "reason": "other publi
 def test_await_domain_clear(tmp_path, started, clock_body, expect):
     events = GraphEvents()
     started.append(_node(tmp_path, 'lockstep_clock', clock_body, on_line=events.on_line))
-    out = await_domain_clear(started[0], events, timeout_s=10.0, domain_id=17)
+    # the message names the domain's holder if it has one: an id outside the leased range (1..101), which no
+    # test and no fgs run without --domain-id claims, so the message is the coordinator's alone
+    out = await_domain_clear(started[0], events, timeout_s=10.0, domain_id=230)
     assert (out.status if out else None) == expect
     if expect == 'conflict':
-        assert out.message == ('domain 17 already carries run superbit_multi (other publishers on /clock): '
+        assert out.message == ('domain 230 already carries run superbit_multi (other publishers on /clock): '
                                'choose another --domain-id')
 
 
