@@ -11,7 +11,8 @@ from ..cluster import JOBQUEUES
 from ..core.params import ESTIMATOR_MODES
 from .args import one_line_errors, positive_float, positive_int
 
-PRESETS = ("focal-plane-size", "guide-star-trade")
+PRESETS = ("focal-plane-size", "guide-star-trade", "roll-actuator-bandwidth")
+MODES_DEFAULT = "single,multi"   # roll-actuator-bandwidth: rigid unless --modes is given
 JOB_OPTIONS = ("jobs", "job_cores", "job_memory", "job_walltime", "job_queue", "job_account", "job_interface",
                "job_extra")
 
@@ -55,6 +56,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                                         duration_s=args.duration_s)
             axes = [S.Axis(a, ()) for a in S.TRADE_AXES]
             title, x_label = "guide-star trade: SuperBIT 0.5 m and GigaBIT 1.2 m apertures", "guide-star magnitude [V]"
+        elif args.preset == "roll-actuator-bandwidth":
+            if axes or links or base:
+                raise S.SweepError("--preset roll-actuator-bandwidth sets the base scenarios and the axes itself")
+            modes = ("rigid",) if args.modes == MODES_DEFAULT else args.modes.split(",")
+            points = S.roll_actuator_bandwidth(n=args.points, seeds=seeds, modes=modes, duration_s=args.duration_s)
+            axes = [S.Axis(a, ()) for a in S.ROLL_AXES]
+            title = (f"roll actuator: derotator and roll stage, GigaBIT rigid estimator (requirement "
+                     f"{S.REQUIREMENT_ARCSEC:g}\")")
+            x_label = "roll_actuator.bandwidth_hz [Hz]"
         elif args.preset == "focal-plane-size":
             if axes or base:
                 raise S.SweepError("--preset focal-plane-size sets the base and the axes itself")
@@ -85,6 +95,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     paths = S.write_outputs(rows, [a.path for a in axes], args.out, title=title, zipped=zip_axes, x_label=x_label)
     if args.preset == "guide-star-trade":
         paths.update(S.write_trade(rows, args.out))
+    if args.preset == "roll-actuator-bandwidth":
+        paths.update(S.write_roll(rows, args.out))
     print(f"fgs sweep: {len(rows)} of {len(points)} points in {args.out}: "
           + ", ".join(f"{k} {p.name}" for k, p in paths.items()))
     return 0 if len(rows) == len(points) or args.limit else 1
@@ -103,12 +115,14 @@ def add_sweep_parser(sub) -> None:
                    help="a parameter set from another at every point, e.g. fsc2.position_y_mm=-fsc1.position_y_mm")
     p.add_argument("--zip", action="store_true", help="zip the --set axes (equal lengths) instead of their product")
     p.add_argument("--seeds", help="scenario seeds, a:b (inclusive) or a list (default: the base's)")
-    p.add_argument("--modes", default="single,multi", help=f"estimator modes ({', '.join(ESTIMATOR_MODES)})")
+    p.add_argument("--modes", default=MODES_DEFAULT, help=f"estimator modes ({', '.join(ESTIMATOR_MODES)})")
     p.add_argument("--duration-s", type=positive_float, help="override the run length of every point [s]")
     p.add_argument("--preset", choices=PRESETS, help="focal-plane-size: the study's question as a curve; "
                    "guide-star-trade: guide-star magnitude V 8 to 18 against update rate (10, 20, 40, 80 Hz, "
                    "exposure = 1/rate - readout) for SuperBIT's and GigaBIT's apertures, photometric cameras "
-                   "(trade.json, trade.png: centroid noise, sigma_sci, the faintest usable star)")
+                   "(trade.json, trade.png: centroid noise, sigma_sci, the faintest usable star); "
+                   "roll-actuator-bandwidth: sigma_sci against the roll actuator's bandwidth 0.1 to 100 Hz for "
+                   "gigabit_derotator and gigabit_roll_feedback (rigid unless --modes)")
     p.add_argument("--points", type=positive_int, default=8, help="points of a preset's curve (default 8; "
                    "guide-star-trade: magnitudes, 11 for whole ones)")
     p.add_argument("--out", type=Path, required=True,

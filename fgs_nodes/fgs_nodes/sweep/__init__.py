@@ -21,8 +21,8 @@ engine's bit for bit; the same point gives the same metrics wherever it runs.
 
 The modules: :mod:`.spec` (axes, links, seeds from the command line), :mod:`.plan` (the points),
 :mod:`.run` (running them: :func:`run_point`, :class:`GraphRunner`, :func:`run_sweep`), :mod:`.outputs`
-(the tables, summary and figure), and the presets :mod:`.focal_plane` and :mod:`.trade` (the guide-star
-trade, with its own table and figure).
+(the tables, summary and figure), and the presets :mod:`.focal_plane`, :mod:`.trade` (the guide-star
+trade, with its own table and figure) and :mod:`.roll` (the roll actuator's bandwidth).
 
 SPEC: ``a:b:step`` (a to b inclusive), ``v1,v2,...`` (a list), ``[v1, v2]`` (a
 YAML list), or one value. ``block.key`` is a path of
@@ -32,14 +32,16 @@ YAML list), or one value. ``block.key`` is a path of
 from .focal_plane import focal_plane_size
 from .outputs import summarise, tidy, write_outputs, write_parquet
 from .plan import Point, plan, point_key
+from .roll import (REQUIREMENT_ARCSEC, ROLL_AXES, ROLL_BANDWIDTHS_HZ, ROLL_SCENARIOS, roll_actuator_bandwidth, roll_table,
+                   write_roll)
 from .run import (ENGINES, RESULTS, RUNS, GraphRunner, batches, check_graph, load_done, point_metrics, run_point,
                   run_points, run_sweep)
 from .spec import Axis, Link, SweepError, parse_link, parse_set, parse_values, seeds_of
 from .trade import (TRADE_AXES, TRADE_MAGS, TRADE_MIN_SNR, TRADE_RATES_HZ, TRADE_SCENARIOS, TRADE_USABLE_MARGIN,
                     guide_star_trade, latency_figures, trade_table, write_trade)
 
-__all__ = ['ENGINES', 'RESULTS', 'RUNS', 'TRADE_AXES', 'TRADE_MAGS', 'TRADE_MIN_SNR', 'TRADE_RATES_HZ', 'TRADE_SCENARIOS',
+__all__ = ['ENGINES', 'REQUIREMENT_ARCSEC', 'RESULTS', 'ROLL_AXES', 'ROLL_BANDWIDTHS_HZ', 'ROLL_SCENARIOS', 'RUNS', 'TRADE_AXES', 'TRADE_MAGS', 'TRADE_MIN_SNR', 'TRADE_RATES_HZ', 'TRADE_SCENARIOS',
            'TRADE_USABLE_MARGIN', 'Axis', 'GraphRunner', 'Link', 'Point', 'SweepError', 'batches', 'check_graph',
            'focal_plane_size', 'guide_star_trade', 'latency_figures', 'load_done', 'parse_link', 'parse_set',
-           'parse_values', 'plan', 'point_key', 'point_metrics', 'run_point', 'run_points', 'run_sweep', 'seeds_of',
-           'summarise', 'tidy', 'trade_table', 'write_outputs', 'write_parquet', 'write_trade']
+           'parse_values', 'plan', 'point_key', 'point_metrics', 'roll_actuator_bandwidth', 'roll_table', 'run_point', 'run_points', 'run_sweep', 'seeds_of',
+           'summarise', 'tidy', 'trade_table', 'write_outputs', 'write_parquet', 'write_roll', 'write_trade']

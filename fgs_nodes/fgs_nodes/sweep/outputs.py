@@ -21,12 +21,15 @@ def summarise(rows: list[dict], axes: list[str]) -> list[dict]:
     """Per point of the swept values: each mode's σ̄_sci over seeds (mean, min, max, n) and the
     multi-star reduction ``1 - multi/single`` per seed (mean, min, max) [%]."""
     groups: dict = {}
+    values: dict = {}
     for r in rows:
-        k = tuple(r["params"].get(a) for a in axes)
+        v = tuple(r["params"].get(a) for a in axes)
+        k = json.dumps(v)   # a swept value may be a list (disturbance.roll_amplitudes_arcsec=[[1, 4], ...])
+        values.setdefault(k, v)
         groups.setdefault(k, {}).setdefault(r["mode"], {})[r["seed"]] = r["sigma_sci_arcsec"]
     out = []
     for k, by_mode in groups.items():
-        d = {"params": dict(zip(axes, k))}
+        d = {"params": dict(zip(axes, values[k]))}
         for mode, by_seed in by_mode.items():
             v = list(by_seed.values())
             d[mode] = {"mean": sum(v) / len(v), "min": min(v), "max": max(v), "n": len(v)}

@@ -64,7 +64,8 @@ def batches(points: list[Point], workers: int | None = None) -> list[tuple[str, 
 
 def point_metrics(metrics: dict, sc: Scenario, wall_s: float) -> dict:
     """A sweep row's metrics from a run's metrics table (the engine's, or a graph bag's evaluation: one
-    layout): σ̄_sci and each FSC's total rms [arcsec], and the run's wall time [s].
+    layout): σ̄_sci and each FSC's total rms [arcsec], the run's wall time [s], and with a roll actuator its
+    figures (``roll_actuator``, :func:`fgs_nodes.core.roll.roll_metrics`).
 
     Raises
     ------
@@ -74,6 +75,8 @@ def point_metrics(metrics: dict, sc: Scenario, wall_s: float) -> dict:
     out = {"sigma_sci_arcsec": metrics.get("sigma_sci_arcsec"),
            "fsc_rms_arcsec": {c: v["total_arcsec"] for c, v in metrics.get("fsc_rms", {}).items()},
            "wall_s": wall_s}
+    if "roll_actuator" in metrics:   # a roll loop: its travel, rate and translation-only residual (core.roll)
+        out["roll_actuator"] = metrics["roll_actuator"]
     if not (isinstance(out["sigma_sci_arcsec"], float) and math.isfinite(out["sigma_sci_arcsec"])):
         raise ValueError(f"point {sc.name} seed {sc.seed}: sigma_sci is {out['sigma_sci_arcsec']!r}")
     return out
