@@ -64,8 +64,6 @@ def structure_key(sc: Scenario) -> tuple:
 def unsupported(sc: Scenario) -> str | None:
     """Why the batch cannot run ``sc`` as the scalar engine does (None: it can)."""
     mode = sc.nodes["estimator"]["mode"]
-    if "roll_actuator" in sc.nodes:
-        return "a roll actuator"
     if mode not in HOLD_MODES:
         return f"estimator mode {mode}"
     if sc.nodes["disturbance"].get("attitude_csv"):
