@@ -214,10 +214,12 @@ class LockstepClock(FgsNode):
 
     def foreign_publishers(self) -> list[str]:
         """FGS topics with publishers that are not this run's: while probing alone, any but our own
-        /clock and /fgs/scenario; later, more than one run has (``expected_endpoints``)."""
+        /clock, /fgs/scenario and (realtime: the silent nodes' reports) /diagnostics; later, more than one run
+        has (``expected_endpoints``)."""
         out = []
+        mine = {T.CLOCK, T.SCENARIO} | (set() if self.lockstep else {T.DIAGNOSTICS})
         for topic, (npub, _) in self.expected.items():
-            own = 1 if topic in (T.CLOCK, T.SCENARIO) else 0
+            own = 1 if topic in mine else 0
             n = self.count_publishers(T.wire(topic))
             if n > (own if self.probing else npub):
                 out.append(topic)
