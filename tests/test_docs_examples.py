@@ -110,6 +110,7 @@ def _run(block, cwd):
         assert r.returncode == 0, (f'{block.where()} ({block.lang}) exited {r.returncode} after '
                                    f'{time.monotonic() - t0:.1f} s:\n{block.script()}\n--- stdout:\n'
                                    f'{r.stdout[-3000:]}\n--- stderr:\n{r.stderr[-3000:]}')
+        print(f'{block.where()}: {time.monotonic() - t0:.1f} s', file=sys.__stderr__)   # with -s: where the time goes
     finally:
         lease.release()
 
