@@ -57,6 +57,12 @@ def pytest_collection_finish(session):
 
 
 ROS_FREE_CORE_RUN = 'tests/test_import_layers.py::test_core_tests_run_without_ros'
+# the files that take longest (make test PYTEST_ARGS=--durations=40), started first so that pytest-xdist's
+# workers do not end on one of them alone; a scheduling hint only (a file not listed runs after these)
+LONG_FILES_FIRST = ('tests/test_import_layers.py', 'tests/graph/test_graph_bad_input.py', 'tests/test_docs_examples.py',
+                    'tests/test_results_unchanged.py', 'tests/graph/test_graph_split.py', 'tests/graph/test_graph_crash.py',
+                    'tests/evaluate/test_evaluate.py', 'tests/graph/test_graph_liveness.py',
+                    'tests/graph/test_graph_realtime.py', 'tests/graph/test_graph_lockstep.py')
 
 
 @pytest.hookimpl(trylast=True)   # after -k / -m have deselected theirs: only what is really to run counts
@@ -64,11 +70,12 @@ def pytest_collection_modifyitems(config, items):
     """tests/core runs once a session. When :data:`ROS_FREE_CORE_RUN` is to run too, it runs the whole of tests/core
     in a fresh interpreter with rclpy and fgs_msgs unimportable (the stricter check), so tests/core's own items are
     deselected here rather than run a second time (about 90 s of CI); ``pytest tests/core`` still runs them here.
-    The ROS-free run, the suite's longest test, is put first: under pytest-xdist it starts on one worker while
-    the others take the rest."""
+    The ROS-free run, the suite's longest test, is put first, then :data:`LONG_FILES_FIRST`: under pytest-xdist
+    they start on the workers while the short files fill in after them."""
+    order = {name: i for i, name in enumerate(LONG_FILES_FIRST)}
+    items.sort(key=lambda item: (item.nodeid != ROS_FREE_CORE_RUN, order.get(item.nodeid.split('::')[0], len(order))))
     if not any(item.nodeid == ROS_FREE_CORE_RUN for item in items):
         return
-    items.sort(key=lambda item: item.nodeid != ROS_FREE_CORE_RUN)   # the longest test starts first (pytest-xdist)
     prefix = os.path.relpath(CORE_TESTS_DIR, str(config.rootpath)).replace(os.sep, '/') + '/'
     core = [item for item in items if item.nodeid.startswith(prefix)]
     if core:
