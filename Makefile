@@ -15,7 +15,8 @@ FGS_SYSTEM_ROS ?= 0
 export FGS_SYSTEM_ROS
 PYTEST_ARGS ?=
 # pytest-xdist workers (the suite's graph runs wait on the wall clock as much as they compute: one more worker
-# than cores keeps both busy); each test file stays on one worker (its module fixtures run once)
+# than cores keeps both busy); each test file stays on one worker (its module fixtures run once). The tests
+# marked realtime (wall-clock rates and latencies) run after them, one at a time.
 PYTEST_WORKERS ?= 3
 DEMO_DURATION_S ?=
 ENV := . ros2_ws/env.sh
@@ -31,9 +32,12 @@ setup:
 
 test: setup
 	@echo "==> make test: pytest tests/ in the ros2_ws/env.sh environment"
-	@$(ENV); rc=0; python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS) || rc=$$?; \
-	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests -- failing" >&2; exit 1; fi; \
-	exit $$rc
+	@$(ENV); rc1=0; rc2=0; \
+	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile -m 'not realtime' $(PYTEST_ARGS) || rc1=$$?; \
+	echo "==> make test: the wall-clock (realtime-marked) tests, one at a time"; \
+	python -m pytest tests -m realtime $(PYTEST_ARGS) || rc2=$$?; \
+	if [ $$rc1 -eq 5 ] && [ $$rc2 -eq 5 ]; then echo "make test: pytest collected no tests -- failing" >&2; exit 1; fi; \
+	for rc in $$rc1 $$rc2; do if [ $$rc -ne 0 ] && [ $$rc -ne 5 ]; then exit $$rc; fi; done
 
 demo: setup
 	@echo "==> make demo: the SuperBIT single- vs multi-star study on the ROS 2 node graph (lockstep, 300 s each,"

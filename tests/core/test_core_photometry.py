@@ -61,6 +61,11 @@ def test_centroid_noise_by_hand():
     assert P.centroid_sigma_px(1e4, 1.0, 15.0) == pytest.approx(0.01061874, abs=1e-8)
     # photon-noise limit: sigma = s_a / sqrt(N) = sqrt(4.0833333) / 100 = 0.0202073 (s = 2 px, no background)
     assert P.centroid_sigma_px(1e4, 2.0, 0.0) == pytest.approx(math.sqrt(4 + 1 / 12) / 100, rel=1e-15)
+    # a star of almost no electrons (a flux event's factor of 1e-232): N^2 underflows to 0; sigma is infinite,
+    # not a ZeroDivisionError (found by tests/core/test_core_scenario_fuzz.py)
+    assert P.centroid_sigma_px(1e-200, 1.0, 15.0) == math.inf
+    assert P.centroid_sigma_px(1e-100, 1.0, 15.0) == pytest.approx(
+        math.sqrt(sa2 / 1e-100 + 8 * math.pi * sa2 ** 2 * 15.0 / 1e-200), rel=1e-15)
 
 
 @pytest.mark.parametrize("s_px", [3.0, 5.0])

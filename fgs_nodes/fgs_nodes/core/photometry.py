@@ -194,7 +194,10 @@ def centroid_sigma_px(star_e: float, psf_sigma_px: float, background_var_e2_per_
     s = _check("psf_sigma_px", psf_sigma_px, low_open=True)
     b2 = _check("background_var_e2_per_px", background_var_e2_per_px)
     sa2 = s * s + 1.0 / 12.0
-    return math.sqrt(sa2 / n + 8.0 * math.pi * sa2 * sa2 * b2 / (n * n))
+    nn = n * n
+    if nn == 0.0:   # N < 1e-162 e-: N² underflows; the same sum factored (an infinite sigma for a star that is not there)
+        return math.sqrt(sa2 / n * (1.0 + 8.0 * math.pi * sa2 * b2 / n))
+    return math.sqrt(sa2 / n + 8.0 * math.pi * sa2 * sa2 * b2 / nn)
 
 
 def centroid_crb_px(star_e: float, psf_sigma_px: float, background_var_e2_per_px: float, *,
