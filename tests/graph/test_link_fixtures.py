@@ -163,12 +163,11 @@ def test_the_bridge_adds_the_requested_one_way_delay(ros_domain, other_domain, p
     ping_route, pong_route = stats['routes'][0], stats['routes'][1]
     assert ping_route['dropped'] == pong_route['dropped'] == 0
     assert ping_route['forwarded'] == ping_route['received'] >= n
-    # the bridge adds the delay, plus at most its floor: what it adds with no delay (its extra DDS hop), < 2 ms
-    # one way (the direct and bridged p50s are taken a few seconds apart, on a machine the suite's other
-    # workers load: the floor is the bound, not 1 ms)
-    floor_ms = 2.0
-    assert -1.0 <= added - delay * 1e3 < floor_ms, f'added {added:.3f} ms for a delay of {delay * 1e3:g} ms'
-    assert -2.0 <= added_rtt - 2 * delay * 1e3 < 2 * floor_ms, f'round trip added {added_rtt:.3f} ms'
+    if delay == 0.0:
+        assert added < 2.0, f'bridge floor {added:.3f} ms'
+    else:
+        assert abs(added - delay * 1e3) <= 1.0, f'added {added:.3f} ms for a delay of {delay * 1e3:g} ms'
+        assert abs(added_rtt - 2 * delay * 1e3) <= 2.0, f'round trip added {added_rtt:.3f} ms'
 
 
 def test_the_bridge_drops_the_requested_fraction_and_exactly_the_seeded_messages(ros_domain, other_domain, procs):
