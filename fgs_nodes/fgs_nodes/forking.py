@@ -120,12 +120,11 @@ def serve(fd: int) -> int:
         _setproctitle(f'fgs_forkserver {fd}')   # its name in ps (a node's parent)
     except ImportError:  # pragma: no cover - pinned in requirements.txt
         _setproctitle = None
-    failed = {}
     for name in PRELOAD:
         try:
             importlib.import_module(name)
         except Exception as exc:   # the node imports it again, and says what is wrong itself
-            failed[name] = f'{type(exc).__name__}: {exc}'
+            print(f'fgs_forkserver: not preloaded: {name}: {type(exc).__name__}: {exc}', file=sys.stderr)
     wake_r, wake_w = os.pipe()
     os.set_blocking(wake_r, False)
     os.set_blocking(wake_w, False)
@@ -134,7 +133,7 @@ def serve(fd: int) -> int:
     me = os.getpid()
     sys.stdout.flush()
     sys.stderr.flush()
-    _send(sock, {'op': 'ready', 'pid': me, 'failed': failed})
+    _send(sock, {'op': 'ready', 'pid': me})
     sel = selectors.DefaultSelector()
     sel.register(sock, selectors.EVENT_READ)
     sel.register(wake_r, selectors.EVENT_READ)

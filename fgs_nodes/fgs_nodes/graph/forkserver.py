@@ -115,7 +115,6 @@ class ForkServer:
         self._early_exits: dict[int, int] = {}
         self.lost = False
         self.pid: Optional[int] = None
-        self.failed: dict = {}
         self.log_hint = str(log_path)   # where its log is once the run is over
         try:
             self.process = NodeProcess(SERVER_NAME, [node_interpreter(), '-m', SERVER_MODULE, theirs.fileno()],
@@ -166,15 +165,14 @@ class ForkServer:
                 raise RuntimeError(f'the fork server exited (code {self.process.poll()}); its log: {self.log_hint}')
             return self._replies.pop(0)
 
-    def wait_ready(self, timeout_s: float = 60.0) -> dict:
-        """Block until the server has preloaded (its first message); the ``ready`` message."""
+    def wait_ready(self, timeout_s: float = 60.0) -> int:
+        """Block until the server has preloaded (its first message); its pid."""
         if self.pid is None:
             msg = self._next_reply(timeout_s)
             if msg.get('op') != 'ready':
                 raise RuntimeError(f'the fork server said {msg!r} before it was ready')
             self.pid = msg['pid']
-            self.failed = msg.get('failed', {})
-        return {'pid': self.pid, 'failed': self.failed}
+        return self.pid
 
     def popen(self, exe: str, argv, *, env: dict, cwd: Optional[str] = None, cpus=(), pass_fds=(),
               timeout_s: float = 60.0) -> ForkedPopen:
