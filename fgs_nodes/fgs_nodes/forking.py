@@ -33,6 +33,13 @@ PRELOAD = ('numpy', 'yaml', 'fgs_nodes.trace', 'fgs_nodes.topics', 'fgs_nodes.cd
            'fgs_nodes.bag')
 FORKED = tuple(name for name in CONSOLE_SCRIPTS if name not in ('fgs', 'fgs_probe'))   # the executables it starts
 PR_SET_PDEATHSIG = 1
+try:
+    _libc = ctypes.CDLL(None, use_errno=True)
+    _prctl, _c_signal = _libc.prctl, _libc.signal  # resolved here, not in a forked child
+    _c_signal.restype = ctypes.c_void_p
+    _c_signal.argtypes = (ctypes.c_int, ctypes.c_void_p)
+except (OSError, AttributeError):  # pragma: no cover - not Linux
+    _prctl = _c_signal = None
 _setproctitle = None   # setproctitle.setproctitle, set up in :func:`serve`
 
 
@@ -63,7 +70,8 @@ def _become_node(req: dict, fds: list, server_pid: int) -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)   # as a fresh interpreter has it
         signal.pthread_sigmask(signal.SIG_SETMASK, ())
         os.setsid()
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if _prctl is not None:
+            _prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
         if os.getppid() != server_pid:   # the server died between the fork and the prctl
             os._exit(128 + int(signal.SIGTERM))
         out, keep = fds[0], fds[1:]

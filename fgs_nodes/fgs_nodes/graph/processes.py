@@ -14,7 +14,6 @@ the tests. No rclpy here: this module only spawns processes.
 """
 from __future__ import annotations
 
-import ctypes
 import os
 import queue
 import signal
@@ -25,6 +24,7 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable, Optional
 
+from ..forking import PR_SET_PDEATHSIG, _c_signal, _prctl   # libc's prctl and signal, resolved once
 from .domain import DomainLease
 from .specs import NodeSpec, node_command, write_params
 
@@ -41,14 +41,6 @@ def _signal_group(popen: subprocess.Popen, sig: int) -> None:
             pass
 
 
-PR_SET_PDEATHSIG = 1
-try:
-    _libc = ctypes.CDLL(None, use_errno=True)
-    _prctl, _c_signal = _libc.prctl, _libc.signal  # resolved here, not in the forked child
-    _c_signal.restype = ctypes.c_void_p
-    _c_signal.argtypes = (ctypes.c_int, ctypes.c_void_p)
-except (OSError, AttributeError):  # pragma: no cover - not Linux
-    _prctl = _c_signal = None
 
 
 def _die_with_launcher(launcher_pid: int, cpus=()) -> Callable[[], None]:
