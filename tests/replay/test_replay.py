@@ -61,8 +61,7 @@ class Listener:
         self.got = {t: [] for t in topics}
         self.lock = threading.Lock()
         q = qos or QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        for t in topics:
-            self.node.create_subscription(msg_type or String, t, self._cb(t), q)
+        self.subs = {t: self.node.create_subscription(msg_type or String, t, self._cb(t), q) for t in topics}
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self._stop = False
@@ -260,6 +259,9 @@ def test_start_paused_step_resume_and_clock(tmp_path, procs, ros_domain, listene
     lst.th.join(timeout=2)   # the test thread spins the listener's executor from here on
     assert _call(ctx, '/replay/is_paused').success
     assert lst.count(TOPIC) == 0
+    # /clock is best effort and the player waits only for its data topics' subscribers: the clock listener is to
+    # have matched the player's /clock before the 0.5 s of playing (under load its discovery can take seconds)
+    wait_for(lambda: clk.subs['/clock'].get_publisher_count() >= 1, 30, "the /clock listener to match the player")
     for _ in range(3):
         assert _call(ctx, '/replay/step').success
     wait_for(lambda: (lst.ex.spin_once(timeout_sec=0.02), lst.count(TOPIC) >= 3)[1], 5, '3 stepped messages')
