@@ -16,8 +16,11 @@ export FGS_SYSTEM_ROS
 PYTEST_ARGS ?=
 # pytest-xdist workers (the suite's graph runs wait on the wall clock as much as they compute: one more worker
 # than cores keeps both busy); each test file stays on one worker (its module fixtures run once). The tests
-# marked realtime (wall-clock rates and latencies) run after them, one at a time.
+# marked realtime (wall-clock rates and latencies) run after them, one at a time; beside those, the tests marked
+# background (CPU only: no graph, no clock) run at idle CPU priority in the cores' time the realtime runs leave.
 PYTEST_WORKERS ?= 3
+BACKGROUND_WORKERS ?= 2
+IDLE_PRIORITY := $(shell command -v chrt >/dev/null 2>&1 && echo 'chrt --idle 0' || echo 'nice -n 19')
 DEMO_DURATION_S ?=
 ENV := . ros2_ws/env.sh
 
@@ -32,12 +35,16 @@ setup:
 
 test: setup
 	@echo "==> make test: pytest tests/ in the ros2_ws/env.sh environment"
-	@$(ENV); rc1=0; rc2=0; \
-	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile -m 'not realtime' $(PYTEST_ARGS) || rc1=$$?; \
-	echo "==> make test: the wall-clock (realtime-marked) tests, one at a time"; \
+	@$(ENV); rc1=0; rc2=0; rc3=0; bg=$$(mktemp -d); \
+	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile -m 'not realtime and not background' $(PYTEST_ARGS) || rc1=$$?; \
+	echo "==> make test: the wall-clock (realtime) tests one at a time; beside them, at idle CPU priority"; \
+	echo "    ($(IDLE_PRIORITY)), the CPU-only (background) tests: their output follows"; \
+	( $(IDLE_PRIORITY) python -m pytest tests -n $(BACKGROUND_WORKERS) --dist loadfile -m background $(PYTEST_ARGS) \
+	  > $$bg/out 2>&1; echo $$? > $$bg/rc ) & \
 	python -m pytest tests -m realtime $(PYTEST_ARGS) || rc2=$$?; \
-	if [ $$rc1 -eq 5 ] && [ $$rc2 -eq 5 ]; then echo "make test: pytest collected no tests -- failing" >&2; exit 1; fi; \
-	for rc in $$rc1 $$rc2; do if [ $$rc -ne 0 ] && [ $$rc -ne 5 ]; then exit $$rc; fi; done
+	wait; echo "==> make test: the background tests"; cat $$bg/out; rc3=$$(cat $$bg/rc); rm -rf $$bg; \
+	if [ $$rc1 -eq 5 ] && [ $$rc2 -eq 5 ] && [ $$rc3 -eq 5 ]; then echo "make test: pytest collected no tests -- failing" >&2; exit 1; fi; \
+	for rc in $$rc1 $$rc2 $$rc3; do if [ $$rc -ne 0 ] && [ $$rc -ne 5 ]; then exit $$rc; fi; done
 
 demo: setup
 	@echo "==> make demo: the SuperBIT single- vs multi-star study on the ROS 2 node graph (lockstep, 300 s each,"

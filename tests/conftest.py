@@ -65,6 +65,22 @@ LONG_FILES_FIRST = ('tests/test_import_layers.py', 'tests/graph/test_graph_bad_i
                     'tests/graph/test_graph_realtime.py', 'tests/graph/test_graph_lockstep.py')
 
 
+class _CoreIsBackground:
+    """tests/core is ROS-free and CPU only: its items are marked ``background`` before ``-m`` selects (``make
+    test`` runs them, as the ROS-free run, at idle CPU priority beside the realtime tests)."""
+
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_collection_modifyitems(self, config, items):
+        prefix = os.path.relpath(CORE_TESTS_DIR, str(config.rootpath)).replace(os.sep, '/') + '/'
+        for item in items:
+            if item.nodeid.startswith(prefix):
+                item.add_marker(pytest.mark.background)
+
+
+def pytest_configure(config):
+    config.pluginmanager.register(_CoreIsBackground(), 'fgs-core-is-background')
+
+
 @pytest.hookimpl(trylast=True)   # after -k / -m have deselected theirs: only what is really to run counts
 def pytest_collection_modifyitems(config, items):
     """tests/core runs once a session. When :data:`ROS_FREE_CORE_RUN` is to run too, it runs the whole of tests/core

@@ -218,6 +218,7 @@ def test_the_runtime_check_catches_an_indirect_ros_import(fake_package):
 
 
 @pytest.mark.timeout(900)
+@pytest.mark.background
 def test_core_tests_run_without_ros():
     """tests/core needs no ROS at all: with rclpy and fgs_msgs made unimportable, it still passes. This is where a
     session that selects this test runs tests/core (tests/conftest.py deselects its items from the session: the
@@ -235,7 +236,9 @@ def test_core_tests_run_without_ros():
     (['tests/core', 'tests/test_import_layers.py'], False),         # the ROS-free run is selected: it runs tests/core
     (['tests/core', 'tests/test_import_layers.py', '-k', 'gate'], True),   # -k leaves it out: tests/core's gate tests
     (['tests/core/test_core_gate.py'], True),
-], ids=['with-the-ros-free-run', 'k-gate', 'core-file'])
+    (['tests/core', 'tests/test_import_layers.py', '-m', 'not realtime and not background'], None),   # make test's first part
+    (['tests/core', 'tests/test_import_layers.py', '-m', 'background'], False),   # make test's idle-priority part
+], ids=['with-the-ros-free-run', 'k-gate', 'core-file', 'not-background', 'background'])
 def test_tests_core_runs_once_either_here_or_without_ros(args, core_here):
     """tests/conftest.py: a session runs tests/core's items itself exactly when the ROS-free run is not in it
     (``make test`` collects all of tests/, of which these two are what the hook looks at)."""
@@ -244,6 +247,9 @@ def test_tests_core_runs_once_either_here_or_without_ros(args, core_here):
     ids = [line for line in p.stdout.splitlines() if '::' in line]
     core = [i for i in ids if i.startswith('tests/core/')]
     ros_free = 'tests/test_import_layers.py::test_core_tests_run_without_ros' in ids
+    if core_here is None:   # neither: tests/core runs in the background part, as the ROS-free run
+        assert not core and not ros_free and ids, ids[:5]
+        return
     assert ros_free != core_here, ids[:5]
     assert bool(core) == core_here, (len(core), ids[:5])
     if core_here:

@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+
 REPO = Path(__file__).resolve().parents[1]
 
 

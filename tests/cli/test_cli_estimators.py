@@ -16,6 +16,8 @@ from fgs_nodes.core.params import ESTIMATOR_MODES, PROJECTIONS
 from fgs_nodes.core.scenario import from_document, load_scenario
 from fgs_nodes.study import ESTIMATOR_GEOMETRIES, mode_scenarios, requirement
 
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+
 REPO = Path(__file__).resolve().parents[2]
 SCEN = REPO / "scenarios"
 DURATION_S = 10.0   # [s] the table is the engine's run whatever the length; rigid beats multi by far at any length

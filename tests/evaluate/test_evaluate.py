@@ -13,6 +13,8 @@ from fgs_nodes.bag import read_bag, typestore, write_result
 from fgs_nodes.core.timebase import ns_from_s, stamp_from_s
 from fgs_nodes.evaluate import bagmetrics, report
 
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCEN = os.path.join(REPO, "scenarios")
 DURATION_S = 20.0

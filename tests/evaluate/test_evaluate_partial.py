@@ -25,6 +25,8 @@ from fgs_nodes.bag.files import atomic_write_text
 from fgs_nodes.cli import main as fgs
 from fgs_nodes.evaluate import bagmetrics
 
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+
 DURATION_S = 20.0
 
 

@@ -42,9 +42,6 @@ SIM = 'recorder,disturbance,optics_plant,fsc1,fsc2,lockstep_clock'
 LOCKSTEP_S = 10.0
 REALTIME_S = 8.0
 
-pytestmark = [pytest.mark.realtime]
-
-
 def _split(link):
     return [f"{SIM}@{' '.join(link.prefix('a'))}", f"{FLIGHT}@{' '.join(link.prefix('b'))}"]
 
@@ -73,6 +70,7 @@ def test_lockstep_split_across_two_hosts_equals_the_engine(tmp_path, ros_domain,
     assert after['tx_bytes'] - before['tx_bytes'] > 200_000 and after['rx_bytes'] - before['rx_bytes'] > 100_000
 
 
+@pytest.mark.realtime
 def test_realtime_split_across_two_hosts(tmp_path, ros_domain, netns_link):
     s = run_scenario(SCENARIO, out_dir=tmp_path / 'run', time_mode='realtime', duration_s=REALTIME_S,
                      domain_id=ros_domain, progress=False, timeout_s=180, split=_split(netns_link))
@@ -120,6 +118,7 @@ def flight_domain():
         lease.release()
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize('delay_s,drop', [(0.002, 0.0), (0.010, 0.0), (0.010, 0.01)])
 def test_realtime_split_over_a_delaying_lossy_link(tmp_path, procs, ros_domain, flight_domain, delay_s, drop):
     routes = _routes(['fsc1', 'fsc2'], drop)
