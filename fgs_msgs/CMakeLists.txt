@@ -13,6 +13,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FsmCommand.msg"
   "msg/FsmState.msg"
   "msg/PlantTruth.msg"
+  "msg/RollCommand.msg"
+  "msg/RollState.msg"
   "msg/StepAck.msg"
   "msg/StepBlock.msg"
   DEPENDENCIES std_msgs builtin_interfaces

@@ -35,7 +35,7 @@ def test_prefixes_resolve():
         assert os.path.isfile(os.path.join(get_package_share_directory(pkg), 'package.xml'))
     share = get_package_share_directory('fgs_msgs')
     for name in ('Centroid', 'Attitude', 'PlantTruth', 'Estimate', 'FsmCommand',
-                 'FsmState', 'StepAck'):
+                 'FsmState', 'RollCommand', 'RollState', 'StepAck'):
         assert os.path.isfile(os.path.join(share, 'msg', name + '.msg')), name
 
 

@@ -68,6 +68,17 @@ def test_every_reader_gives_the_fields_rclpy_serialised(frame_id, names):
     _assert_view(cdr.estimate(serialize_message(e)),
                  dict(sec=e.header.stamp.sec, nanosec=e.header.stamp.nanosec, step=e.step, mode=e.mode,
                       valid=e.valid, x_mm=e.x_mm, y_mm=e.y_mm))
+    e.roll_rad, e.roll_valid = float(_floats(rng, 1)[0]), bool(rng.random() < 0.5)
+    _assert_view(cdr.estimate_roll(serialize_message(e)),
+                 dict(sec=e.header.stamp.sec, nanosec=e.header.stamp.nanosec, step=e.step, roll_rad=e.roll_rad,
+                      roll_valid=e.roll_valid))
+    r = M.RollState()
+    _header(r, rng, frame_id)
+    r.step = int(rng.integers(0, 2**40))
+    r.roll_rad, r.position_rad, r.rate_rad_per_s = _floats(rng, 3)
+    _assert_view(cdr.roll_state(serialize_message(r)),
+                 dict(sec=r.header.stamp.sec, nanosec=r.header.stamp.nanosec, step=r.step, roll_rad=r.roll_rad,
+                      position_rad=r.position_rad, rate_rad_per_s=r.rate_rad_per_s))
     t = M.PlantTruth()
     _header(t, rng, frame_id)
     t.step = int(rng.integers(0, 2**40))
@@ -101,14 +112,15 @@ def test_big_endian_cdr_is_read_as_well(frame_id):
                                                                                                      3.0)
 
 
-@pytest.mark.parametrize('reader', [cdr.attitude, cdr.fsm_state, cdr.estimate, cdr.plant_truth])
+@pytest.mark.parametrize('reader', [cdr.attitude, cdr.fsm_state, cdr.estimate, cdr.estimate_roll, cdr.roll_state,
+                                    cdr.plant_truth])
 def test_truncated_bytes_are_a_cdr_error_not_a_wrong_value(reader):
     t = M.PlantTruth()
     t.header.frame_id = 'focal_plane'
     t.camera_names = ['fsc1', 'fsc2']
     t.camera_x_mm, t.camera_y_mm = [0.1, 0.2], [0.3, 0.4]
     full = {cdr.attitude: M.Attitude(), cdr.fsm_state: M.FsmState(), cdr.estimate: M.Estimate(),
-            cdr.plant_truth: t}[reader]
+            cdr.estimate_roll: M.Estimate(), cdr.roll_state: M.RollState(), cdr.plant_truth: t}[reader]
     full.header.frame_id = 'focal_plane'
     raw = serialize_message(full)
     reader(raw)
@@ -142,11 +154,16 @@ def test_every_encoder_gives_bytes_rclpy_reads_back_as_the_fields(frame_id, name
           dict(step=step, tip_rad=f[0], tilt_rad=f[1]))
     check(cdr.FixedEncoder(frame_id, 'Q4d').pack(sec, ns, step, *f), M.FsmCommand,
           dict(step=step, tip_rad=f[0], tilt_rad=f[1], integral_x_mm_s=f[2], integral_y_mm_s=f[3]))
+    check(cdr.FixedEncoder(frame_id, 'Q3d?').pack(sec, ns, step, *f[:3], True), M.RollCommand,
+          dict(step=step, roll_command_rad=f[0], roll_error_rad=f[1], integral_rad_s=f[2], held=True))
+    check(cdr.FixedEncoder(frame_id, 'Q3d').pack(sec, ns, step, *f[:3]), M.RollState,
+          dict(step=step, roll_rad=f[0], position_rad=f[1], rate_rad_per_s=f[2]))
     w, a = _floats(rng, len(names)), _floats(rng, len(names))
     raw = cdr.EstimateEncoder(frame_id, names).pack(sec, ns, step, 2, True, f[0], f[1], w, a, f[2], True)
     check(raw, M.Estimate, dict(step=step, mode=2, valid=True, x_mm=f[0], y_mm=f[1], camera_names=list(names),
                                 weights=w, ages_s=a, roll_rad=f[2], roll_valid=True))
     _assert_view(cdr.estimate(raw), dict(sec=sec, nanosec=ns, step=step, mode=2, valid=True, x_mm=f[0], y_mm=f[1]))
+    _assert_view(cdr.estimate_roll(raw), dict(sec=sec, nanosec=ns, step=step, roll_rad=f[2], roll_valid=True))
     for n_sci in (0, 1, 16):
         x, y, sx, sy = (_floats(rng, k) for k in (len(names), len(names), n_sci, n_sci))
         raw = cdr.PlantTruthEncoder(frame_id, names, n_sci).pack(sec, ns, step, f[0], f[1], x, y, sx, sy, f[3],

@@ -31,6 +31,7 @@ _U32 = {'<': struct.Struct('<I'), '>': struct.Struct('>I')}
 _STAMP = {'<': struct.Struct('<iI'), '>': struct.Struct('>iI')}
 _STEP_2D = {'<': struct.Struct('<Q2d'), '>': struct.Struct('>Q2d')}           # step, two float64
 _STEP_3D = {'<': struct.Struct('<Q3d'), '>': struct.Struct('>Q3d')}           # step, three float64
+_F64_BOOL = {'<': struct.Struct('<d?'), '>': struct.Struct('>d?')}              # float64, bool
 _STEP_MODE_VALID_2D = {'<': struct.Struct('<QBB6x2d'), '>': struct.Struct('>QBB6x2d')}
 
 
@@ -107,6 +108,25 @@ class EstimateView(NamedTuple):
     y_mm: float
 
 
+class EstimateRollView(NamedTuple):
+    """The fields of a raw ``fgs_msgs/Estimate`` the roll actuator uses: its step and roll (the rest is not kept)."""
+    sec: int
+    nanosec: int
+    step: int
+    roll_rad: float
+    roll_valid: bool
+
+
+class RollStateView(NamedTuple):
+    """The fields of a raw ``fgs_msgs/RollState`` (all of them but ``header.frame_id``)."""
+    sec: int
+    nanosec: int
+    step: int
+    roll_rad: float
+    position_rad: float
+    rate_rad_per_s: float
+
+
 class PlantTruthView(NamedTuple):
     """The fields of a raw ``fgs_msgs/PlantTruth`` a camera uses (the science stars and roll sensor are not read)."""
     sec: int
@@ -138,6 +158,27 @@ def estimate(raw: bytes) -> EstimateView:
     e, sec, ns, o = _after_header(raw)
     (step, mode, valid, x, y), _ = _fixed(_STEP_MODE_VALID_2D, raw, o, e, 'Estimate')
     return EstimateView(sec, ns, step, mode, bool(valid), x, y)
+
+
+def estimate_roll(raw: bytes) -> EstimateRollView:
+    """A raw ``fgs_msgs/Estimate``'s step and roll (past its input arrays; raises :class:`CdrError` when too
+    short)."""
+    e, sec, ns, o = _after_header(raw)
+    (step, _mode, _valid, _x, _y), o = _fixed(_STEP_MODE_VALID_2D, raw, o, e, 'Estimate')
+    n, o = _u32(raw, o, e)
+    for _ in range(n):
+        _name, o = _string(raw, o, e)
+    _w, o = _f64_sequence(raw, o, e)
+    _a, o = _f64_sequence(raw, o, e)
+    (roll, roll_valid), _ = _fixed(_F64_BOOL, raw, o, e, 'Estimate')
+    return EstimateRollView(sec, ns, step, roll, bool(roll_valid))
+
+
+def roll_state(raw: bytes) -> RollStateView:
+    """A raw ``fgs_msgs/RollState`` (raises :class:`CdrError` when too short)."""
+    e, sec, ns, o = _after_header(raw)
+    v, _ = _fixed(_STEP_3D, raw, o, e, 'RollState')
+    return RollStateView(sec, ns, *v)
 
 
 def _f64_sequence(raw: bytes, o: int, e: str) -> tuple[tuple[float, ...], int]:
@@ -261,7 +302,8 @@ class _Piece:
 
 class FixedEncoder:
     """A message that is ``std_msgs/Header`` then fixed-size fields: Attitude ``('Q3d')``, FsmState ``('Q2d')``,
-    FsmCommand ``('Q4d')``; ``frame_id`` is the node's, the same every message.
+    FsmCommand ``('Q4d')``, RollCommand ``('Q3d?')``, RollState ``('Q3d')``; ``frame_id`` is the node's, the same
+    every message.
 
     ``pack(sec, nanosec, *fields)`` gives the CDR bytes to publish (``Publisher.publish`` takes bytes as they are).
     """

@@ -15,6 +15,7 @@ CONSOLE_SCRIPTS = {
     'estimator': 'fgs_nodes.nodes.estimator:main',
     'gyro': 'fgs_nodes.nodes.gyro:main',
     'fsm_controller': 'fgs_nodes.nodes.fsm_controller:main',
+    'roll_actuator': 'fgs_nodes.nodes.roll_actuator:main',
     'recorder': 'fgs_nodes.nodes.recorder:main',
     'lockstep_clock': 'fgs_nodes.nodes.lockstep_clock:main',
     'foxglove_bridge': 'fgs_nodes.nodes.foxglove_bridge:main',

@@ -29,6 +29,8 @@ PLANT_TRUTH = '/fgs/plant/truth'
 ESTIMATE = '/fgs/estimator/estimate'
 FSM_COMMAND = '/fgs/fsm/command'
 FSM_STATE = '/fgs/fsm/state'
+ROLL_COMMAND = '/fgs/roll/command'   # the roll actuator node's PI roll command (a scenario with a roll_actuator block)
+ROLL_STATE = '/fgs/roll/state'       # its applied roll angle (what the plant applies)
 LOCKSTEP_ACK = '/fgs/lockstep/ack'
 CLOCK = '/clock'
 SCENARIO = '/fgs/scenario'
@@ -47,6 +49,7 @@ GRAPH_ALIVE = '/fgs/graph/alive'  # every node's heartbeat (std_msgs/String, JSO
 ALIVE_PERIOD_S = 0.25   # [s] the heartbeat's period
 
 STEP_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, FSM_COMMAND, FSM_STATE)  # one message per step (K per run)
+ROLL_TOPICS = (ROLL_COMMAND, ROLL_STATE)   # per-step too, in a run with a roll actuator (:func:`step_topics`)
 """lockstep: the messages of :data:`STEP_TOPICS` travel in blocks, runs of consecutive steps as one
 ``fgs_msgs/StepBlock`` sample on :func:`block_topic` (``/fgs/plant/truth/block``): each node sends at the end of
 a callback every step it computed in it, and between two camera frames the loop has nothing to wait for, so a
@@ -58,7 +61,13 @@ with no science stars: the fields up to ``camera_y_mm`` as in the full one, the 
 waits for the cameras' truth only; the science stars are traced after it goes out, while the cameras work. Not
 recorded (the bag has the full PlantTruth on :data:`PLANT_TRUTH`); realtime has no such topic (the cameras read
 PlantTruth)."""
-BLOCK_TOPICS = STEP_TOPICS + (CAMERA_TRUTH,)  # lockstep: the topics that travel in blocks (per-step: K per run)
+BLOCK_TOPICS = STEP_TOPICS + ROLL_TOPICS + (CAMERA_TRUTH,)  # lockstep: the topics that travel in blocks (K per run)
+
+
+def step_topics(roll: bool = False) -> tuple[str, ...]:
+    """The per-step topics of a run (one message per step, K per run): :data:`STEP_TOPICS`, and with a roll
+    actuator (``roll``) :data:`ROLL_TOPICS`."""
+    return STEP_TOPICS + (ROLL_TOPICS if roll else ())
 
 
 def block_topic(topic: str) -> str:
@@ -78,7 +87,7 @@ RECORDER_ACK_EVERY = 10    # recorder reports its progress every N steps
 CLOCK_EVERY_STEPS = 50     # lockstep /clock ticks at every 50th completed step (and at the end)
 MAX_STEP_GAP = 100         # realtime: a per-step message whose step jumps further ahead is rejected
 DIAGNOSTICS_EVERY_STEPS = 100  # each checking node publishes its counts every 100th step (and at the last)
-DIAGNOSTIC_NODES = ('optics_plant', 'estimator', 'fsm_controller')  # + every camera
+DIAGNOSTIC_NODES = ('optics_plant', 'estimator', 'fsm_controller')  # + every camera (and a roll actuator)
 
 
 _NS_SEGMENT = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
@@ -147,9 +156,10 @@ def diagnostics_steps(n_steps: int) -> list[int]:
     return out + ([n_steps - 1] if n_steps and (not out or out[-1] != n_steps - 1) else [])
 
 
-def diagnostic_nodes(cameras) -> list[str]:
-    """The nodes that check what they receive and publish their counts on /diagnostics."""
-    return [*DIAGNOSTIC_NODES, *cameras]
+def diagnostic_nodes(cameras, *, roll: bool = False) -> list[str]:
+    """The nodes that check what they receive and publish their counts on /diagnostics (with a roll actuator,
+    ``roll``, keyword only: ``roll_actuator`` too)."""
+    return [*DIAGNOSTIC_NODES, *cameras, *(('roll_actuator',) if roll else ())]
 
 
 def centroid_topic(camera: str) -> str:
@@ -164,6 +174,8 @@ MSG_TYPES = {
     ESTIMATE: 'fgs_msgs/msg/Estimate',
     FSM_COMMAND: 'fgs_msgs/msg/FsmCommand',
     FSM_STATE: 'fgs_msgs/msg/FsmState',
+    ROLL_COMMAND: 'fgs_msgs/msg/RollCommand',
+    ROLL_STATE: 'fgs_msgs/msg/RollState',
     LOCKSTEP_ACK: 'fgs_msgs/msg/StepAck',
     CLOCK: 'rosgraph_msgs/msg/Clock',
     SCENARIO: 'std_msgs/msg/String',
@@ -174,7 +186,7 @@ MSG_TYPES = {
 CENTROID_TYPE = 'fgs_msgs/msg/Centroid'
 
 SENSOR_TOPICS = (ATTITUDE, PLANT_TRUTH, ESTIMATE, GYRO)  # + centroid topics
-COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS, APPLIED_PARAMETERS, RECORDER_PROGRESS)
+COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, ROLL_COMMAND, ROLL_STATE, LOCKSTEP_ACK, CLOCK, DIAGNOSTICS, APPLIED_PARAMETERS, RECORDER_PROGRESS)
 
 
 VIEWER_NODE = 'foxglove_bridge'   # the Foxglove bridge (fgs run --foxglove): an observer of the graph
@@ -191,9 +203,10 @@ def viewed_topics(cameras) -> dict[str, str]:
     return out
 
 
-def all_topics(cameras) -> dict[str, str]:
-    """``{topic: type}`` of every FGS topic for these cameras (what the recorder records)."""
-    out = dict(MSG_TYPES)
+def all_topics(cameras, *, roll: bool = False) -> dict[str, str]:
+    """``{topic: type}`` of every FGS topic for these cameras (what the recorder records); the
+    :data:`ROLL_TOPICS` only with a roll actuator (``roll``, keyword only)."""
+    out = {t: ty for t, ty in MSG_TYPES.items() if roll or t not in ROLL_TOPICS}
     for c in cameras:
         out[centroid_topic(c)] = CENTROID_TYPE
     return out

@@ -76,12 +76,15 @@ def test_ros_parameters_are_exactly_the_schema(path):
     for node, node_type in sc.node_types.items():
         p = sc.ros_parameters(node)
         nested = p.pop("camera", None)
-        # a kalman estimator: the plant's block (and, gyro-aided, the gyro's); the gyro: the disturbance's
-        copies = {"optics": "optics_plant", "gyro": "gyro", "disturbance": "disturbance"}
+        # a kalman estimator: the plant's block (and, gyro-aided, the gyro's); the gyro: the disturbance's; the
+        # plant: the roll actuator's, when the scenario has one
+        copies = {"optics": "optics_plant", "gyro": "gyro", "disturbance": "disturbance",
+                  "roll_actuator": "roll_actuator"}
         for key, of in copies.items():
-            block = p.pop(key, None)
+            block = p.pop(key, None) if key != "roll_actuator" or node_type == "optics_plant" else None
             expected = ((node_type == "estimator" and p["mode"] == "kalman" and (key == "optics" or p["gyro_aided"])
-                         and key != "disturbance") or (node_type == "gyro" and key == "disturbance"))
+                         and key in ("optics", "gyro")) or (node_type == "gyro" and key == "disturbance")
+                        or (node_type == "optics_plant" and key == "roll_actuator" and "roll_actuator" in sc.nodes))
             assert (block is not None) == expected, (node, key)
             if block is not None:
                 assert block == {k: v for k, v in sc.nodes[of].items() if k in params.own_table(of)}, (node, key)

@@ -6,7 +6,7 @@ import pytest
 import msg_samples
 
 EXPECTED = {'Attitude', 'Centroid', 'Estimate', 'FsmCommand', 'FsmState',
-            'PlantTruth', 'StepAck'}
+            'PlantTruth', 'RollCommand', 'RollState', 'StepAck'}
 NAMES = msg_samples.msg_names()
 
 

@@ -26,7 +26,7 @@ from .read import damage_counts, decoded, read_metadata, topic_infos
 from .recover import needs_recovery, one_warning, recover
 
 CENTROID_SUFFIX = '/centroid'
-PER_STEP = T.STEP_TOPICS + (T.SCENARIO,)
+PER_STEP = T.step_topics(roll=True) + (T.SCENARIO,)
 
 
 @dataclass
@@ -91,6 +91,12 @@ class BagData:
         ``/fgs/gyro/rate`` sample stamps, in time order (empty without a gyro).
     gyro_rate_rad_s : (J, 3) [rad/s]
         Its body rates ``angular_velocity`` (x pitch, y cross-pitch, z roll).
+    roll_command_step, roll_command_rad, roll_command_held : (R,) [-], [rad], bool
+        ``/fgs/roll/command``: the roll controller's command and whether it was held (empty without a roll
+        actuator).
+    roll_state_step, roll_state_rad, roll_state_rate_rad_per_s : (R,) [-], [rad], [rad/s]
+        ``/fgs/roll/state``: the actuator's applied image roll from step ``roll_state_step`` on (steps 1..K; r_0 is
+        ``core.roll.initial_applied_rad``) and its rate over the step before.
     """
 
     path: Path
@@ -130,6 +136,12 @@ class BagData:
     estimate_roll_valid: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))  # (K,)
     gyro_t_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))         # (J,) [s]
     gyro_rate_rad_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))  # (J, 3) [rad/s]
+    roll_command_step: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))   # (R,) [-]
+    roll_command_rad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))           # (R,) [rad]
+    roll_command_held: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))      # (R,)
+    roll_state_step: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))     # (R,) [-]
+    roll_state_rad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))             # (R,) [rad]
+    roll_state_rate_rad_per_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))  # (R,) [rad/s]
 
     @property
     def has_scenario(self) -> bool:
@@ -206,7 +218,7 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     recovered = recover(meta.folder, reason=reason).describe() if reason else None
     infos = topic_infos(meta.folder)
     damage: dict = {}
-    att, tru, est, cmd, st = [], [], [], [], []
+    att, tru, est, cmd, st, rcmd, rst = [], [], [], [], [], [], []
     cams: dict[str, list] = {}
     cam_meta: dict[str, str] = {}  # camera -> role
     scenario_yaml = None
@@ -235,6 +247,10 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
                         m.integral_y_mm_s))
         elif topic == T.FSM_STATE:
             st.append((m.step, stamp_s(m.header.stamp), m.tip_rad, m.tilt_rad))
+        elif topic == T.ROLL_COMMAND:
+            rcmd.append((m.step, stamp_s(m.header.stamp), m.roll_command_rad, bool(m.held)))
+        elif topic == T.ROLL_STATE:
+            rst.append((m.step, stamp_s(m.header.stamp), m.roll_rad, m.rate_rad_per_s))
         elif topic == T.SCENARIO:
             scenario_yaml = m.data
         elif topic == T.DIAGNOSTICS:
@@ -264,6 +280,8 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
     est = _screen(T.ESTIMATE, est, skipped, key=lambda r: (r[5].shape, r[6].shape, r[7], r[8]), finite=(2, 3, 5, 9))
     cmd = _screen(T.FSM_COMMAND, cmd, skipped, finite=(2, 3, 4, 5))
     st = _screen(T.FSM_STATE, st, skipped, finite=(2, 3))
+    rcmd = _screen(T.ROLL_COMMAND, rcmd, skipped, finite=(2,))
+    rst = _screen(T.ROLL_STATE, rst, skipped, finite=(2, 3))
     truth_names = list(tru[0][7]) if tru else []
     est_inputs = list(est[0][7]) if est else []
     est_mode = (MODES[est[-1][8]] if est[-1][8] < len(MODES) else str(est[-1][8])) if est else None
@@ -275,6 +293,8 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         ((0, 2), (0,), (0, 0), (0, 0), (0,), (0,)))
     c_step, c_t, c_ang, c_int = _by_step(cmd, (2, 2))
     s_step, s_t, s_ang = _by_step(st, (2,))
+    rc_step, _rc_t, rc_rad, rc_held = _by_step(rcmd, (1, 1))
+    rs_step, _rs_t, rs_rad, rs_rate = _by_step(rst, (1, 1))
     return BagData(
         path=meta.folder, topics={t: i.count for t, i in infos.items()},
         scenario_yaml=scenario_yaml or meta.scenario_yaml,
@@ -290,7 +310,10 @@ def read_bag(path: str | os.PathLike, *, progress=None) -> BagData:
         parameter_changes=sorted(changes, key=lambda c: c["t_s"]),
         estimate_roll_rad=e_roll.astype(float), estimate_roll_valid=e_roll_valid.astype(bool),
         gyro_t_s=np.array([g[0] for g in sorted(gyro)], dtype=float),
-        gyro_rate_rad_s=np.array([g[1:] for g in sorted(gyro)], dtype=float).reshape(-1, 3))
+        gyro_rate_rad_s=np.array([g[1:] for g in sorted(gyro)], dtype=float).reshape(-1, 3),
+        roll_command_step=rc_step, roll_command_rad=rc_rad[:, 0].astype(float),
+        roll_command_held=rc_held[:, 0].astype(bool), roll_state_step=rs_step,
+        roll_state_rad=rs_rad[:, 0].astype(float), roll_state_rate_rad_per_s=rs_rate[:, 0].astype(float))
 
 
 _VALUE_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value", 5: "byte_array_value",

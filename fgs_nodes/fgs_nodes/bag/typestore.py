@@ -16,7 +16,8 @@ from typing import NamedTuple
 
 from ..core.timebase import NS_PER_S
 
-MSG_NAMES = ('Attitude', 'Centroid', 'Estimate', 'FsmCommand', 'FsmState', 'PlantTruth', 'StepAck', 'StepBlock')
+MSG_NAMES = ('Attitude', 'Centroid', 'Estimate', 'FsmCommand', 'FsmState', 'PlantTruth', 'RollCommand', 'RollState',
+             'StepAck', 'StepBlock')
 
 
 def msg_dir() -> Path:

@@ -147,6 +147,14 @@ class RollActuator:
         return self.state
 
 
+def initial_applied_rad(params: RollParams, seed: int) -> float:
+    """``r_0`` [rad]: the applied angle at step 0, the actuator at rest plus the first draw of the seed's
+    :data:`STREAM` (what the engine's :class:`RollActuator` starts from; the node graph's plant applies it before
+    any ``RollState`` can exist)."""
+    from .rng import stream
+    return RollActuator(params, stream(seed, STREAM)).state.applied_rad
+
+
 def image_roll_per_boresight_roll(optics_params, points_mm) -> float:
     """``g`` [rad/rad]: the image roll of the equal-weight rigid fit at ``points_mm`` per boresight roll
     (:func:`fgs_nodes.core.kalman.image_jacobians`, empirical gain included; about ``−empirical_gain``)."""

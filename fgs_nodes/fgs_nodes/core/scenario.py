@@ -185,7 +185,9 @@ class Scenario:
         model) and, gyro-aided, the ``gyro`` block as ``gyro.<key>`` (rate and
         noise: the filter's process noise); the ``gyro`` node gets the
         ``disturbance`` block as ``disturbance.<key>`` (it samples the same
-        attitude the plant is driven by).
+        attitude the plant is driven by); with a ``roll_actuator`` block, the
+        ``optics_plant`` gets it as ``roll_actuator.<key>`` (where the roll
+        actuator's angle acts, and its initial angle).
         """
         p = copy.deepcopy(self.nodes[node])
         if node in ("optics_plant", "estimator"):
@@ -198,6 +200,8 @@ class Scenario:
                 p["gyro"] = self._own_block("gyro")
         if self.node_types.get(node) == "gyro":
             p["disturbance"] = self._own_block("disturbance")
+        if node == "optics_plant" and "roll_actuator" in self.nodes:
+            p["roll_actuator"] = self._own_block("roll_actuator")
         return p
 
     def _own_block(self, node: str) -> dict[str, Any]:

@@ -23,7 +23,8 @@ from ..core import flight_analysis as fa
 from ..core import gate
 from ..core.camera import CameraParams
 from ..core.metrics import RunInfo, compute_metrics
-from ..core.model import scenario_plant_model
+from ..core.model import roll_actuator_params, scenario_plant_model
+from ..core.roll import initial_applied_rad, roll_metrics
 from ..core.scenario import Scenario
 
 DEFAULT_PLATE_SCALE_ARCSEC_PER_UM = 0.0376  # spec §2, SuperBIT (also kept for GigaBIT)
@@ -111,6 +112,26 @@ def _truth_in_order(data: BagData, names: list[str]) -> np.ndarray:
 def _series_t(data: BagData, steps, stamps, sc: Scenario | None):
     # step * dt reproduces the engine's time base exactly; header stamps otherwise
     return np.asarray(steps) * sc.dt_s if sc is not None else np.asarray(stamps)
+
+
+def roll_loop_metrics(data: BagData, sc: Scenario | None, truth_step, t_s, science_truth_mm,
+                      plate_scale_arcsec_per_mm: float) -> dict | None:
+    """The roll loop's figures of a bag with a roll actuator (:func:`fgs_nodes.core.roll.roll_metrics`, as the
+    engine's ``Result.metrics``): over the truth rows ``truth_step`` (times ``t_s`` [s], science truth
+    ``science_truth_mm``) that have an estimate and an applied angle (``/fgs/roll/state``; r_0 is
+    :func:`fgs_nodes.core.roll.initial_applied_rad`). None without a roll_actuator block or its state."""
+    rp = roll_actuator_params(sc) if sc is not None else None
+    if rp is None or data.roll_state_step.size == 0 or data.estimate_step.size == 0:
+        return None
+    applied = {0: initial_applied_rad(rp, sc.seed)}
+    applied.update(zip(data.roll_state_step.tolist(), data.roll_state_rad.tolist()))
+    steps = np.asarray(truth_step)
+    keep = np.isin(steps, data.estimate_step) & np.array([k in applied for k in steps.tolist()], dtype=bool)
+    if keep.sum() < 2:
+        return None
+    i = np.searchsorted(data.estimate_step, steps[keep])
+    return roll_metrics(np.asarray(t_s)[keep], [applied[k] for k in steps[keep].tolist()], data.estimate_roll_rad[i],
+                        data.estimate_roll_valid[i], np.asarray(science_truth_mm)[keep], plate_scale_arcsec_per_mm, sc)
 
 
 def frame_stamps_s(data: BagData, names, sc: Scenario | None) -> dict:
@@ -290,7 +311,8 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
         and the commands) plus the evaluation's extras (``missing``, ``topics``, frame
         intervals, estimator weights and use, received messages the nodes rejected
         (``input_rejections``), measured centroid rms [px], disturbance rms [arcsec],
-        ``flight_analysis`` with an RSC, ``partial`` when the bag holds less than the planned
+        ``flight_analysis`` with an RSC, ``roll_actuator`` with a roll actuator (:func:`roll_loop_metrics`),
+        ``partial`` when the bag holds less than the planned
         run, :func:`partial_run`: its metrics are over the steps recorded); and what was known
         of the run.
     """
@@ -327,6 +349,9 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
         if sc is None:
             m["rotation_centre_mm"] = None
         out.update(m)
+        roll = roll_loop_metrics(data, sc, truth_step, t, data.science_truth_mm[rows], ctx.plate_scale_arcsec_per_mm)
+        if roll is not None:
+            out["roll_actuator"] = roll
     out["plate_scale_arcsec_per_mm"] = ctx.plate_scale_arcsec_per_mm
     out["estimator_mode"] = data.estimate_mode
     out["estimator_weights"] = weights_summary(data)

@@ -84,10 +84,6 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     :data:`BRIDGE_NODE` serving the run's topics over the Foxglove WebSocket protocol; the coordinator starts time
     once its subscriptions are connected too (``expect_viewer``), so a live view has the run from its start.
     """
-    if 'roll_actuator' in scenario.nodes:
-        from ..core.scenario import ScenarioError
-        raise ScenarioError(f'{scenario.name}: roll_actuator: the node graph has no roll actuator node; the roll '
-                            'loop runs on the reference engine (fgs engine-record, fgs estimators)')
     ns = T.normalize_namespace(namespace)
     scenario_file = str(Path(run_dir) / 'scenario.yaml')
     specs = [NodeSpec(RECORDER_NODE, 'recorder', {'scenario_file': scenario_file,
@@ -104,7 +100,7 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     return specs
 
 
-LOOP_NODE_TYPES = ('optics_plant', 'estimator', 'fsm_controller')   # the closed loop, with the cameras
+LOOP_NODE_TYPES = ('optics_plant', 'estimator', 'fsm_controller', 'roll_actuator')   # the closed loop, with the cameras
 
 
 def cpu_plan(specs, cameras, cpus) -> dict[str, tuple[int, ...]]:

@@ -163,6 +163,24 @@ class FgsNode(Node):
                 self._fail(f'parameter {name!r}: {exc}')
         return out
 
+    def declare_block_copy(self, node_type: str, prefix: str) -> dict | None:
+        """A copy of an optional node's block (``params.OPTIONAL_NODE_TYPES``) as ``<prefix><key>`` (read-only
+        here), as ``Scenario.ros_parameters`` gives it when the scenario has the block: ``{key: checked value}``,
+        or None when the params file does not set its first key (the scenario has no such block)."""
+        from ..core.params import OWN
+        first, *rest = OWN[node_type]
+        name = prefix + first.name
+        self._specs[name] = first
+        param = self.declare_parameter(name, _UNSET[first.type], descriptor(first, name, read_only=True))
+        if param.value is None:
+            return None
+        try:
+            out = {first.name: first.check(param.value)}
+        except ValueError as exc:
+            self._fail(f'parameter {name!r}: {exc}')
+        out.update(self.declare_specs(rest, prefix=prefix))
+        return out
+
     def declare_cameras(self, names) -> dict:
         """Declare a copy of each named camera's block as ``camera.<name>.<key>`` (the ``fsc_camera``
         schema, read-only here), check this node's cross-key rules against them (kept in

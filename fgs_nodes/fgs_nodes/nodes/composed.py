@@ -35,6 +35,7 @@ NODE_CLASSES = {
     'estimator': 'fgs_nodes.nodes.estimator:Estimator',
     'fsm_controller': 'fgs_nodes.nodes.fsm_controller:FsmController',
     'gyro': 'fgs_nodes.nodes.gyro:Gyro',
+    'roll_actuator': 'fgs_nodes.nodes.roll_actuator:RollActuatorNode',
 }
 """Node type -> ``module:Class`` of the nodes a composed process can hold (the scenario's nodes; the
 coordinator and the recorder run as processes of their own)."""

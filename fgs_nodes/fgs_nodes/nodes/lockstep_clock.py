@@ -79,7 +79,8 @@ def paced_by_recorder(*, lockstep: bool, recorder: bool) -> bool:
 
 
 def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = False, kalman: bool = False,
-                       kalman_gyro: bool = False, lockstep: bool = True, viewer: bool = False) -> dict[str, tuple[int, int]]:
+                       kalman_gyro: bool = False, lockstep: bool = True, viewer: bool = False,
+                       roll: bool = False) -> dict[str, tuple[int, int]]:
     """``{topic: (min publishers, min subscribers)}`` of the connected graph (the recorder, which
     subscribes to every recorded topic and publishes its progress, included unless ``recorder`` is false); in
     lockstep a per-step topic is counted on its block topic, where its messages travel (``topics.wire_topic``).
@@ -88,14 +89,18 @@ def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = F
     estimator is a Kalman filter (it also takes /fgs/fsm/state) and ``kalman_gyro`` a gyro-aided one (it
     takes /fgs/gyro/rate); ``lockstep``: the time mode (the coordinator takes the recorder's progress or the
     FsmState, :func:`paced_by_recorder`); ``viewer``: the graph has a Foxglove bridge (``topics.VIEWER_NODE``), one
-    more subscriber of each topic it serves (``topics.viewed_topics``, but /fgs/scenario)."""
-    C, r, g, kf = len(cameras), int(bool(recorder)), int(bool(gyro)), int(bool(kalman))
+    more subscriber of each topic it serves (``topics.viewed_topics``, but /fgs/scenario); ``roll``: the graph has
+    a roll actuator (it takes the Estimate, publishes /fgs/roll/command and /fgs/roll/state, which the plant takes,
+    and /diagnostics)."""
+    C, r, g, kf, ra = len(cameras), int(bool(recorder)), int(bool(gyro)), int(bool(kalman)), int(bool(roll))
     by_rec = int(paced_by_recorder(lockstep=lockstep, recorder=recorder))
     e = {
-        T.ATTITUDE: (1, 1 + r), T.PLANT_TRUTH: (1, C + r), T.ESTIMATE: (1, 1 + r), T.FSM_COMMAND: (1, r),
+        T.ATTITUDE: (1, 1 + r), T.PLANT_TRUTH: (1, C + r), T.ESTIMATE: (1, 1 + ra + r), T.FSM_COMMAND: (1, r),
         T.FSM_STATE: (1, 1 + (1 - by_rec) + kf + r), T.LOCKSTEP_ACK: (C, 1 + r), T.CLOCK: (1, C + 2 + g + r),
-        T.SCENARIO: (1, r), T.DIAGNOSTICS: (len(T.diagnostic_nodes(cameras)), r),
+        T.SCENARIO: (1, r), T.DIAGNOSTICS: (len(T.diagnostic_nodes(cameras, roll=roll)), r),
     }
+    if roll:
+        e[T.ROLL_COMMAND], e[T.ROLL_STATE] = (1, r), (1, 1 + r)
     if by_rec:
         e[T.RECORDER_PROGRESS] = (1, 1)
     for c in cameras:
@@ -119,7 +124,7 @@ def scenario_endpoints(sc, *, recorder: bool = True, viewer: bool = False) -> di
     gyro = 'gyro' in sc.nodes
     return expected_endpoints(sc.cameras, est['inputs'], recorder=recorder, gyro=gyro, kalman=kalman,
                               kalman_gyro=kalman and gyro and est['gyro_aided'], lockstep=sc.time_mode == 'lockstep',
-                              viewer=viewer)
+                              viewer=viewer, roll='roll_actuator' in sc.nodes)
 
 
 def silent_nodes(last_heard: dict, nodes, now: float, since: float, min_silent_s: float) -> dict[str, float]:

@@ -1,7 +1,7 @@
 """recorder: records every FGS topic to a rosbag2 bag folder (MCAP storage) via ``fgs_nodes.bag``.
 
 Subscribes with ``raw=True`` and writes the CDR bytes as received (lockstep: each message a
-per-step topic's blocks carry, on that topic: ``topics.STEP_TOPICS``). Log time is
+per-step topic's blocks carry, on that topic: ``topics.step_topics``). Log time is
 the message's header stamp in lockstep (deterministic bags), receive wall time
 in realtime. The resolved scenario and seed go into the bag's custom metadata
 (and the /fgs/scenario topic is recorded). It reports its progress on
@@ -68,9 +68,11 @@ class Recorder(FgsNode):
         self.bag_path = self.p['bag_path']
         self.cameras = sc.cameras
         self.K = sc.n_steps
-        self.n_diagnostics = len(T.diagnostic_nodes(self.cameras)) * len(T.diagnostics_steps(self.K))
+        roll = 'roll_actuator' in sc.nodes   # a roll actuator: its command and state are per-step topics too
+        self.n_diagnostics = len(T.diagnostic_nodes(self.cameras, roll=roll)) * len(T.diagnostics_steps(self.K))
         seed = sc.seed
-        self.topics = T.all_topics(self.cameras)
+        self.topics = T.all_topics(self.cameras, roll=roll)
+        self.step_topics = T.step_topics(roll)
         self.n_gyro = 0   # samples the run's gyro takes (its schedule is fixed: no acks)
         if 'gyro' in sc.nodes:
             from ..core.gyro import GyroParams, run_samples
@@ -116,7 +118,7 @@ class Recorder(FgsNode):
         no_header = topic == T.SCENARIO
         is_clock = topic == T.CLOCK
         is_diagnostics = topic == T.DIAGNOSTICS
-        per_step = topic in T.STEP_TOPICS
+        per_step = topic in self.step_topics
 
         def cb(raw: bytes) -> None:
             if not self.writer.is_open:
@@ -147,7 +149,7 @@ class Recorder(FgsNode):
                 return
             if is_diagnostics:   # the nodes' rejection counts, for RECORDER_DONE (the launcher's summary.json)
                 self._take_diagnostics(raw)
-            if per_step:   # progress (the least count of STEP_TOPICS) can only have moved when this count passed it
+            if per_step:   # progress (the least count of the step topics) can only have moved when this count passed it
                 n = self.writer.counts[topic]
                 if n >= self.acked + T.RECORDER_ACK_EVERY or n == self.K:
                     self._progress()
@@ -181,7 +183,7 @@ class Recorder(FgsNode):
 
     def _progress(self) -> None:
         c = self.writer.counts
-        prog = min(c[t] for t in T.STEP_TOPICS)
+        prog = min(c[t] for t in self.step_topics)
         if prog >= self.acked + T.RECORDER_ACK_EVERY or prog == self.K:
             if prog != self.acked:
                 self.acked = prog
