@@ -3,7 +3,8 @@ engine's run bit for bit (centroids, estimates, FSM, the plant's truth, and the 
 for the derotator (``gigabit_derotator``: the science field alone turns) and the roll stage
 (``gigabit_roll_feedback``: the whole boresight turns); every step of the roll topics is recorded; and the
 evaluation of the bag reports the roll loop's figures (``core.roll.roll_metrics``) as the engine's metrics do.
-One short graph run per scenario, shared by the module."""
+One short graph run per scenario, shared by the module; and one short realtime run of the derotator (marked
+``realtime``)."""
 import numpy as np
 import pytest
 
@@ -76,3 +77,26 @@ def test_evaluation_reports_the_roll_loop_as_the_engine(runs, name, tmp_path):
     assert m['roll_actuator']['travel_rad'] > 1e-5
     text = markdown_report(m, {}, tmp_path)
     assert f"Roll actuator ({m['roll_actuator']['architecture']}): travel " in text
+
+
+@pytest.mark.realtime
+def test_realtime_roll_loop_runs_and_halves_the_science_residual(tmp_path, ros_domain):
+    """Realtime (wall clock, 3 s): the roll actuator keeps up, every node's inputs pass their checks, and the
+    derotator takes σ̄_sci to the engine's with the roll loop (within 25 %), under 0.6 of the engine's without it."""
+    from fgs_nodes.core.engine import run
+    from fgs_nodes.core.scenario import load_scenario
+    from fgs_nodes.graph.run import run_scenario
+    path = f'{REPO_ROOT}/scenarios/gigabit_derotator.yaml'
+    s = run_scenario(path, out_dir=tmp_path / 'rt', time_mode='realtime', domain_id=ros_domain, duration_s=DURATION_S,
+                     progress=False)
+    assert s.ok, s.message
+    counts = B.topic_counts(s.bag_path)
+    assert min(counts[T.ROLL_COMMAND], counts[T.ROLL_STATE]) >= 0.9 * STEPS, counts
+    m = bagmetrics.evaluate(read_bag(s.bag_path))[0]
+    assert m['input_rejections']['total'] == 0, m['input_rejections']
+    assert m['roll_actuator']['architecture'] == 'derotator' and m['roll_actuator']['travel_rad'] > 1e-5
+    with_roll = run(load_scenario(path, duration_s=DURATION_S)).metrics()['sigma_sci_arcsec']
+    # the scenario the derotator's extends: the same loop without the roll actuator
+    without = run(load_scenario(f'{REPO_ROOT}/scenarios/gigabit_rigid.yaml', duration_s=DURATION_S)).metrics()
+    assert m['sigma_sci_arcsec'] == pytest.approx(with_roll, rel=0.25)
+    assert m['sigma_sci_arcsec'] < 0.6 * without['sigma_sci_arcsec']

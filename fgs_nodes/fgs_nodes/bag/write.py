@@ -261,7 +261,8 @@ class BagWriter:
 
 
 FRAME_IDS = {T.ATTITUDE: 'gondola', T.PLANT_TRUTH: 'focal_plane', T.ESTIMATE: 'focal_plane',
-             T.FSM_COMMAND: 'fsm', T.FSM_STATE: 'fsm', T.GYRO: 'gondola'}
+             T.FSM_COMMAND: 'fsm', T.FSM_STATE: 'fsm', T.GYRO: 'gondola', T.ROLL_COMMAND: 'roll_actuator',
+             T.ROLL_STATE: 'roll_actuator'}
 
 
 def _f64(a):
@@ -344,6 +345,19 @@ class FgsMessages:
             header=self.header(ns, FRAME_IDS[T.FSM_STATE]), step=step, tip_rad=float(tip_rad),
             tilt_rad=float(tilt_rad))
 
+    def roll_command(self, ns: int, step: int, roll_command_rad: float, roll_error_rad: float, integral_rad_s: float,
+                     held: bool):
+        """``fgs_msgs/RollCommand`` [rad], integrator state [rad s]."""
+        return self.M['fgs_msgs/msg/RollCommand'](
+            header=self.header(ns, FRAME_IDS[T.ROLL_COMMAND]), step=step, roll_command_rad=float(roll_command_rad),
+            roll_error_rad=float(roll_error_rad), integral_rad_s=float(integral_rad_s), held=bool(held))
+
+    def roll_state(self, ns: int, step: int, roll_rad: float, position_rad: float, rate_rad_per_s: float):
+        """``fgs_msgs/RollState`` [rad], [rad/s]."""
+        return self.M['fgs_msgs/msg/RollState'](
+            header=self.header(ns, FRAME_IDS[T.ROLL_STATE]), step=step, roll_rad=float(roll_rad),
+            position_rad=float(position_rad), rate_rad_per_s=float(rate_rad_per_s))
+
     def gyro(self, ns: int, pitch_rate_rad_s: float, cross_pitch_rate_rad_s: float, roll_rate_rad_s: float):
         """``sensor_msgs/Imu`` on :data:`~fgs_nodes.topics.GYRO`: body rates about +x, +y, +z [rad/s] in
         ``angular_velocity`` (covariance all 0: unknown); no orientation and no acceleration (their
@@ -404,6 +418,12 @@ def write_result(result, path, *, overwrite: bool = False, include_scenario: boo
         gyro_var = GyroParams.from_params(sc.nodes['gyro']).sample_sigma_rad_per_s ** 2
         gyro_cov = np.diag([gyro_var] * 3).reshape(9)   # as the gyro node publishes it
         j = 0
+    roll = len(getattr(result, 'roll_actuator_rad', ())) > 0   # a roll actuator: its command and applied angle
+    if roll:
+        from ..core.model import roll_actuator_params
+        from ..core.roll import roll_error_rad
+        rp = roll_actuator_params(sc)
+        topics.update({t: T.MSG_TYPES[t] for t in T.ROLL_TOPICS})
     fm = FgsMessages()
 
     rsc = [i for i, r in enumerate(recs) if r.role == 'roll_sensor']
@@ -443,6 +463,14 @@ def write_result(result, path, *, overwrite: bool = False, include_scenario: boo
             w.write_msg(T.FSM_COMMAND, ns, fm.fsm_command(ns, k, result.command_rad[k, 0], result.command_rad[k, 1],
                                                           result.integral_mm_s[k, 0], result.integral_mm_s[k, 1]))
             w.write_msg(T.FSM_STATE, ns, fm.fsm_state(ns, k, result.fsm_rad[k, 0], result.fsm_rad[k, 1]))
+            if roll:   # as the roll_actuator node's, but the state of step k (as the FsmState here): r_k
+                r_k, e_roll = result.roll_actuator_rad[k], result.roll_rad[k]
+                usable = bool(result.roll_valid[k]) and bool(np.isfinite(e_roll))
+                error = roll_error_rad(rp, e_roll, r_k) if usable and sc.settings['loop_closed'] else 0.0
+                w.write_msg(T.ROLL_COMMAND, ns, fm.roll_command(ns, k, result.roll_command_rad[k], error,
+                                                                result.roll_integral_rad_s[k], not usable))
+                rate = (r_k - result.roll_actuator_rad[k - 1]) / sc.dt_s if k else 0.0
+                w.write_msg(T.ROLL_STATE, ns, fm.roll_state(ns, k, r_k, result.roll_position_rad[k], rate))
             while gyro_ns and j < len(gyro_ns) and gyro_ns[j] <= ns:   # the samples taken by t_k
                 g = fm.gyro(gyro_ns[j], *result.gyro_rate_rad_s[j])
                 g.angular_velocity_covariance = gyro_cov.copy()

@@ -104,8 +104,9 @@ class Result:
     (``core.estimator.EstimateOut``: only ``rigid`` and ``kalman`` estimate roll); with a gyro
     block, ``gyro_t_s`` (J,) [s] the sample times (``core.gyro.sample_ns``) and ``gyro_rate_rad_s``
     (J, 3) [rad/s] the measured body rates (empty without one); with a roll_actuator block,
-    ``roll_command_rad`` (K,) [rad] the roll controller's command and ``roll_actuator_rad`` (K,) [rad] the
-    actuator's applied image roll r_k (empty without one).
+    ``roll_command_rad`` (K,) [rad] the roll controller's command, ``roll_integral_rad_s`` (K,) [rad s] its
+    integrator, ``roll_actuator_rad`` (K,) [rad] the actuator's applied image roll r_k and
+    ``roll_position_rad`` (K,) [rad] its continuous state (before quantisation and noise; empty without one).
     """
 
     scenario: Scenario
@@ -131,6 +132,8 @@ class Result:
     gyro_rate_rad_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))  # (J, 3) [rad/s]
     roll_command_rad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))   # (K,) [rad]
     roll_actuator_rad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))  # (K,) [rad] applied
+    roll_integral_rad_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))  # (K,) [rad s]
+    roll_position_rad: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))    # (K,) [rad]
 
     def metrics(self) -> dict:
         """The spec's metrics as a JSON-ready dict (arcsec unless the key says otherwise); with a roll actuator
@@ -186,7 +189,7 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
         rpi = RollPiState()
         roll_per_image = roll_boresight_per_image(scenario.nodes["optics_plant"])
         roll_stage = rp.moves_guide_stars
-    roll_act_l, roll_cmd_l = [], []
+    roll_act_l, roll_cmd_l, roll_int_l, roll_pos_l = [], [], [], []
 
     t_all = np.arange(K) * dt
     att_all = modes.attitude_rad(t_all) if K else np.zeros((0, 3))
@@ -204,6 +207,7 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
         if rp is not None:   # 2. the actuator's applied roll r_k (the guide stars see it on the roll stage only)
             r_k = actuator.state.applied_rad
             roll_act_l.append(r_k)
+            roll_pos_l.append(actuator.state.position_rad)
             if roll_stage:
                 att = corrected_attitude(att, r_k * roll_per_image)
         step_frames = []
@@ -257,6 +261,7 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
                 rpi = roll_pi_update(rp, rpi, e.roll_valid, e.roll_rad, r_k, dt)
                 actuator.advance(rpi.command_rad, dt)
             roll_cmd_l.append(rpi.command_rad)
+            roll_int_l.append(rpi.integral_rad_s)
         if progress is not None and (k + 1) >= next_report * K:
             progress((k + 1) / K)
             next_report += 0.1
@@ -290,7 +295,9 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
                   wall_s=time.perf_counter() - wall0, roll_rad=roll, roll_valid=roll_valid,
                   gyro_t_s=(gyro.t_ns * 1e-9) if gyro is not None else np.zeros(0),
                   gyro_rate_rad_s=gyro.rate_rad_s if gyro is not None else np.zeros((0, 3)),
-                  roll_command_rad=np.array(roll_cmd_l, dtype=float), roll_actuator_rad=np.array(roll_act_l, dtype=float))
+                  roll_command_rad=np.array(roll_cmd_l, dtype=float), roll_actuator_rad=np.array(roll_act_l, dtype=float),
+                  roll_integral_rad_s=np.array(roll_int_l, dtype=float),
+                  roll_position_rad=np.array(roll_pos_l, dtype=float))
 
 
 def print_progress(label: str) -> Callable[[float], None]:
