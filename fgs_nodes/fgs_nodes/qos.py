@@ -10,8 +10,8 @@ Publishers and subscribers of a topic use :func:`qos_for` (topic names in
   ``topics.RECORDER_LAG_STEPS``), and TRANSIENT_LOCAL so a subscriber matched a
   little late still gets the first messages. Nothing is dropped: determinism.
 * ``realtime``: sensor streams (attitude, truth, centroids, estimate) are
-  BEST_EFFORT, KEEP_LAST shallow, VOLATILE; commands (FSM command and applied
-  state, lockstep acks, /clock) RELIABLE; configuration (/fgs/scenario) is
+  BEST_EFFORT, KEEP_LAST shallow, VOLATILE; commands (FSM and roll command and
+  applied state, lockstep acks, /clock) RELIABLE; configuration (/fgs/scenario) is
   RELIABLE + TRANSIENT_LOCAL depth 1 in both modes (late joiners get it);
   the nodes' realtime connection reports (/fgs/graph/matched) the same, deeper; their heartbeats
   (/fgs/graph/alive) best effort and volatile in both modes.

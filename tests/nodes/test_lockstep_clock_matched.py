@@ -77,3 +77,17 @@ def test_a_foxglove_bridge_is_one_more_subscriber_of_what_it_serves(lockstep):
     served = {T.wire_topic(t, mode) for t in T.viewed_topics(CAMS) if t != T.SCENARIO}
     assert served <= set(plain) and len(served) == len(CAMS) + 5
     assert {t: (n[0], n[1] + (t in served)) for t, n in plain.items()} == viewed
+
+
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_a_roll_actuator_adds_its_topics_and_takes_the_estimate(lockstep):
+    """A roll actuator: its command (the recorder's) and state (the plant's and the recorder's) on their blocks in
+    lockstep, one more reader of the estimate and one more /diagnostics writer; none of it without one."""
+    plain = expected_endpoints(CAMS, CAMS, lockstep=lockstep)
+    roll = expected_endpoints(CAMS, CAMS, lockstep=lockstep, roll=True)
+    wire = (lambda t: T.block_topic(t)) if lockstep else (lambda t: t)
+    assert not any(wire(t) in plain for t in T.ROLL_TOPICS)
+    assert roll[wire(T.ROLL_COMMAND)] == (1, 1) and roll[wire(T.ROLL_STATE)] == (1, 2)
+    assert roll[wire(T.ESTIMATE)] == (1, plain[wire(T.ESTIMATE)][1] + 1)
+    assert roll[T.DIAGNOSTICS] == (plain[T.DIAGNOSTICS][0] + 1, plain[T.DIAGNOSTICS][1])
+    assert set(roll) - set(plain) == {wire(t) for t in T.ROLL_TOPICS}

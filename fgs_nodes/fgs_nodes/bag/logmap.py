@@ -52,8 +52,8 @@ STREAM_KEYS = ('file', 'time', 'columns', 'units')
 CAMERA_KEYS = STREAM_KEYS + ('role', 'pixel_um', 'camera_id')
 TOP_KEYS = ('version', 'name') + STREAM_KINDS
 TIME_KEYS = ('column', 'unit', 'base', 'offset_s')
-RESERVED_NAMES = ('disturbance', 'optics_plant', 'estimator', 'fsm_controller', 'gyro', 'scenario', 'recorder',
-                  'lockstep_clock', 'replay')
+RESERVED_NAMES = ('disturbance', 'optics_plant', 'estimator', 'fsm_controller', 'gyro', 'roll_actuator', 'scenario',
+                  'recorder', 'lockstep_clock', 'replay')
 _NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*$')
 
 
