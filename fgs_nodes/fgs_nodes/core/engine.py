@@ -295,7 +295,8 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
                   wall_s=time.perf_counter() - wall0, roll_rad=roll, roll_valid=roll_valid,
                   gyro_t_s=(gyro.t_ns * 1e-9) if gyro is not None else np.zeros(0),
                   gyro_rate_rad_s=gyro.rate_rad_s if gyro is not None else np.zeros((0, 3)),
-                  roll_command_rad=np.array(roll_cmd_l, dtype=float), roll_actuator_rad=np.array(roll_act_l, dtype=float),
+                  roll_command_rad=np.array(roll_cmd_l, dtype=float),
+                  roll_actuator_rad=np.array(roll_act_l, dtype=float),
                   roll_integral_rad_s=np.array(roll_int_l, dtype=float),
                   roll_position_rad=np.array(roll_pos_l, dtype=float))
 

@@ -89,11 +89,11 @@ def markdown_report(m: dict, figs: dict[str, Path], out: Path) -> str:
               f"{v['range_urad']:.4f} |" for ax, v in m["fsm_command"].items()]
         ra = m.get("roll_actuator")
         if ra:
-            L += ["", f"Roll actuator ({ra['architecture']}): travel {ra['travel_rad'] * 1e6:.2f} µrad, largest rate "
-                  f"{ra['rate_max_rad_per_s'] * 1e6:.2f} µrad/s, roll estimate rms {ra['estimate_rms_rad'] * 1e6:.3f} µrad "
-                  "(the residual roll for the roll stage; the disturbance's image roll for the derotator, which the guide "
-                  f"stars do not see); σ̄_sci of the science stars' mean motion alone "
-                  f"{ra['sigma_sci_translation_only_arcsec']:.4f}″."]
+            L += ["", f"Roll actuator ({ra['architecture']}): travel {ra['travel_rad'] * 1e6:.2f} µrad, largest "
+                  f"rate {ra['rate_max_rad_per_s'] * 1e6:.2f} µrad/s, roll estimate rms "
+                  f"{ra['estimate_rms_rad'] * 1e6:.3f} µrad (the residual roll for the roll stage; the disturbance's "
+                  "image roll for the derotator, which the guide stars do not see); σ̄_sci of the science stars' "
+                  f"mean motion alone {ra['sigma_sci_translation_only_arcsec']:.4f}″."]
         rc = m.get("rotation_centre_mm")
         L += ["", "Fitted rotation centre of the science field: "
               + (f"({rc[0]:.2f}, {rc[1]:.2f}) mm" if rc is not None else "not available (no nominal positions)"), ""]
