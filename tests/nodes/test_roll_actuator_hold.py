@@ -10,6 +10,7 @@ import sys
 import dataclasses
 
 import numpy as np
+import pytest
 
 from conftest import REPO_ROOT
 
@@ -86,3 +87,23 @@ def test_the_roll_command_holds_without_a_valid_roll(tmp_path, ros_env):
         want_r.append(act.advance(pi.command_rad, sc.dt_s).applied_rad)
     assert cmd[:, 1].tolist() == want_cmd and state[:, 1].tolist() == want_r
     assert state[:, 0].tolist() == list(range(1, len(ROLLS) + 2))
+
+
+@pytest.mark.parametrize('node,key,value,expect', [
+    ('roll_actuator', 'bandwidth_hz', -1.0, "parameter 'bandwidth_hz'"),
+    ('roll_actuator', 'architecture', 'spinner', 'expected one of'),
+    ('optics_plant', 'roll_actuator.range_rad', 0.0, "parameter 'roll_actuator.range_rad'"),   # the plant's copy
+    ('optics_plant', 'roll_actuator.architecture', 'spinner', "parameter 'roll_actuator.architecture'"),
+])
+def test_a_bad_roll_parameter_is_refused(tmp_path, ros_env, node, key, value, expect):
+    from fgs_nodes.core.scenario import load_scenario
+    from fgs_nodes.graph import NodeSpec, executable, write_params
+    sc = load_scenario(f'{REPO_ROOT}/scenarios/gigabit_derotator.yaml', duration_s=1.0)
+    params = sc.ros_parameters(node)
+    block, _, name = key.rpartition('.')
+    (params[block] if block else params)[name] = value
+    pf = write_params(tmp_path, NodeSpec(node, node, params), time_mode='lockstep')
+    r = subprocess.run([str(executable(node)), '--ros-args', '-r', f'__node:={node}', '--params-file', str(pf)],
+                       env=ros_env, capture_output=True, text=True, timeout=30)
+    assert r.returncode != 0
+    assert expect in r.stderr + r.stdout, r.stderr

@@ -171,7 +171,10 @@ class FgsNode(Node):
         first, *rest = OWN[node_type]
         name = prefix + first.name
         self._specs[name] = first
-        param = self.declare_parameter(name, _UNSET[first.type], descriptor(first, name, read_only=True))
+        try:
+            param = self.declare_parameter(name, _UNSET[first.type], descriptor(first, name, read_only=True))
+        except Exception as exc:  # InvalidParameterValueException (the on-set check), type mismatch
+            self._fail(f'parameter {name!r}: {exc}')
         if param.value is None:
             return None
         try:
