@@ -7,6 +7,7 @@ the package and, for the ROS-free ones, by importing every module in a fresh
 interpreter; each check is shown to catch a violation on a throw-away package
 with the same layout."""
 import configparser
+import json
 import os
 import re
 import shutil
@@ -232,22 +233,49 @@ def test_core_tests_run_without_ros():
     print(f'tests/core without ROS: {tail}', file=sys.__stderr__)
 
 
-@pytest.mark.parametrize('args,core_here', [
-    (['tests/core', 'tests/test_import_layers.py'], False),         # the ROS-free run is selected: it runs tests/core
-    (['tests/core', 'tests/test_import_layers.py', '-k', 'gate'], True),   # -k leaves it out: tests/core's gate tests
-    (['tests/core/test_core_gate.py'], True),
-    (['tests/core', 'tests/test_import_layers.py', '-m', 'not realtime and not background'], None),   # make test's first part
-    (['tests/core', 'tests/test_import_layers.py', '-m', 'background'], False),   # make test's idle-priority part
-], ids=['with-the-ros-free-run', 'k-gate', 'core-file', 'not-background', 'background'])
-def test_tests_core_runs_once_either_here_or_without_ros(args, core_here):
+#: the collections :func:`test_tests_core_runs_once_either_here_or_without_ros` checks: pytest's arguments, and
+#: whether tests/core's items are then in the session (False: the ROS-free run is instead; None: neither)
+COLLECTIONS = {
+    'with-the-ros-free-run': (['tests/core', 'tests/test_import_layers.py'], False),  # the ROS-free run runs tests/core
+    'k-gate': (['tests/core', 'tests/test_import_layers.py', '-k', 'gate'], True),  # -k leaves it out: the gate tests
+    'core-file': (['tests/core/test_core_gate.py'], True),
+    'not-background': (['tests/core', 'tests/test_import_layers.py', '-m', 'not realtime and not background'], None),
+    'background': (['tests/core', 'tests/test_import_layers.py', '-m', 'background'], False),   # make test's idle part
+}
+#: one interpreter collects each in turn (pytest.main once per collection; the imports are paid once)
+COLLECT = """
+import contextlib, io, json, sys
+import pytest
+out = {}
+for key, args in json.loads(sys.argv[1]).items():
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = pytest.main(['--collect-only', '-q', '-s', '-p', 'no:cacheprovider', *args])
+    out[key] = [int(rc), buf.getvalue()]
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope='module')
+def collections():
+    p = _run([sys.executable, '-c', COLLECT, json.dumps({k: a for k, (a, _) in COLLECTIONS.items()})], cwd=REPO_ROOT,
+             timeout_s=300)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize('key', list(COLLECTIONS))
+def test_tests_core_runs_once_either_here_or_without_ros(collections, key):
     """tests/conftest.py: a session runs tests/core's items itself exactly when the ROS-free run is not in it
-    (``make test`` collects all of tests/, of which these two are what the hook looks at)."""
-    p = _run([sys.executable, '-m', 'pytest', '--collect-only', '-q', '-p', 'no:cacheprovider', *args], cwd=REPO_ROOT)
-    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-2000:]
-    ids = [line for line in p.stdout.splitlines() if '::' in line]
+    (``make test`` collects all of tests/, of which these two are what the hook looks at); make test's first
+    part has neither (its background part runs the ROS-free run)."""
+    core_here = COLLECTIONS[key][1]
+    rc, stdout = collections[key]
+    assert rc == 0, stdout[-3000:]
+    ids = [line for line in stdout.splitlines() if '::' in line]
     core = [i for i in ids if i.startswith('tests/core/')]
     ros_free = 'tests/test_import_layers.py::test_core_tests_run_without_ros' in ids
-    if core_here is None:   # neither: tests/core runs in the background part, as the ROS-free run
+    if core_here is None:
         assert not core and not ros_free and ids, ids[:5]
         return
     assert ros_free != core_here, ids[:5]
