@@ -216,8 +216,10 @@ def _with_plugin(c):
 
 def map_as_completed(func: Callable, items: Iterable, *, keys: Iterable[str], scheduler: str | None = None,
                      workers: int | None = None, jobqueue: JobQueue | None = None, what: str = "tasks",
-                     log: Callable[[str], None] | None = None) -> Iterator[tuple[int, object]]:
-    """``func(item)`` for every item on a Dask cluster; yields ``(index of the item, result)`` as each finishes.
+                     log: Callable[[str], None] | None = None,
+                     in_process: bool = False) -> Iterator[tuple[int, object]]:
+    """``func(item)`` for every item on a Dask cluster (or in this process); yields ``(index of the item, result)``
+    as each finishes.
 
     Parameters
     ----------
@@ -232,23 +234,36 @@ def map_as_completed(func: Callable, items: Iterable, *, keys: Iterable[str], sc
         What the items are, for the progress line (``sweep: 12/48 points (25 %), 4.1 s, ETA 12 s``).
     log : callable, optional
         Progress lines, at most one a second and the last.
+    in_process : bool
+        Run the items one after another in this process, no cluster (``scheduler``, ``workers`` and ``jobqueue``
+        unused): for work too small to repay a cluster's start (a few seconds), or a single item.
     """
-    from dask.distributed import as_completed
     items, keys = list(items), list(keys)
     if not items:
         return
-    c, cluster = client(scheduler, workers, jobqueue, log)
     t0, shown = time.monotonic(), 0.0
+
+    def progress(n: int) -> None:
+        nonlocal shown
+        now = time.monotonic()
+        if log and (now - shown > 1.0 or n == len(items)):
+            eta = (now - t0) / n * (len(items) - n)
+            log(f"{what}: {n}/{len(items)} ({100 * n / len(items):.0f} %), {now - t0:.1f} s, ETA {eta:.0f} s")
+            shown = now
+
+    if in_process:
+        for n, item in enumerate(items, 1):
+            yield n - 1, func(item)
+            progress(n)
+        return
+    from dask.distributed import as_completed
+    c, cluster = client(scheduler, workers, jobqueue, log)
     try:
         futures = c.map(func, items, key=keys, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         for n, fut in enumerate(as_completed(futures), 1):
             yield index[fut.key], fut.result()
-            now = time.monotonic()
-            if log and (now - shown > 1.0 or n == len(items)):
-                eta = (now - t0) / n * (len(items) - n)
-                log(f"{what}: {n}/{len(items)} ({100 * n / len(items):.0f} %), {now - t0:.1f} s, ETA {eta:.0f} s")
-                shown = now
+            progress(n)
     finally:
         c.close()
         if cluster is not None:

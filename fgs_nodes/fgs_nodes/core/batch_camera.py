@@ -1,18 +1,22 @@
-"""The cameras of a batch of scenario points: schedules, integration and readout as arrays (B, C).
+"""The cameras of a batch of scenario points: every frame's schedule, draws and budget ahead of the loop, and the
+guider as a masked state machine on arrays (B, C).
 
-The step functions of :mod:`fgs_nodes.core.camera` (:func:`~fgs_nodes.core.camera.integrate`,
-:func:`~fgs_nodes.core.camera.readout_due`, :func:`~fgs_nodes.core.camera.read_out`), evaluated on
-every (point, camera) pair at once and applied where a camera is due (``where``), in the scalar
-code's order of operations, so each point's frames are the scalar engine's to the bit.
+What :func:`fgs_nodes.core.camera.read_out` does to a frame but add the truth does not depend on the loop: the
+readout times (the last plus an interval drawn from the camera's stream), the noise draws, the flux events'
+budgets, star losses, the guider's SNR and flux draws. :meth:`CameraBatch.frames` makes all of them for the
+whole run as one table (:class:`FrameTable`), in the scalar code's order of operations, so the loop only
+adds each frame's mean truth, checks it is on the detector and runs the guider
+(:meth:`CameraBatch._guide`), and each point's frames are the scalar engine's to the bit.
 
-The random draws are each point's own named streams (``camera/<name>``, :func:`fgs_nodes.core.rng.stream`),
-drawn ahead in blocks: without dropouts a camera's stream is a sequence of standard normals (x noise, y
-noise, then the interval's draws until one is above ``min_rate_hz``), and numpy's Generator gives the
-same normals whether drawn one at a time or as an array, so a frame reads its draws from the block at
-the camera's own position in it.
+The random draws are each point's own named streams (``camera/<name>``, :func:`fgs_nodes.core.rng.stream`):
+without dropouts a camera's stream is a sequence of standard normals (x noise, y noise, then the interval's
+draws until one is above ``min_rate_hz``), and numpy's Generator gives the same normals whether drawn one at a
+time or as an array, so a frame reads its draws from the stream drawn ahead at its own position in it.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -21,50 +25,82 @@ from . import camera as cam
 from .camera import CameraParams
 from .rng import stream
 
-BLOCK_MARGIN = 64   # [draws] a block is extended when a frame could read this close to its end
+DRAW_MARGIN = 64   # [draws] more of a stream than its frames could read
 
 
-class DrawBlocks:
-    """Each (point, camera) stream's standard normals, drawn ahead: ``z`` (B, C, L) and the next position.
+@dataclass
+class FrameTable:
+    """Every frame a batch's cameras read out in a run, but for the truth (which the loop adds): flat arrays of
+    length F, ordered by readout step, then point, then camera.
 
-    Parameters
+    Attributes
     ----------
-    seeds : sequence of int, length B
-    names : sequence of str, length C
-    first : int
-        Draws per stream in the first block.
-    suffix : str
-        Stream name after ``camera/<name>`` (``""`` the camera's own, ``"/guiding"`` the guider's).
+    b, c : ndarray of int64
+        Point and camera of each frame.
+    k_read : ndarray of int64
+        The readout step (the frame's stamp is ``k_read * dt``).
+    k_pub : ndarray of int64
+        The step it is published at (the readout step plus the camera's latency; ``n_steps`` or more: never).
+    k_open : ndarray of int64
+        The first step of its exposure (the readout step with every exposure 0).
+    noise_px : ndarray, shape (F, 2)
+        The centroid noise (x, y) [px]: the stream's normals times the frame's sigma.
+    ok : ndarray of bool
+        Not saturated and the star not lost (the frame is valid if its centroid is also on the detector).
+    published : ndarray of bool
+        A frame at all (False: lost with ``star_lost_mode: no_frames``; read out, its draws made, none sent).
+    seq : ndarray of int64
+        ``frame_seq`` (frames published before it).
+    snr, flux_e : ndarray
+        The reported SNR [-] and flux [e-] (measured with the guider's modes, else the budget's, 0 with fixed noise).
     """
 
-    def __init__(self, seeds: Sequence[int], names: Sequence[str], first: int, xp=np, suffix: str = ""):
-        self.xp = xp
-        self.gens = [[stream(s, f"camera/{n}{suffix}") for n in names] for s in seeds]
-        self.z = xp.asarray(np.stack([np.stack([g.standard_normal(first) for g in row]) for row in self.gens]))
-        self.pos = xp.zeros((len(seeds), len(names)), dtype=np.int64)
-        self.row = xp.reshape(xp.arange(len(seeds) * len(names)), (len(seeds), len(names)))
-        self.flat = None
+    b: np.ndarray
+    c: np.ndarray
+    k_read: np.ndarray
+    k_pub: np.ndarray
+    k_open: np.ndarray
+    noise_px: np.ndarray
+    ok: np.ndarray
+    published: np.ndarray
+    seq: np.ndarray
+    snr: np.ndarray
+    flux_e: np.ndarray
 
-    def ensure(self, reach: int) -> None:
-        """Extend every stream's block when some position plus ``reach`` is near its end."""
-        xp = self.xp
-        if int(self.pos.max()) + reach + BLOCK_MARGIN < self.z.shape[-1]:
-            return
-        more = max(self.z.shape[-1] // 2, reach + 2 * BLOCK_MARGIN)
-        extra = np.stack([np.stack([g.standard_normal(more) for g in row]) for row in self.gens])
-        self.z = xp.concatenate([self.z, xp.asarray(extra)], axis=-1)
-        self.flat = None
 
-    def at(self, offset):
-        """The draw at ``pos + offset`` of every stream, (B, C)."""
-        xp = self.xp
-        if self.flat is None:
-            self.flat = xp.reshape(self.z, (-1,))
-        return xp.take(self.flat, self.row * self.z.shape[-1] + (self.pos + offset))
+def first_step_at(t_s: np.ndarray, dt_s: float) -> np.ndarray:
+    """The first step ``k >= 0`` with ``k * dt_s >= t_s - TIME_EPS_S`` (the scalar loop's test), per element."""
+    thr = t_s - cam.TIME_EPS_S
+    k = np.maximum(np.ceil(thr / dt_s), 0.0)
+    k = np.where(k * dt_s < thr, k + 1.0, k)
+    k = np.where((k >= 1.0) & ((k - 1.0) * dt_s >= thr), k - 1.0, k)
+    return k.astype(np.int64)
+
+
+def _walk(z: np.ndarray, p: CameraParams, n_frames: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The stream positions of the first ``n_frames`` frames and their intervals [s] (x and y noise at ``pos`` and
+    ``pos + 1``, then interval draws until one is at least ``min_rate_hz``), or None if ``z`` is too short."""
+    f = p.rate_hz + p.rate_sigma_hz * z
+    low = f < p.min_rate_hz
+    n = min(n_frames, (len(z) - 2) // 3)
+    if n == n_frames and not low[2:3 * n:3].any():     # no redraw (nearly always): three draws a frame
+        pos = 3 * np.arange(n)
+        return pos, 1.0 / f[pos + 2]
+    pos, iv, q = [], [], 0
+    for _ in range(n_frames):
+        r = q + 2
+        while r < len(z) and low[r]:
+            r += 1
+        if r >= len(z):
+            return None
+        pos.append(q)
+        iv.append(1.0 / f[r])
+        q = r + 1
+    return np.array(pos, dtype=np.int64), np.array(iv)
 
 
 class CameraBatch:
-    """Per-(point, camera) constants and state of a batch.
+    """Per-(point, camera) constants of a batch, its frames (:meth:`frames`) and the guider's state.
 
     Parameters
     ----------
@@ -133,99 +169,87 @@ class CameraBatch:
             iv = np.array(pad, dtype=float).reshape(B, C, n_iv, 2)
             self.lost_start = xp.asarray(iv[..., 0] - cam.TIME_EPS_S)
             self.lost_end = xp.asarray(iv[..., 1] - cam.TIME_EPS_S)
-        frames = max(c.rate_hz + 4.0 * c.rate_sigma_hz for row in params for c in row) * duration_s
-        self.draws = DrawBlocks(seeds, [c.name for c in c0], int(3.3 * frames) + 4 * BLOCK_MARGIN, xp)
-        self.guide_draws = DrawBlocks(seeds, [c.name for c in c0], int(1.1 * frames) + 4 * BLOCK_MARGIN, xp,
-                                      "/guiding") if self.guiding else None
+        self.seeds = list(seeds)
+        self.duration_s = duration_s
         self.instantaneous = bool(np.all(np.asarray(self.exposure) == 0.0))   # every exposure 0: one sample
         self.pix2 = self.pix[..., None]
-        self.sigma2 = self.sigma_px[..., None]
         self.half = xp.stack([self.half_w, self.half_h], axis=-1)
-        self.clear = ~self.saturated
-        # state, as core.camera.CameraState (sums (B, C, 2): x, y)
-        self.next_readout = grid(lambda c: c.start_offset_s)
-        self.frame_seq = xp.zeros((B, C))
-        self.sum = xp.zeros((B, C, 2))
-        self.n_samples = xp.zeros((B, C))
-        self.exposure_start = xp.full((B, C), np.nan)
 
-    def exposing(self, t_s: float):
-        """:func:`fgs_nodes.core.camera.is_exposing` of every (point, camera), (B, C)."""
-        return t_s >= self.next_readout - self.exposure - cam.TIME_EPS_S
+    def frames(self, n_steps: int, dt_s: float) -> FrameTable:
+        """Every frame of the run (:class:`FrameTable`): the schedule, draws and budgets of
+        :func:`fgs_nodes.core.camera.read_out` per (point, camera), which do not depend on the loop (the
+        centroid's truth, its validity on the detector and the guider's mode do; the loop adds them).
 
-    def due(self, t_s: float):
-        """:func:`fgs_nodes.core.camera.readout_due` of every (point, camera), (B, C)."""
-        return t_s >= self.next_readout - cam.TIME_EPS_S
-
-    def integrate(self, on, t_s: float, xy_mm) -> None:
-        """:func:`fgs_nodes.core.camera.integrate` where ``on`` (B, C); ``xy_mm`` (B, C, 2) the truth."""
-        xp = self.xp
-        self.exposure_start = xp.where(on & (self.n_samples == 0), t_s, self.exposure_start)
-        self.sum = xp.where(on[..., None], self.sum + xy_mm, self.sum)
-        self.n_samples = xp.where(on, self.n_samples + 1.0, self.n_samples)
-
-    def read_out(self, due, t_s: float, xy_mm=None) -> dict:
-        """:func:`fgs_nodes.core.camera.read_out` of every (point, camera) where ``due`` (B, C), which must hold
-        an integrated sample; the state moves on there. With every exposure 0 (:attr:`instantaneous`) the one
-        sample is ``xy_mm`` (B, C, 2) and nothing is integrated (``0.0 + x`` and ``x / 1`` are ``x``).
-        Returns the frames' fields (meaningful where ``frame``): ``frame`` (B, C) (a frame is published: due and
-        not a ``no_frames`` loss), ``valid`` (B, C), ``xy_px`` and ``xy_mm`` (B, C, 2), ``seq`` (B, C)."""
-        xp = self.xp
-        d = self.draws
-        d.ensure(16)
-        base = d.row * d.z.shape[-1] + d.pos
-        if d.flat is None:
-            d.flat = xp.reshape(d.z, (-1,))
-        z3 = xp.take(d.flat, base[..., None] + xp.asarray([0, 1, 2]))          # (B, C, 3): x, y noise; interval
-        if self.instantaneous:
-            mean = xy_mm
-        else:
-            mean = self.sum / xp.where(due, self.n_samples, 1.0)[..., None]
-        sigma, snr, star_e, clear = self.sigma_px, self.snr, self.flux, self.clear
-        for ev in reversed(self.events):   # the first event holding t_s: its budget
-            on = (ev[0] <= t_s) & (t_s < ev[1])
-            sigma, snr, star_e = xp.where(on, ev[2], sigma), xp.where(on, ev[3], snr), xp.where(on, ev[4], star_e)
-            clear = xp.where(on, ~ev[5], clear)
-        xy_px = mean / self.pix2 + z3[..., :2] * sigma[..., None]
-        f = self.rate + self.rate_sigma * z3[..., 2]
-        low = due & (f < self.min_rate)
-        off = 2
-        if bool(low.any()):   # redrawn below min_rate_hz (rare)
-            off = xp.full(due.shape, 2, dtype=np.int64)
-            while bool(low.any()):
-                off = xp.where(low, off + 1, off)
-                d.ensure(int(off.max()) + 1)
-                f = xp.where(low, self.rate + self.rate_sigma * d.at(off), f)
-                low = due & (f < self.min_rate)
-        d.pos = xp.where(due, d.pos + (off + 1), d.pos)
-        frame = due
-        valid = clear & (xp.abs(xy_px) <= self.half).all(axis=-1)
-        lost = None
-        if self.lost_start is not None:
-            lost = ((self.lost_start <= t_s) & (t_s < self.lost_end)).any(axis=-1)
-            frame = due & ~(lost & self.no_frames)
-            valid = valid & ~lost
-        mode = xp.zeros(due.shape)
-        if self.guiding:   # the measured SNR and flux (the guider's stream), then core.guiding.update
-            gd = self.guide_draws
-            gd.ensure(4)
-            n = gd.at(0)
-            gd.pos = xp.where(due, gd.pos + 1, gd.pos)
-            m_snr, m_flux = snr + n, star_e * (1.0 + n / snr)
-            if lost is not None:
-                m_snr, m_flux = xp.where(lost, n, m_snr), xp.where(lost, star_e * n / snr, m_flux)
-            snr, star_e = xp.where(self.g_on, m_snr, snr), xp.where(self.g_on, m_flux, star_e)
-            mode, valid = self._guide(frame & self.g_on, valid, snr, star_e, xy_px)
-        out = {"frame": frame, "valid": valid, "xy_px": xy_px, "xy_mm": xy_px * self.pix2, "seq": self.frame_seq,
-               "mode": mode, "snr": snr, "flux_e": star_e}
-        self.next_readout = xp.where(due, self.next_readout + 1.0 / f, self.next_readout)
-        self.frame_seq = xp.where(frame, self.frame_seq + 1.0, self.frame_seq)
-        if not self.instantaneous:
-            self.sum = xp.where(due[..., None], 0.0, self.sum)
-            self.n_samples = xp.where(due, 0.0, self.n_samples)
-            self.exposure_start = xp.where(due, np.nan, self.exposure_start)
-        return out
-
+        Each (point, camera) draws its own streams (``camera/<name>``, ``camera/<name>/guiding``) as the scalar
+        camera does: x noise, y noise, then interval draws until one is at least ``min_rate_hz``; one guider draw
+        per readout. The next readout is the last plus the interval (summed in the scalar code's order), read out
+        at the first step at or after it (one readout per step), published at the first step at or after its
+        stamp plus the latency.
+        """
+        B, C = self.B, self.C
+        cols: dict[str, list] = {k: [] for k in ("b", "c", "k_read", "k_pub", "k_open", "noise_px", "ok",
+                                                  "published", "seq", "snr", "flux_e")}
+        host = lambda a: np.asarray(a)   # noqa: E731
+        sig, snr0, flux0, clear0 = host(self.sigma_px), host(self.snr), host(self.flux), ~host(self.saturated)
+        lat, expo, no_frames = host(self.latency), host(self.exposure), host(self.no_frames)
+        events = [[host(e) for e in ev] for ev in self.events]
+        lost_iv = (host(self.lost_start), host(self.lost_end)) if self.lost_start is not None else None
+        g_on = host(self.g_on) if self.guiding else np.zeros((B, C), dtype=bool)
+        t_end = (n_steps - 1) * dt_s
+        for bi in range(B):
+            for ci in range(C):
+                p = self.params[bi][ci]
+                n_fr = max(int(math.ceil((t_end - p.start_offset_s) * (p.rate_hz + 4.0 * p.rate_sigma_hz))), 0) + 8
+                rng = stream(self.seeds[bi], f"camera/{p.name}")
+                z = rng.standard_normal(3 * n_fr + DRAW_MARGIN)
+                while True:
+                    w = _walk(z, p, n_fr)
+                    if w is None:
+                        z = np.concatenate([z, rng.standard_normal(len(z))])
+                        continue
+                    pos, iv = w
+                    nr = np.add.accumulate(np.concatenate([[p.start_offset_s], iv]))[:-1]   # scheduled readouts
+                    kc = first_step_at(nr, dt_s)
+                    j = np.arange(len(kc))
+                    k = np.maximum.accumulate(kc - j) + j                  # one readout per step at most
+                    if len(k) and k[-1] >= n_steps:
+                        break
+                    n_fr *= 2
+                keep = k < n_steps
+                pos, nr, k = pos[keep], nr[keep], k[keep]
+                n = len(k)
+                t = k * dt_s
+                s_, snr, fl, clear = (np.full(n, v) for v in (sig[bi, ci], snr0[bi, ci], flux0[bi, ci],
+                                                                clear0[bi, ci]))
+                for ev in reversed(events):   # the first event holding t: its budget
+                    on = (ev[0][bi, ci] <= t) & (t < ev[1][bi, ci])
+                    s_, snr, fl = np.where(on, ev[2][bi, ci], s_), np.where(on, ev[3][bi, ci], snr), \
+                        np.where(on, ev[4][bi, ci], fl)
+                    clear = np.where(on, ~ev[5][bi, ci], clear)
+                lost = np.zeros(n, dtype=bool)
+                if lost_iv is not None:
+                    lost = ((lost_iv[0][bi, ci][None, :] <= t[:, None]) & (t[:, None] < lost_iv[1][bi, ci][None, :])
+                            ).any(axis=-1)
+                if g_on[bi, ci]:   # the measured SNR and flux the guider acts on (its own stream, one draw a frame)
+                    gn = stream(self.seeds[bi], cam.guide_stream(p.name)).standard_normal(n)
+                    snr, fl = np.where(lost, gn, snr + gn), np.where(lost, fl * gn / snr, fl * (1.0 + gn / snr))
+                pub = ~(lost & no_frames[bi, ci])
+                prev = np.concatenate([[-1], k[:-1]])
+                if expo[bi, ci] > 0.0:
+                    k_open = np.maximum(first_step_at(nr - expo[bi, ci], dt_s), prev + 1)
+                else:
+                    k_open = k
+                k_pub = k
+                if lat[bi, ci] > 0.0:
+                    k_pub = np.maximum.accumulate(np.maximum(first_step_at(t + lat[bi, ci], dt_s), k))
+                noise = np.stack([z[pos], z[pos + 1]], axis=-1) * s_[:, None]
+                for key, v in (("b", np.full(n, bi)), ("c", np.full(n, ci)), ("k_read", k), ("k_pub", k_pub),
+                               ("k_open", k_open), ("noise_px", noise), ("ok", clear & ~lost), ("published", pub),
+                               ("seq", np.cumsum(pub) - pub), ("snr", snr), ("flux_e", fl)):
+                    cols[key].append(v)
+        out = {key: np.concatenate(v) if v else np.zeros(0) for key, v in cols.items()}
+        order = np.lexsort((out["c"], out["b"], out["k_read"]))
+        return FrameTable(**{key: v[order] for key, v in out.items()})
 
     def _guide(self, on, usable, snr, flux, xy_px):
         """:func:`fgs_nodes.core.guiding.update` of every (point, camera) where ``on`` (a frame of a camera with

@@ -1,9 +1,12 @@
 """Batched reference engine: one run advances ``B`` scenario points together.
 
 Every per-point state is an array with a leading batch axis: the attitude, the plant, the cameras'
-schedules, integration and readout (:mod:`.batch_camera`), the guider's modes as a masked state
-machine, the estimator's holds and weights (single, multi and rigid in one batch, each point its own
-mode), the PI controller and the FSM. The step is the scalar engine's (:func:`fgs_nodes.core.engine.run`,
+integration and readout, the guider's modes as a masked state machine, the estimator's holds and weights
+(single, multi and rigid in one batch, each point its own mode), the PI controller and the FSM. What does
+not depend on the loop is made ahead for the whole run: every frame's schedule, draws and budget
+(:meth:`.batch_camera.CameraBatch.frames`), hence the held stamps, every input's age and weight, the steps
+at which a shutter is open or a frame is read out; a step then costs a few dozen array operations, the
+truth traced only where a shutter is open. The step is the scalar engine's (:func:`fgs_nodes.core.engine.run`,
 the same order: disturbance → plant → cameras → estimator → controller), each step function's
 arithmetic done on arrays in the scalar code's order, and
 each point draws the scalar engine's named random streams, so **each point's loop is the scalar engine's
@@ -13,7 +16,7 @@ Points of one batch share their structure (:func:`structure_key`: step, steps, c
 estimator inputs, projection, whether the loop is closed); parameters, seeds and disturbances differ.
 
 The metrics are taken on the fly (:mod:`.batch_stats`): blocks of steps are traced for every focal-plane
-point (:class:`.batch_trace.FieldTrace`) and folded into running sums, so memory does not grow with the
+point (:class:`.raytrace.FieldTrace`) and folded into running sums, so memory does not grow with the
 run. They equal the scalar engine's metrics to about 1e-12 relative, not to the bit: the field trace
 is arranged to round less than the scalar one (whose own rounding is 3e-11 mm on a 0.03 mm science-star
 displacement) and the sums run block by block, not over the whole run as ``numpy.std`` does. With
@@ -22,9 +25,10 @@ whose metrics are the scalar engine's to the bit (small batches).
 
 What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): the
 ``kalman`` estimator, cameras with dropouts, a recorded attitude series and a roll actuator.
-Frames of cameras with a latency wait in a pool until their publication step. The array module is looked up
-once (``xp``, default numpy) and the loop uses only the numpy API, no in-place updates (but for the scatter
-of frames published late, with a latency).
+Frames of cameras with a latency wait until their publication step. A point whose input camera makes a
+non-finite centroid (which the hold skips, so its age is not the schedule's) is run on the scalar engine.
+The array module is looked up once (``xp``, default numpy) and the loop uses only the numpy API, no
+in-place updates; the tables made ahead are numpy arrays handed over with ``xp.asarray``.
 """
 from __future__ import annotations
 
@@ -35,7 +39,6 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import camera as cam
 from .batch_camera import CameraBatch
 from .batch_camera import unsupported as camera_unsupported
 from .batch_stats import RunStats
@@ -48,7 +51,7 @@ from .scenario import Scenario
 
 HOLD_MODES = ("single", "multi", "rigid")
 BLOCK_ELEMENTS = 1 << 18   # a block of steps holds about this many (step, point, camera) rays
-FIELD_ELEMENTS = 1 << 13   # the metrics trace this many (step, point, star) at a time (temporaries in cache)
+FIELD_ELEMENTS = 1 << 16   # the metrics trace this many (step, point, star) at a time (temporaries in L2)
 
 
 def structure_key(sc: Scenario) -> tuple:
@@ -79,6 +82,16 @@ def unsupported(sc: Scenario) -> str | None:
 
 MAX_BATCH = 256   # points per batch at most (memory, and work to hand out)
 MIN_BATCH = 8     # a group is split over the workers down to batches of this many
+LOCAL_POINT_STEPS = 4_000_000   # [point-steps] less work than this is run in one process, no cluster
+SCALAR_POINT_STEP = 30          # a point-step on the scalar engine costs about this many batched ones
+
+
+def pays_no_cluster(scenarios: Sequence[Scenario]) -> bool:
+    """True when ``scenarios`` are so little work that one process runs them sooner than a local cluster starts
+    (a few seconds) and shares them out: fewer than :data:`LOCAL_POINT_STEPS` point-steps, a point the batch does
+    not run counting :data:`SCALAR_POINT_STEP` times."""
+    work = sum(sc.n_steps * (SCALAR_POINT_STEP if unsupported(sc) else 1) for sc in scenarios)
+    return work < LOCAL_POINT_STEPS
 
 
 def plan_batches(scenarios: Sequence[Scenario], workers: int | None = None, *, max_batch: int = MAX_BATCH,
@@ -172,31 +185,38 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     traced, rolls = plants[0].traced, plants[0].roll_sensors
     order = list(traced) + list(rolls)                     # truth columns -> camera order
     perm = [order.index(i) for i in range(C)]
+    perm = None if perm == list(range(C)) else perm
     cams = CameraBatch(cparams, [s.seed for s in scs], s0.duration_s, xp)
+    ft = cams.frames(K, dt)          # every frame's schedule, draws and budget (the loop adds the truth)
     steps = CameraStepTrace(plants, xp) if traced else None
     field = FieldTrace([p.optics for p in plants], xp, first=len(traced))
     rsc_k = xp.asarray(np.array([p.rsc_mm_per_rad for p in plants], dtype=float).reshape(B, len(rolls)))
 
-    # the estimator: holds (B, I), each point's mode, weights, ages
+    # the estimator: holds (B, I), each point's mode, weights; the ages follow from the frames' schedule
     inputs = list(eps_[0].inputs)
     I = len(inputs)
     cam_of = [names.index(n) for n in inputs]
-    f_arr = lambda f, dtype=float: xp.asarray(np.array([f(e) for e in eps_], dtype=dtype))   # noqa: E731
-    is_single = f_arr(lambda e: e.mode == "single", bool)
-    is_multi = f_arr(lambda e: e.mode == "multi", bool)
-    any_multi, any_rigid = bool(is_multi.any()), any(e.mode == "rigid" for e in eps_)
-    act = f_arr(lambda e: e.inputs.index(e.active_camera), np.int64)[:, None]
-    act_flat = xp.arange(B) * I + act[:, 0]
-    wt = f_arr(lambda e: e.weights).reshape(B, I)
-    decay = f_arr(lambda e: e.decay_s)[:, None]
-    max_age = f_arr(lambda e: e.max_age_s)[:, None]
+    f_arr = lambda f, dtype=float: np.array([f(e) for e in eps_], dtype=dtype)   # noqa: E731
+    is_single_h = f_arr(lambda e: e.mode == "single", bool)
+    is_multi_h = f_arr(lambda e: e.mode == "multi", bool)
+    is_single, is_multi = xp.asarray(is_single_h), xp.asarray(is_multi_h)
+    any_multi, any_rigid = bool(is_multi_h.any()), any(e.mode == "rigid" for e in eps_)
+    act_h = f_arr(lambda e: e.inputs.index(e.active_camera), np.int64)
+    act = xp.asarray(act_h)[:, None]
+    act_is = [xp.asarray(act_h == i) for i in range(I)]
+    wt_h = f_arr(lambda e: e.weights).reshape(B, I)
+    decay_h = f_arr(lambda e: e.decay_s)[:, None]
+    max_age_h = f_arr(lambda e: e.max_age_s)[:, None]
     pos = xp.asarray(np.array([e.positions_mm if e.positions_mm else [(0.0, 0.0)] * I for e in eps_],
                               dtype=float).reshape(B, I, 2))
-    corr = f_arr(lambda e: (e.correction_x_mm, e.correction_y_mm)).reshape(B, 2)
+    corr = xp.asarray(f_arr(lambda e: (e.correction_x_mm, e.correction_y_mm)).reshape(B, 2))
+    onehot_h = (np.arange(I)[None, :] == act_h[:, None]).astype(float)
     held = xp.zeros((B, I, 2))                       # the held centroids (x, y) [mm]
-    hstamp = xp.zeros((B, I))
     hvalid = xp.zeros((B, I), dtype=bool)
     identity = cam_of == list(range(C))
+    in_cols = None if identity else (slice(cam_of[0], cam_of[0] + I) if cam_of == list(range(cam_of[0], cam_of[0] + I))
+                                     else cam_of)    # the inputs' columns of the cameras' arrays
+    mixed = any_multi or any_rigid
 
     # the controller (core.control) on (B, 2) arrays, columns (tip, tilt) driven by (y, x): tilt =
     # -kp_x x - ki_x ix is (-kp_x) x + (-ki_x) ix to the bit, and (tilt > 0) == (x < 0) is (tilt > 0) == (-x > 0)
@@ -205,115 +225,193 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     ki = xp.stack([c_arr(lambda c: c.ki_y_rad_per_mm_s), -c_arr(lambda c: c.ki_x_rad_per_mm_s)], axis=-1)
     sgn = xp.asarray([1.0, -1.0])
     lim = c_arr(lambda c: c.limit_rad)[:, None]
+    neg_lim = -lim
     a_fsm = c_arr(lambda c: 1.0 - math.exp(-dt / c.tau_s))[:, None]
     integ = cmd = u = xp.zeros((B, 2))              # integrators (y, x) [mm s], command and FSM (tip, tilt) [rad]
 
     stats = RunStats([RunInfo.from_scenario(s) for s in scs], np.stack([p.science_mm for p in plants]), xp)
     n_traced = len(traced)
-    frames: list[tuple] = []
     traj: dict[str, list] = {k: [] for k in ("fsm", "cmd", "int", "est", "valid", "w", "age", "roll", "rv")}
     chunk = int(max(16, min(1024, BLOCK_ELEMENTS // max(1, B * max(1, n_traced)))))
     sub = int(max(1, min(chunk, FIELD_ELEMENTS // max(1, B * field.r0[0].shape[1]))))
     next_report = 0.1
-    roll_zero = xp.zeros((B, len(rolls)))
-    mixed = any_multi or any_rigid
-    raw = total = None
-    next_event = float((cams.next_readout - cams.exposure).min())
-    latent = bool((cams.latency > 0.0).any())
-    pool, pool_min = xp.zeros((0, 13)), math.inf     # read out, not yet published: b, c, available, k, fields
+
+    # the frames' schedule per step (host): readouts, open shutters, publications
+    F = len(ft.b)
     slot_of = np.array([inputs.index(n) if n in inputs else -1 for n in names])
+    f_slot = slot_of[ft.c] if F else np.zeros(0, np.int64)
+    sent = ft.published & (ft.k_pub < K)                      # frames the estimator gets
+    to_hold = sent & (f_slot >= 0)
+    now_h = to_hold & (ft.k_pub == ft.k_read)               # held at their readout step (no latency)
+    late_h = to_hold & (ft.k_pub > ft.k_read)                # held steps later (a latency)
+    read_at = np.zeros(K + 1, dtype=bool)
+    read_at[ft.k_read] = True
+    if cams.instantaneous:
+        open_at = read_at
+    else:
+        d = np.zeros(K + 2, dtype=np.int64)
+        np.add.at(d, ft.k_open, 1)
+        np.add.at(d, ft.k_read + 1, -1)
+        open_at = np.cumsum(d)[:K + 1] > 0
+    read_at, open_at = read_at.tolist(), open_at.tolist()
+    late_at = set(ft.k_read[late_h].tolist())
+    hold_order = np.argsort(ft.k_pub[to_hold], kind="stable")
+    hold_k = ft.k_pub[to_hold][hold_order]
+    hold_b = ft.b[to_hold][hold_order]
+    hold_slot = f_slot[to_hold][hold_order]
+    hold_stamp = (ft.k_read[to_hold] * dt)[hold_order]
+    stamp_carry = np.zeros((B, I))                            # the held stamps [s] (none yet: 0, age t)
+    fr_xy = np.zeros((F, 2))                                  # what the loop adds: the centroid [px], validity, mode
+    fr_valid = np.zeros(F, dtype=bool)
+    fr_mode = np.zeros(F)
+    pending: dict[int, list] = {}                             # latency: publication step -> frames read out
+    sum_xy, n_samp = xp.zeros((B, C, 2)), xp.zeros((B, C))
+    g_on = cams.g_on if cams.guiding else None
 
     for k0 in range(0, K, chunk):
         k1 = min(K, k0 + chunk)
+        T = k1 - k0
         t_blk = np.arange(k0, k1) * dt
         att = xp.asarray(np.stack([m.attitude_rad(t_blk) for m in modes], axis=1))     # (T, B, 3)
         if steps is not None:
-            rays_r, rays_p = steps.rays(att)
-        fsm_blk, cmd_blk = [], []
-        for kk in range(k1 - k0):
+            rays = steps.rays(att)                                                          # (2, 3, T, B, Ct)
+            rays_r, rays_p = rays[0], rays[1]
+            rays_k = xp.ascontiguousarray(xp.moveaxis(rays, 2, 0))                         # (T, 2, 3, B, Ct)
+        roll_blk = None
+        if rolls:
+            rx_ = att[:, :, 2, None] * rsc_k[None]
+            roll_blk = xp.stack([rx_, xp.zeros_like(rx_)], axis=-1)                       # (T, B, R, 2)
+        # the block's frames, by step: (T, B, C) masks and fields
+        lo, hi = np.searchsorted(ft.k_read, [k0, k1])
+        fk, fb, fc = ft.k_read[lo:hi] - k0, ft.b[lo:hi], ft.c[lo:hi]
+        grid = lambda v, fill, dtype: _scatter((T, B, C) + np.shape(v)[1:], (fk, fb, fc), v, fill, dtype)  # noqa
+        due_blk = xp.asarray(grid(np.ones(hi - lo, bool), False, bool))
+        noise_blk = xp.asarray(grid(ft.noise_px[lo:hi], 0.0, float))
+        ok_blk = xp.asarray(grid(ft.ok[lo:hi], False, bool))
+        now_blk = grid(now_h[lo:hi], False, bool)
+        now_blk = xp.asarray(now_blk if identity else now_blk[:, :, cam_of])
+        if late_at:
+            late_blk = xp.asarray(grid(late_h[lo:hi], False, bool))
+            kpub_blk = xp.asarray(grid(ft.k_pub[lo:hi], 0, np.int64))
+        if cams.guiding:
+            pub_blk = xp.asarray(grid(ft.published[lo:hi], False, bool)) & g_on
+            snr_blk = xp.asarray(grid(ft.snr[lo:hi], 0.0, float))
+            flux_blk = xp.asarray(grid(ft.flux_e[lo:hi], 0.0, float))
+        if not cams.instantaneous:
+            d = np.zeros((T + 1, B, C), dtype=np.int64)
+            wlo, whi = np.searchsorted(ft.k_read, [k0, K + 1])
+            sel = np.arange(wlo, whi)
+            sel = sel[ft.k_open[sel] < k1]                     # exposures open in this block
+            np.add.at(d, (np.maximum(ft.k_open[sel] - k0, 0), ft.b[sel], ft.c[sel]), 1)
+            np.add.at(d, (np.minimum(ft.k_read[sel] - k0 + 1, T), ft.b[sel], ft.c[sel]), -1)
+            expo_blk = xp.asarray(np.cumsum(d, axis=0)[:T] > 0)
+        # the held stamps per step, hence every input's age and weight (core.estimator.age_weights)
+        hlo, hhi = np.searchsorted(hold_k, [k0, k1])
+        st = np.full((T + 1, B, I), -np.inf)
+        st[0] = stamp_carry
+        np.maximum.at(st, (hold_k[hlo:hhi] - k0 + 1, hold_b[hlo:hhi], hold_slot[hlo:hhi]), hold_stamp[hlo:hhi])
+        st = np.maximum.accumulate(st, axis=0)[1:]
+        stamp_carry = st[-1]
+        age_h = t_blk[:, None, None] - st                                                 # (T, B, I)
+        fresh_blk = xp.asarray(age_h <= max_age_h[None])
+        if mixed:
+            w_h = np.where(is_single_h[None, :, None], onehot_h[None], wt_h * np.exp(-np.maximum(age_h, 0.0) / decay_h))
+            w_blk = xp.asarray(w_h)
+        if trajectories:
+            age_blk = xp.asarray(age_h)
+        fsm_blk, cmd_blk, rec = [], [], []
+        for kk in range(T):
             k = k0 + kk
-            t = k * dt
-            # 3. cameras: the truth with the applied FSM state u_k; integrate; read out where due
-            if t >= next_event - cam.TIME_EPS_S:   # some camera's shutter is open (the scalar engine's gate)
-                due = cams.due(t)
-                expo = due if cams.instantaneous else cams.exposing(t)
-                parts = []
+            # 3. cameras: the truth with the applied FSM state u_k where a shutter is open; read out where due
+            if open_at[k]:
                 if steps is not None:
-                    parts.append(steps.step(rays_r[:, kk], rays_p[:, kk], u[:, 0], u[:, 1]))
-                if rolls:
-                    parts.append(xp.stack([att[kk, :, 2, None] * rsc_k, roll_zero], axis=-1))
-                xy = parts[0] if len(parts) == 1 else xp.concatenate(parts, axis=1)
-                if perm != list(range(C)):
+                    xy = steps.step_now(rays_k[kk], u)
+                    if rolls:
+                        xy = xp.concatenate([xy, roll_blk[kk]], axis=1)
+                else:
+                    xy = roll_blk[kk]
+                if perm is not None:
                     xy = xy[:, perm]
                 if not cams.instantaneous:
-                    cams.integrate(expo, t, xy)
-                if bool(due.any()):
-                    fr = cams.read_out(due, t, xy)
-                    pub = fr["frame"]
-                    bi, ci = xp.nonzero(pub)
-                    fields = xp.concatenate([fr["seq"][..., None], fr["valid"][..., None], fr["xy_px"], fr["xy_mm"],
-                                             xp.stack([fr["mode"], fr["snr"], fr["flux_e"]], axis=-1)],
-                                            axis=-1)[bi, ci]                         # (n, 9)
-                    if latent:   # read out, published at the first step at or after stamp + latency
-                        new = xp.concatenate([xp.stack([bi * 1.0, ci * 1.0, t + cams.latency[bi, ci],
-                                                        xp.full(bi.shape, float(k))], axis=-1), fields], axis=-1)
-                        pool = xp.concatenate([pool, new])
-                        pool_min = float(pool[:, 2].min()) if len(pool) else math.inf
+                    on = expo_blk[kk]
+                    sum_xy = xp.where(on[..., None], sum_xy + xy, sum_xy)
+                    n_samp = xp.where(on, n_samp + 1.0, n_samp)
+                if read_at[k]:
+                    due = due_blk[kk]
+                    if cams.instantaneous:
+                        mean = xy
                     else:
-                        frames.append((k, bi, ci, k, fields))
-                        # 3b. published at once (no latency): the zero-order hold of every input
-                        mm = fr["xy_mm"] if identity else fr["xy_mm"][:, cam_of]
-                        p_in = (pub if identity else pub[:, cam_of]) & xp.isfinite(mm).all(axis=-1)
-                        held = xp.where(p_in[..., None], mm, held)
-                        hstamp = xp.where(p_in, t, hstamp)
-                        hvalid = xp.where(p_in, fr["valid"] if identity else fr["valid"][:, cam_of], hvalid)
-                next_event = float((cams.next_readout if cams.instantaneous else
-                                    cams.next_readout - cams.exposure).min())
+                        mean = sum_xy / xp.where(due, n_samp, 1.0)[..., None]
+                        sum_xy = xp.where(due[..., None], 0.0, sum_xy)
+                        n_samp = xp.where(due, 0.0, n_samp)
+                    xy_px = mean / cams.pix2 + noise_blk[kk]
+                    a_ = xp.abs(xy_px) <= cams.half
+                    valid_f = ok_blk[kk] & a_[..., 0] & a_[..., 1]
+                    mode_f = None
+                    if cams.guiding:
+                        mode_f, valid_f = cams._guide(pub_blk[kk], valid_f, snr_blk[kk], flux_blk[kk], xy_px)
+                    xy_mm = xy_px * cams.pix2
+                    rec.append((kk, xy_px, valid_f, mode_f))
+                    # 3b. published at once (no latency): the zero-order hold of every input
+                    m = now_blk[kk]
+                    mm_in, v_in = (xy_mm, valid_f) if in_cols is None else (xy_mm[:, in_cols], valid_f[:, in_cols])
+                    held = xp.where(m[..., None], mm_in, held)
+                    hvalid = xp.where(m, v_in, hvalid)
+                    if k in late_at:   # read out now, published at a later step
+                        lb, lc = xp.nonzero(late_blk[kk])
+                        kp_ = np.asarray(kpub_blk[kk][lb, lc])
+                        for kpv in np.unique(kp_).tolist():
+                            j = kp_ == kpv
+                            pending.setdefault(kpv, []).append((lb[j], lc[j], xy_mm[lb[j], lc[j]],
+                                                                valid_f[lb[j], lc[j]]))
             # 3b. (with a latency) the frames whose readout and processing are over by t_k, in readout order
-            if latent and t >= pool_min - cam.TIME_EPS_S:
-                now = t >= pool[:, 2] - cam.TIME_EPS_S
-                out_, pool = pool[now], pool[~now]
-                pool_min = float(pool[:, 2].min()) if len(pool) else math.inf
-                bi, ci = out_[:, 0].astype(np.int64), out_[:, 1].astype(np.int64)
-                frames.append((k, bi, ci, out_[:, 3].astype(np.int64), out_[:, 4:]))
-                held, hstamp, hvalid = _hold_latest(xp, held, hstamp, hvalid, bi, ci, out_[:, 3] * dt, out_[:, 5] > 0.5,
-                                                    out_[:, 8:10], slot_of, I)
+            if pending and k in pending:
+                got = pending.pop(k)
+                held, hvalid = _hold_latest(xp, held, hvalid, xp.concatenate([g[0] for g in got]),
+                                            xp.concatenate([g[1] for g in got]),
+                                            xp.concatenate([g[3] for g in got]),
+                                            xp.concatenate([g[2] for g in got]), slot_of, I)
             # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
-            age = t - hstamp                 # an input with no frame yet: stamp 0, age t (its weight is 0)
-            usable = hvalid & (age <= max_age)   # hvalid: false before an input's first frame
-            valid = xp.take(xp.reshape(usable, (-1,)), act_flat)
-            e = xp.where(valid[:, None], xp.take(xp.reshape(held, (-1, 2)), act_flat, axis=0), 0.0)   # (B, 2) x, y
-            if mixed:
-                raw = xp.where(usable, wt * xp.exp(-xp.maximum(age, 0.0) / decay), 0.0)
-                total, sxy = 0.0, 0.0
-                for i in range(I):
+            usable = hvalid & fresh_blk[kk]      # hvalid: false before an input's first frame
+            raw = total = None
+            if not mixed:   # the active input's hold (a where per input: cheaper than a gather)
+                e, valid = held[:, 0], usable[:, 0]
+                for i in range(1, I):
+                    e, valid = xp.where(act_is[i][:, None], held[:, i], e), xp.where(act_is[i], usable[:, i], valid)
+                e = xp.where(valid[:, None], e, 0.0)                                        # (B, 2)
+            else:   # single as multi with the active input's weight 1 and the others' 0 (adds exact zeros)
+                raw = xp.where(usable, w_blk[kk], 0.0)
+                wh = raw[..., None] * held
+                total, sxy = raw[:, 0], wh[:, 0]
+                for i in range(1, I):
                     total = total + raw[:, i]
-                    sxy = sxy + raw[:, i, None] * held[:, i]
+                    sxy = sxy + wh[:, i]
                 ok = total > 0.0
                 safe = xp.where(ok, total, 1.0)
-                if any_multi:
-                    e = xp.where(is_multi[:, None], xp.where(ok[:, None], sxy / safe[:, None], 0.0), e)
-                    valid = xp.where(is_multi, ok, valid)
+                e = xp.where(ok[:, None], sxy / safe[:, None], 0.0)
+                valid = ok
                 if any_rigid:
                     rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)
                     is_r = ~(is_single | is_multi)
-                    e, valid = xp.where(is_r[:, None], rxy, e), xp.where(is_r, ok, valid)
+                    e = xp.where(is_r[:, None], rxy, e)
             if trajectories:
-                _record_estimate(xp, traj, e, valid, age, act, is_single, raw, total,
+                _record_estimate(xp, traj, e, valid, age_blk[kk], act, is_single, raw, total,
                                  (roll, roll_ok, ~(is_single | is_multi)) if any_rigid else None, B, I)
             # 5. controller and FSM (core.control.pi_update, fsm_update)
             fsm_blk.append(u)
             if closed:
-                use = valid[:, None]         # e is finite: the hold keeps only finite centroids
+                use = valid[:, None]         # e is finite: a point with a non-finite frame is run on the scalar engine
                 ey = e[:, ::-1]                                          # (y, x)
                 i_new = integ + ey * dt
                 c_new = kp * ey + ki * i_new
-                if bool((xp.abs(c_new) > lim).any()):   # anti-wind-up: an axis clipped keeps its integrator
+                clip = xp.minimum(xp.maximum(c_new, neg_lim), lim)
+                if int(xp.count_nonzero(clip != c_new)):   # anti-wind-up: an axis clipped keeps its integrator
                     wind = (xp.abs(c_new) > lim) & ((c_new > 0) == (ey * sgn > 0)) & (ey != 0.0)
                     i_new = xp.where(wind, integ, i_new)
                     c_new = xp.where(wind, kp * ey + ki * i_new, c_new)
+                    clip = xp.minimum(xp.maximum(c_new, neg_lim), lim)
                 integ = xp.where(use, i_new, integ)
-                cmd = xp.where(use, xp.minimum(xp.maximum(c_new, -lim), lim), cmd)
+                cmd = xp.where(use, clip, cmd)
                 u = u + a_fsm * (cmd - u)
             cmd_blk.append(cmd)
             if trajectories:
@@ -321,30 +419,55 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             if progress is not None and (k + 1) >= next_report * K:
                 progress((k + 1) / K)
                 next_report += 0.1
+        # the block's frames: the centroids the loop made, in the table's order (step, point, camera)
+        if rec:
+            rk = np.array([r[0] for r in rec])
+            sel = np.asarray(due_blk)[rk]
+            fr_xy[lo:hi] = np.asarray(xp.stack([r[1] for r in rec]))[sel]
+            fr_valid[lo:hi] = np.asarray(xp.stack([r[2] for r in rec]))[sel]
+            if cams.guiding:
+                fr_mode[lo:hi] = np.asarray(xp.stack([r[3] for r in rec]))[sel]
         # the block's metrics: every focal-plane point traced with the applied FSM angles
         fsm_a, cmd_a = xp.stack(fsm_blk), xp.stack(cmd_blk)                            # (T, B, 2)
-        for j0 in range(0, k1 - k0, sub):
-            j1 = min(k1 - k0, j0 + sub)
+        for j0 in range(0, T, sub):
+            j1 = min(T, j0 + sub)
             sci = field.displacement_mm(att[j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1])
             parts = []
             if steps is not None:
                 parts.append(steps.step(rays_r[:, j0:j1], rays_p[:, j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1]))
             if rolls:
-                rx_ = att[j0:j1, :, 2, None] * rsc_k[None]
-                parts.append(xp.stack([rx_, xp.zeros_like(rx_)], axis=-1))
+                parts.append(roll_blk[j0:j1])
             cam_truth = parts[0] if len(parts) == 1 else xp.concatenate(parts, axis=2)
-            if perm != list(range(C)):
+            if perm is not None:
                 cam_truth = cam_truth[:, :, perm]
             stats.add(t_blk[j0:j1], cam_truth, sci, cmd_a[j0:j1])
         if trajectories:
             traj["fsm"].append(fsm_a)
             traj["cmd"].append(cmd_a)
 
-    records = _camera_records(frames, cparams, names, dt, B)
+    records = _camera_records(ft, sent, fr_xy, fr_valid, fr_mode, cparams, names, dt, B)
     metrics = [stats.metrics(b, plants[b].plate_scale_arcsec_per_mm, {n: r.stamp_s for n, r in records[b].items()})
                for b in range(B)]
     results = _results(scs, plants, traj, records, B, K, dt) if trajectories else None
+    # a point whose input camera made a non-finite centroid (the hold keeps the last finite one, and its age
+    # grows, which the schedule above does not know): the scalar engine's run
+    bad = np.unique(ft.b[to_hold & ~np.isfinite(fr_xy).all(axis=-1)]).tolist()
+    if bad:
+        from .engine import run
+        for b in bad:
+            r = run(scs[b])
+            metrics[b], records[b] = r.metrics(), r.cameras
+            if results is not None:
+                results[b] = r
     return BatchResult(scs, metrics, records, results, time.perf_counter() - wall0)
+
+
+def _scatter(shape, index, values, fill, dtype):
+    """A host array of ``shape`` filled with ``fill``, ``values`` at ``index`` (the block's frames by step)."""
+    out = np.full(shape, fill, dtype=dtype)
+    if len(index[0]):
+        out[index] = values
+    return out
 
 
 def _rigid(xp, raw, total, safe, ok, pos, held, corr, I):
@@ -368,30 +491,28 @@ def _rigid(xp, raw, total, safe, ok, pos, held, corr, I):
     return xp.where(ok[:, None], xp.stack([x, y], axis=-1), 0.0), xp.where(ok, omega, 0.0), ok & roll_ok
 
 
-def _hold_latest(xp, held, hstamp, hvalid, bi, ci, stamp, valid, mm, slot_of, I):
+def _hold_latest(xp, held, hvalid, bi, ci, valid, mm, slot_of, I):
     """:func:`fgs_nodes.core.estimator.hold` of frames published at one step, in readout order (the latest per input
-    stays held): ``bi``, ``ci`` point and camera of each, ``stamp`` [s], ``valid``, ``mm`` (n, 2) [mm]."""
+    stays held): ``bi``, ``ci`` point and camera of each, ``valid``, ``mm`` (n, 2) [mm] (the held stamps, hence the
+    ages, follow from the schedule)."""
     slot = np.asarray(slot_of)[np.asarray(ci)]
-    keep = (slot >= 0) & np.all(np.isfinite(np.asarray(mm)), axis=-1)
+    keep = slot >= 0
     idx = np.asarray(bi)[keep] * I + slot[keep]
     if not len(idx):
-        return held, hstamp, hvalid
+        return held, hvalid
     last = len(idx) - 1 - np.unique(idx[::-1], return_index=True)[1]     # the latest of each input
     sel = np.flatnonzero(keep)[last]
-    flat = lambda a: xp.reshape(a, (-1,) + a.shape[2:])   # noqa: E731
-    h, s_, v = flat(held), flat(hstamp), flat(hvalid)
-    upd = xp.zeros(h.shape[0], dtype=bool)
-    upd[idx[last]] = True      # a scatter (numpy, CuPy); only with a camera latency
-    vals = xp.zeros_like(h)
-    vals[idx[last]] = mm[sel]
-    st = xp.zeros_like(s_)
-    st[idx[last]] = stamp[sel]
-    vv = xp.zeros_like(v)
-    vv[idx[last]] = valid[sel]
-    h = xp.where(upd[:, None], vals, h)
-    s_ = xp.where(upd, st, s_)
-    v = xp.where(upd, vv, v)
-    return xp.reshape(h, held.shape), xp.reshape(s_, hstamp.shape), xp.reshape(v, hvalid.shape)
+    h, v = xp.reshape(held, (-1, 2)), xp.reshape(hvalid, (-1,))
+    upd = np.zeros(h.shape[0], dtype=bool)
+    upd[idx[last]] = True
+    vals = np.zeros((h.shape[0], 2))
+    vals[idx[last]] = np.asarray(mm)[sel]
+    vv = np.zeros(h.shape[0], dtype=bool)
+    vv[idx[last]] = np.asarray(valid)[sel]
+    upd = xp.asarray(upd)
+    h = xp.where(upd[:, None], xp.asarray(vals), h)
+    v = xp.where(upd, xp.asarray(vv), v)
+    return xp.reshape(h, held.shape), xp.reshape(v, hvalid.shape)
 
 
 def _record_estimate(xp, traj, e, valid, age, act, is_single, raw, total, rigid, B, I):
@@ -415,28 +536,25 @@ def _record_estimate(xp, traj, e, valid, age, act, is_single, raw, total, rigid,
         traj["rv"].append(xp.zeros(B, dtype=bool))
 
 
-def _camera_records(frames, cparams, names, dt, B) -> list[dict]:
-    """Every point's frames per camera, in publication order (:class:`fgs_nodes.core.engine.CameraRecord`);
-    ``frames``: per step with frames ``(k published, point, camera, k read out, fields)``, fields (n, 9) seq, valid,
-    x_px, y_px, x_mm, y_mm, mode code, snr, flux_e."""
-    k = np.concatenate([np.full(len(f[1]), f[0], dtype=np.int64) for f in frames] or [np.zeros(0, np.int64)])
-    bi = np.concatenate([np.asarray(f[1]) for f in frames] or [np.zeros(0, np.int64)])
-    ci = np.concatenate([np.asarray(f[2]) for f in frames] or [np.zeros(0, np.int64)])
-    kr = np.concatenate([np.broadcast_to(np.asarray(f[3]), (len(f[1]),)) for f in frames] or [np.zeros(0, np.int64)])
-    fields = np.concatenate([np.asarray(f[4]) for f in frames] or [np.zeros((0, 9))])
-    order = np.lexsort((kr, ci, bi))
-    k, bi, ci, kr, fields = k[order], bi[order], ci[order], kr[order], fields[order]
-    bounds = np.searchsorted(bi * len(names) + ci, np.arange(B * len(names) + 1))
+def _camera_records(ft, sent, xy_px, valid, mode, cparams, names, dt, B) -> list[dict]:
+    """Every point's frames per camera, in publication order (:class:`fgs_nodes.core.engine.CameraRecord`): the
+    frames of the table ``ft`` (:class:`~.batch_camera.FrameTable`) that are ``sent`` (published within the run),
+    with the centroids ``xy_px`` (F, 2) [px], ``valid`` and ``mode`` codes the loop made."""
+    C = len(names)
+    idx = np.flatnonzero(sent)
+    idx = idx[np.lexsort((ft.k_read[idx], ft.c[idx], ft.b[idx]))]
+    bounds = np.searchsorted(ft.b[idx] * C + ft.c[idx], np.arange(B * C + 1))
     out = []
     for b in range(B):
         rec = {}
         for c, name in enumerate(names):
-            s = slice(bounds[b * len(names) + c], bounds[b * len(names) + c + 1])
-            p, f, n = cparams[b][c], fields[s], s.stop - s.start
-            rec[name] = CameraRecord(name, p.camera_id, p.role, stamp_s=kr[s] * dt, frame_seq=f[:, 0].astype(np.int64),
-                                     valid=f[:, 1].astype(bool), x_px=f[:, 2], y_px=f[:, 3], x_mm=f[:, 4],
-                                     y_mm=f[:, 5], exposure_s=np.full(n, float(p.exposure_s)), step=k[s],
-                                     mode=f[:, 6].astype(np.int64), snr=f[:, 7], flux_e=f[:, 8])
+            f = idx[bounds[b * C + c]:bounds[b * C + c + 1]]
+            p = cparams[b][c]
+            x, y = xy_px[f, 0], xy_px[f, 1]
+            rec[name] = CameraRecord(name, p.camera_id, p.role, stamp_s=ft.k_read[f] * dt, frame_seq=ft.seq[f],
+                                     valid=valid[f], x_px=x, y_px=y, x_mm=x * p.pixel_mm, y_mm=y * p.pixel_mm,
+                                     exposure_s=np.full(len(f), float(p.exposure_s)), step=ft.k_pub[f],
+                                     mode=mode[f].astype(np.int64), snr=ft.snr[f], flux_e=ft.flux_e[f])
         out.append(rec)
     return out
 

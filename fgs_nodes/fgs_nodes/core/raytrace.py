@@ -65,17 +65,48 @@ class CameraStepTrace:
         self.axes2 = [xp.stack([self.axes[0][j], self.axes[1][j]]) for j in range(3)]              # (2, B, 1) each
         self.nominal2 = xp.stack(self.nominal)                                                     # (2, B, Ct)
         self.jac2 = [xp.stack([self.jac[0][j], self.jac[1][j]]) for j in range(2)]                 # (2, B, 1)
+        # one step's constants (step_now): C_bm's columns (3, B, 1), the axes (3, 2, B, 1), the FSM at rest
+        self.cb_col = [xp.reshape(self.cbm3[:, j], (3, len(plants), 1)) for j in range(3)]
+        self.ax3 = xp.stack(self.axes2)
+        self.rest = xp.zeros((len(plants), 2))
 
     def rays(self, att):
         """The attitude's part over a block of steps: ``att`` (T, B, 3) [rad] to the rotated input rays and
-        origins ``(r, p)``, each (3, T, B, Ct) (the fast path's Rodrigues series and sums, in its order)."""
+        origins, ``rp`` (2, 3, T, B, Ct): ``rp[0]`` the directions, ``rp[1]`` the origins (the fast path's
+        Rodrigues series and sums, in its order)."""
         xp = self.xp
         c = [[v[..., None] for v in row] for row in rotation(xp, att)]
         r0, r1, r2 = self.r_in0[0], self.r_in0[1], self.r_in0[2]
         q0, q1, q2 = self.p_rel[0], self.p_rel[1], self.p_rel[2]
-        r = xp.stack([c[i][0] * r0 + c[i][1] * r1 + c[i][2] * r2 for i in range(3)])
-        p = xp.stack([self.pb[i] + c[i][0] * q0 + c[i][1] * q1 + c[i][2] * q2 for i in range(3)])
-        return r, p
+        r = [c[i][0] * r0 + c[i][1] * r1 + c[i][2] * r2 for i in range(3)]
+        p = [self.pb[i] + c[i][0] * q0 + c[i][1] * q1 + c[i][2] * q2 for i in range(3)]
+        return xp.stack([xp.stack(r), xp.stack(p)])
+
+    def step_now(self, rp, u):
+        """:meth:`step` at one step in fewer and cheaper array operations (the same arithmetic in the same order, so
+        the same bits; the three-term sums written out, as small reductions cost several additions): ``rp``
+        (2, 3, B, Ct) from :meth:`rays`, ``u`` (B, 2) the applied FSM angles (tip, tilt) [rad]; returns the
+        displacement (B, Ct, 2) [mm]."""
+        xp = self.xp
+        a = u if self.exact else self.rest
+        cu, su = xp.cos(a), xp.sin(a)
+        ct, cp, st, sp = cu[:, 0:1], cu[:, 1:2], su[:, 0:1], su[:, 1:2]                   # (B, 1)
+        cb = self.cb_col   # n = (c0 m0 + c1 m1) + c2 m2 with m2 = -st cp: (...) - c2 (st cp), the same bits
+        n = (cb[0] * (ct * cp) + cb[1] * (ct * sp)) - cb[2] * (st * cp)                     # (3, B, 1)
+        r, p = rp[0], rp[1]
+        a3 = rp * n                                                                         # (2, 3, B, Ct)
+        rn = (a3[0, 0] + a3[0, 1]) + a3[0, 2]
+        s = -((a3[1, 0] + a3[1, 1]) + a3[1, 2]) / rn
+        sp_ = p + s * r
+        q = r - (2.0 * rn) * n
+        num, den = (self.pfp - sp_) * self.nfp, q * self.nfp
+        t = ((num[0] + num[1]) + num[2]) / ((den[0] + den[1]) + den[2])
+        d = (sp_ + t * q) - self.pfp
+        dd = d[:, None] * self.ax3                                                          # (3, 2, B, Ct)
+        xy = self.g * (((dd[0] + dd[1]) + dd[2]) - self.nominal2)                           # (2, B, Ct)
+        if not self.exact:
+            xy = xy + (self.jac2[0] * u[None, :, 0:1] + self.jac2[1] * u[None, :, 1:2])
+        return xy.transpose(1, 2, 0)
 
     def step(self, r, p, tip, tilt):
         """The traced cameras' displacement at one step: ``r``, ``p`` (3, B, Ct) from :meth:`rays`, the applied

@@ -8,7 +8,8 @@ amplitude and frequency (uniform in the given ranges), the slow-mode amplitude, 
 (uniform in [0, 2π)). The study's selection is applied to every exposure and reported.
 
 The exposures run on the batched reference engine by default (:mod:`fgs_nodes.core.batch_engine`: the
-exposures of one structure together, Dask hands out batches), the flight analysis on each exposure's frames
+exposures of one structure together, Dask hands out batches; work too small to repay a local cluster's start
+runs in this process), the flight analysis on each exposure's frames
 as the engine made them (their stamps rounded to the nanosecond as a bag holds them), so the rows are those
 of the bag path; with ``keep_bags`` each exposure is also written as a bag. ``engine="scalar"`` runs, records,
 reads back and analyses each exposure alone (:func:`run_exposure`).
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.engine import run
-from ..core.scenario import from_document, load_scenario
+from ..core.scenario import Scenario, from_document, load_scenario
 from ..bag import read_bag, write_result
 from . import bagmetrics, figures
 
@@ -64,7 +65,8 @@ def exposure_rows(i: int, sc, cameras: dict, sigma_sci_arcsec: float, drawn: dic
 
 def run_exposures(task: tuple) -> list[tuple[int, list[dict]]]:
     """Exposures of one structure, in a worker, on the batched engine (:func:`fgs_nodes.core.batch_engine.run_batch`):
-    ``task`` = (kind, [(i, scenario_yaml, drawn values, bag path), ...], keep_bags), kind ``batch``, or ``scalar``
+    ``task`` = (kind, [(i, scenario_yaml, drawn values, bag path), ...], keep_bags) (in this process the Scenario
+    parsed from that text may stand in for it), kind ``batch``, or ``scalar``
     for exposures the batch does not run (:func:`run_exposure` each). Returns ``(i, rows)`` per exposure; with
     ``keep_bags`` each exposure is written as a bag (the batch then keeps its trajectories)."""
     from ..core.batch_engine import run_batch
@@ -72,7 +74,7 @@ def run_exposures(task: tuple) -> list[tuple[int, list[dict]]]:
     kind, items, keep_bags = task
     if kind == "scalar":
         return [(it[0], run_exposure((*it, keep_bags))) for it in items]
-    scs = [from_document(parse_yaml(text)) for _, text, _, _ in items]
+    scs = [text if isinstance(text, Scenario) else from_document(parse_yaml(text)) for _, text, _, _ in items]
     res = run_batch(scs, trajectories=keep_bags)
     out = []
     for j, (i, _text, drawn, bag) in enumerate(items):
@@ -89,7 +91,7 @@ def run_exposure(task: tuple) -> list[dict]:
     keep_bags)."""
     from ..core.scenario import parse_yaml
     i, text, drawn, bag, keep_bags = task
-    sc = from_document(parse_yaml(text))
+    sc = text if isinstance(text, Scenario) else from_document(parse_yaml(text))
     bag = Path(bag)
     write_result(run(sc), bag, overwrite=True)
     m, _ = bagmetrics.evaluate(read_bag(bag))
@@ -126,9 +128,12 @@ def run_batch(*, scenarios: list[Path], n: int, out: Path, seed: int = 0, durati
         sc, drawn = draw_scenario(bases[i % len(bases)], rng, i, seed=seed, duration_s=duration_s,
                                   roll_amplitude_arcsec=roll_amplitude_arcsec, roll_frequency_hz=roll_frequency_hz,
                                   slow_amplitude_arcsec=slow_amplitude_arcsec)
-        tasks.append((i, sc.to_yaml(), drawn, str(out / "bags" / sc.name)))
+        tasks.append((i, sc, drawn, str(out / "bags" / sc.name)))   # the text for a Dask task: as_text
         scs.append(sc)
     by_exposure: dict[int, list[dict]] = {}
+
+    def as_text(task: tuple) -> tuple:   # a worker's task holds the scenario's text (YAML)
+        return (task[0], task[1].to_yaml(), *task[2:])
 
     def show(i: int, rows_i: list[dict]) -> None:
         by_exposure[i] = rows_i
@@ -138,16 +143,21 @@ def run_batch(*, scenarios: list[Path], n: int, out: Path, seed: int = 0, durati
 
     if engine == "batch":
         import os
-        from ..core.batch_engine import plan_batches
-        plan = plan_batches(scs, (workers or os.cpu_count()) if scheduler is None else None)
-        log(f"batch: {n} exposures in {len(plan)} batch{'es' if len(plan) != 1 else ''}")
-        for _, results in map_as_completed(run_exposures, [(k, [tasks[j] for j in idx], keep_bags) for k, idx in plan],
+        from ..core.batch_engine import pays_no_cluster, plan_batches
+        here = scheduler is None and workers is None and pays_no_cluster(scs)   # no cluster: one process, sooner
+        plan = plan_batches(scs, 1 if here else (workers or os.cpu_count()) if scheduler is None else None)
+        here = here or (scheduler is None and len(plan) == 1)
+        log(f"batch: {n} exposures in {len(plan)} batch{'es' if len(plan) != 1 else ''}"
+            + (", in this process" if here else ""))
+        items = [(k, [tasks[j] if here else as_text(tasks[j]) for j in idx], keep_bags) for k, idx in plan]
+        for _, results in map_as_completed(run_exposures, items,
                                            keys=[f"fgs-exposures-{seed}-{idx[0]}-{len(idx)}" for _, idx in plan],
-                                           scheduler=scheduler, workers=workers, what="batch batches", log=log):
+                                           scheduler=scheduler, workers=workers, what="batch batches", log=log,
+                                           in_process=here):
             for i, rows_i in results:
                 show(i, rows_i)
     else:
-        for i, rows_i in map_as_completed(run_exposure, [(*t, keep_bags) for t in tasks],
+        for i, rows_i in map_as_completed(run_exposure, [(*as_text(t), keep_bags) for t in tasks],
                                           keys=[f"fgs-exposure-{seed}-{i}" for i in range(n)],
                                           scheduler=scheduler, workers=workers, what="batch exposures", log=log):
             show(i, rows_i)

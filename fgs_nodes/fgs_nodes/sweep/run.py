@@ -31,12 +31,18 @@ ENGINES = ("batch", "scalar")   # the reference engine over batches of points, o
 def run_point(scenario_yaml: str) -> dict:
     """Run one point's scenario on the reference engine; its metrics (JSON-ready, finite or None).
 
-    A function of the scenario text alone, so a Dask worker anywhere gives the same numbers."""
+    A function of the scenario text alone, so a Dask worker anywhere gives the same numbers (in this process,
+    the Scenario parsed from that text may stand in for it)."""
     from ..core.engine import run
-    sc = from_document(parse_yaml(scenario_yaml))
+    sc = _scenario(scenario_yaml)
     t0 = time.perf_counter()
     m = run(sc).metrics()
     return point_metrics(m, sc, time.perf_counter() - t0)
+
+
+def _scenario(text: str | Scenario) -> Scenario:
+    """A point's scenario from its text (a Dask task's), or as it is (a run in this process)."""
+    return text if isinstance(text, Scenario) else from_document(parse_yaml(text))
 
 
 def run_points(task: tuple) -> list[dict]:
@@ -48,18 +54,20 @@ def run_points(task: tuple) -> list[dict]:
     if kind == "scalar":
         return [run_point(t) for t in texts]
     from ..core.batch_engine import run_batch
-    scs = [from_document(parse_yaml(t)) for t in texts]
+    scs = [_scenario(t) for t in texts]
     t0 = time.perf_counter()
     res = run_batch(scs)
     wall = (time.perf_counter() - t0) / len(scs)
     return [point_metrics(m, sc, wall) for m, sc in zip(res.metrics, scs)]
 
 
-def batches(points: list[Point], workers: int | None = None) -> list[tuple[str, list[int]]]:
+def batches(points: list[Point], workers: int | None = None, scenarios: list[Scenario] | None = None
+            ) -> list[tuple[str, list[int]]]:
     """The points grouped for :func:`run_points` (:func:`fgs_nodes.core.batch_engine.plan_batches`: by structure,
-    split over ``workers``; a point the batch does not run alone, on the scalar engine)."""
+    split over ``workers``; a point the batch does not run alone, on the scalar engine); ``scenarios``: the points'
+    scenarios if already parsed."""
     from ..core.batch_engine import plan_batches
-    return plan_batches([from_document(parse_yaml(p.scenario_yaml)) for p in points], workers)
+    return plan_batches(scenarios or [from_document(parse_yaml(p.scenario_yaml)) for p in points], workers)
 
 
 def point_metrics(metrics: dict, sc: Scenario, wall_s: float) -> dict:
@@ -179,8 +187,10 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
         Stop after this many new points (the rest stay to do: a later run resumes).
     engine : {"batch", "scalar"}
         With the default ``runner``: ``batch`` groups the points by structure into batches of the batched engine
-        (:func:`batches`, :func:`run_points`; Dask runs batches, progress per batch); ``scalar`` runs each point
-        alone (:func:`run_point`). The metrics agree to 1e-12 relative (``core.batch_engine``).
+        (:func:`batches`, :func:`run_points`; Dask runs batches, progress per batch; on the local cluster, work too
+        small to repay the cluster's start, :func:`fgs_nodes.core.batch_engine.pays_no_cluster` with ``workers``
+        not given, or a single batch, runs in this process); ``scalar`` runs each point alone (:func:`run_point`).
+        The metrics agree to 1e-12 relative (``core.batch_engine``).
 
     Raises
     ------
@@ -218,17 +228,22 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
                 done[p.key] = row
 
             if engine == "batch" and not graph and runner is run_point:
+                from ..core.batch_engine import pays_no_cluster
                 local = scheduler is None and jobqueue is None
-                tasks = batches(todo, (workers or os.cpu_count()) if local else None)
+                scs = [from_document(parse_yaml(p.scenario_yaml)) for p in todo]
+                here = local and workers is None and pays_no_cluster(scs)   # no cluster: one process, sooner
+                tasks = batches(todo, 1 if here else (workers or os.cpu_count()) if local else None, scs)
+                here = here or (local and len(tasks) == 1)
                 if log:
                     log(f"sweep: {len(todo)} points in {len(tasks)} batch{'es' if len(tasks) != 1 else ''} "
-                        f"({sum(t[0] == 'scalar' for t in tasks)} on the scalar engine)")
-                for i, results in map_as_completed(run_points, [(k, [todo[j].scenario_yaml for j in idx])
-                                                                for k, idx in tasks],
+                        f"({sum(t[0] == 'scalar' for t in tasks)} on the scalar engine)"
+                        + (", in this process" if here else ""))
+                for i, results in map_as_completed(run_points, [(k, [scs[j] if here else todo[j].scenario_yaml
+                                                                     for j in idx]) for k, idx in tasks],
                                                    keys=[f"fgs-batch-{todo[idx[0]].key}-{len(idx)}" for _, idx in tasks],
                                                    scheduler=scheduler, workers=workers, jobqueue=jobqueue,
                                                    what="sweep points" if all(k == "scalar" for k, _ in tasks)
-                                                   else "sweep batches", log=log):
+                                                   else "sweep batches", log=log, in_process=here):
                     for j, result in zip(tasks[i][1], results):
                         write(todo[j], result)
             else:
