@@ -51,7 +51,7 @@ from .scenario import Scenario
 
 HOLD_MODES = ("single", "multi", "rigid")
 BLOCK_ELEMENTS = 1 << 18   # a block of steps holds about this many (step, point, camera) rays
-FIELD_ELEMENTS = 1 << 16   # the metrics trace this many (step, point, star) at a time (temporaries in L2)
+FIELD_ELEMENTS = 1 << 16   # the metrics trace this many (step, point, star) at a time
 
 
 def structure_key(sc: Scenario) -> tuple:
@@ -204,6 +204,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     act_h = f_arr(lambda e: e.inputs.index(e.active_camera), np.int64)
     act = xp.asarray(act_h)[:, None]
     act_is = [xp.asarray(act_h == i) for i in range(I)]
+    act_is2 = [a[:, None] for a in act_is]
     wt_h = f_arr(lambda e: e.weights).reshape(B, I)
     decay_h = f_arr(lambda e: e.decay_s)[:, None]
     max_age_h = f_arr(lambda e: e.max_age_s)[:, None]
@@ -320,12 +321,15 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         if trajectories:
             age_blk = xp.asarray(age_h)
         fsm_blk, cmd_blk, rec = [], [], []
+        where, pix2, half = xp.where, cams.pix2, cams.half    # looked up once (the loop's names)
+        step_now = steps.step_now if steps is not None else None
+        now3_blk = now_blk[..., None]
         for kk in range(T):
             k = k0 + kk
             # 3. cameras: the truth with the applied FSM state u_k where a shutter is open; read out where due
             if open_at[k]:
-                if steps is not None:
-                    xy = steps.step_now(rays_k[kk], u)
+                if step_now is not None:
+                    xy = step_now(rays_k[kk], u)
                     if rolls:
                         xy = xp.concatenate([xy, roll_blk[kk]], axis=1)
                 else:
@@ -344,19 +348,18 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                         mean = sum_xy / xp.where(due, n_samp, 1.0)[..., None]
                         sum_xy = xp.where(due[..., None], 0.0, sum_xy)
                         n_samp = xp.where(due, 0.0, n_samp)
-                    xy_px = mean / cams.pix2 + noise_blk[kk]
-                    a_ = xp.abs(xy_px) <= cams.half
+                    xy_px = mean / pix2 + noise_blk[kk]
+                    a_ = xp.abs(xy_px) <= half
                     valid_f = ok_blk[kk] & a_[..., 0] & a_[..., 1]
                     mode_f = None
                     if cams.guiding:
                         mode_f, valid_f = cams._guide(pub_blk[kk], valid_f, snr_blk[kk], flux_blk[kk], xy_px)
-                    xy_mm = xy_px * cams.pix2
+                    xy_mm = xy_px * pix2
                     rec.append((kk, xy_px, valid_f, mode_f))
                     # 3b. published at once (no latency): the zero-order hold of every input
-                    m = now_blk[kk]
                     mm_in, v_in = (xy_mm, valid_f) if in_cols is None else (xy_mm[:, in_cols], valid_f[:, in_cols])
-                    held = xp.where(m[..., None], mm_in, held)
-                    hvalid = xp.where(m, v_in, hvalid)
+                    held = where(now3_blk[kk], mm_in, held)
+                    hvalid = where(now_blk[kk], v_in, hvalid)
                     if k in late_at:   # read out now, published at a later step
                         lb, lc = xp.nonzero(late_blk[kk])
                         kp_ = np.asarray(kpub_blk[kk][lb, lc])
@@ -377,18 +380,18 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             if not mixed:   # the active input's hold (a where per input: cheaper than a gather)
                 e, valid = held[:, 0], usable[:, 0]
                 for i in range(1, I):
-                    e, valid = xp.where(act_is[i][:, None], held[:, i], e), xp.where(act_is[i], usable[:, i], valid)
-                e = xp.where(valid[:, None], e, 0.0)                                        # (B, 2)
+                    e, valid = where(act_is2[i], held[:, i], e), where(act_is[i], usable[:, i], valid)
+                e = where(valid[:, None], e, 0.0)                                           # (B, 2)
             else:   # single as multi with the active input's weight 1 and the others' 0 (adds exact zeros)
-                raw = xp.where(usable, w_blk[kk], 0.0)
+                raw = where(usable, w_blk[kk], 0.0)
                 wh = raw[..., None] * held
                 total, sxy = raw[:, 0], wh[:, 0]
                 for i in range(1, I):
                     total = total + raw[:, i]
                     sxy = sxy + wh[:, i]
                 ok = total > 0.0
-                safe = xp.where(ok, total, 1.0)
-                e = xp.where(ok[:, None], sxy / safe[:, None], 0.0)
+                safe = where(ok, total, 1.0)
+                e = where(ok[:, None], sxy / safe[:, None], 0.0)
                 valid = ok
                 if any_rigid:
                     rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)
@@ -410,8 +413,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                     i_new = xp.where(wind, integ, i_new)
                     c_new = xp.where(wind, kp * ey + ki * i_new, c_new)
                     clip = xp.minimum(xp.maximum(c_new, neg_lim), lim)
-                integ = xp.where(use, i_new, integ)
-                cmd = xp.where(use, clip, cmd)
+                integ = where(use, i_new, integ)
+                cmd = where(use, clip, cmd)
                 u = u + a_fsm * (cmd - u)
             cmd_blk.append(cmd)
             if trajectories:
