@@ -192,15 +192,17 @@ COMMAND_TOPICS = (FSM_COMMAND, FSM_STATE, ROLL_COMMAND, ROLL_STATE, LOCKSTEP_ACK
 
 VIEWER_NODE = 'foxglove_bridge'   # the Foxglove bridge (fgs run --foxglove): an observer of the graph
 VIEWED_TOPICS = (ESTIMATE, FSM_COMMAND, FSM_STATE, PLANT_TRUTH, DIAGNOSTICS, SCENARIO)  # + centroid topics
-"""What the Foxglove bridge serves (``fgs run --foxglove``), with every camera's centroids: the loop's signals, the
-science-field residual (the science stars' displacements in PlantTruth), the nodes' checks and the scenario. It
-subscribes to each but /fgs/scenario (which it has from the run's scenario file)."""
+"""What the Foxglove bridge serves (``fgs run --foxglove``), with every camera's centroids (and, with a roll
+actuator, :data:`ROLL_TOPICS`): the loop's signals, the science-field residual (the science stars' displacements in
+PlantTruth), the nodes' checks and the scenario. It subscribes to each but /fgs/scenario (which it has from the
+run's scenario file)."""
 
 
-def viewed_topics(cameras) -> dict[str, str]:
-    """``{topic: type}`` the Foxglove bridge serves for these cameras (:data:`VIEWED_TOPICS`), centroids first."""
+def viewed_topics(cameras, *, roll: bool = False) -> dict[str, str]:
+    """``{topic: type}`` the Foxglove bridge serves for these cameras (:data:`VIEWED_TOPICS`), centroids first; with
+    a roll actuator (``roll``, keyword only) also the roll command and state (:data:`ROLL_TOPICS`)."""
     out = {centroid_topic(c): CENTROID_TYPE for c in cameras}
-    out.update((t, MSG_TYPES[t]) for t in VIEWED_TOPICS)
+    out.update((t, MSG_TYPES[t]) for t in VIEWED_TOPICS + (ROLL_TOPICS if roll else ()))
     return out
 
 

@@ -10,7 +10,9 @@ import yaml
 
 from fgs_nodes.core import engine
 from fgs_nodes.core.batch_engine import unsupported
+from fgs_nodes.core.disturbance import ARCSEC_TO_RAD
 from fgs_nodes.core.metrics import sigma_sci
+from fgs_nodes.core.model import roll_boresight_per_image
 from fgs_nodes.core.rng import stream
 from fgs_nodes.core.roll import STREAM, RollActuator, RollParams, RollPiState, roll_pi_update
 from fgs_nodes.core.scenario import ScenarioError, load_scenario
@@ -55,6 +57,9 @@ def test_perfect_roll_loop_removes_the_field_rotation(tmp_path, open_roll, archi
     assert s1 - t1 < 0.05 * (s0 - t0), (s1, t1, s0)
     assert t1 < 1e-6 * s0
     assert r.roll_valid.all() and np.abs(r.roll_actuator_rad).max() > 1e-4
+    # the roll residual (the science field's true roll after the actuator): the one-step lag, under 5 % of the
+    # disturbance's image roll (the rigid fit's roll without the loop)
+    assert r.metrics()["roll_actuator"]["residual_rms_rad"] < 0.05 * np.std(open_roll.roll_rad)
     # the actuator cancels the image roll: r_{k+1} equals the estimate's image roll at step k (guide stars see
     # the roll stage, so there the estimate is the residual and r is its running sum)
     if architecture == "derotator":
@@ -134,3 +139,20 @@ def test_roll_metrics_report_travel_rate_and_the_translation_only_residual(tmp_p
     assert m["rate_max_rad_per_s"] == pytest.approx(np.abs(np.diff(r.roll_actuator_rad)).max() / 0.01)
     assert m["sigma_sci_translation_only_arcsec"] == pytest.approx(_sigmas(r)[1])
     assert "roll_actuator" not in engine.run(_scenario(tmp_path, None, duration_s=2.0)).metrics()
+    # the roll residual: the boresight roll the science trace takes, δθ_z - r / g, and as image roll
+    b = roll_boresight_per_image(r.scenario.nodes["optics_plant"])
+    resid = r.attitude_rad[:, 2] - r.roll_actuator_rad * b
+    assert m["residual_boresight_rms_arcsec"] == pytest.approx(np.std(resid) / ARCSEC_TO_RAD, rel=1e-12)
+    assert m["residual_rms_rad"] == pytest.approx(np.std(resid / b), rel=1e-12)
+    assert m["residual_rms_rad"] < 0.05 * np.std(r.attitude_rad[:, 2] / b)
+
+
+def test_a_scenario_without_a_block():
+    sc = load_scenario(REPO / "scenarios" / "gigabit_derotator.yaml", duration_s=2.0)
+    w = sc.without("roll_actuator")
+    assert "roll_actuator" not in w.nodes and "roll_actuator" not in w.node_types and "roll_actuator" in sc.nodes
+    assert w.nodes["estimator"] == sc.nodes["estimator"] and w.seed == sc.seed and w.duration_s == 2.0
+    with pytest.raises(ScenarioError, match="no block 'gyro'"):
+        sc.without("gyro")
+    with pytest.raises(ScenarioError, match="fsc1"):
+        sc.without("fsc1")

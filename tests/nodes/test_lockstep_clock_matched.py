@@ -91,3 +91,23 @@ def test_a_roll_actuator_adds_its_topics_and_takes_the_estimate(lockstep):
     assert roll[wire(T.ESTIMATE)] == (1, plain[wire(T.ESTIMATE)][1] + 1)
     assert roll[T.DIAGNOSTICS] == (plain[T.DIAGNOSTICS][0] + 1, plain[T.DIAGNOSTICS][1])
     assert set(roll) - set(plain) == {wire(t) for t in T.ROLL_TOPICS}
+
+
+def test_a_foxglove_bridge_serves_the_roll_topics_of_a_run_with_a_roll_actuator():
+    """fgs run --foxglove with a roll actuator: the bridge's channels add /fgs/roll/command and /fgs/roll/state
+    (none without one), and the coordinator waits for its subscriptions to them as to the others'."""
+    from conftest import REPO_ROOT
+    from fgs_nodes.core.scenario import load_scenario
+    from fgs_nodes.nodes.foxglove_bridge import channel_topics
+    from fgs_nodes.nodes.lockstep_clock import scenario_endpoints
+    sc = load_scenario(f'{REPO_ROOT}/scenarios/gigabit_derotator.yaml')
+    plain = sc.without('roll_actuator')
+    served = channel_topics(sc)
+    assert set(served) - set(channel_topics(plain)) == set(T.ROLL_TOPICS)
+    assert served[T.ROLL_COMMAND] == 'fgs_msgs/msg/RollCommand' and served[T.ROLL_STATE] == 'fgs_msgs/msg/RollState'
+    assert not set(T.ROLL_TOPICS) & set(channel_topics(plain))
+    for s in (sc, plain):
+        mode = s.time_mode
+        e, viewed = scenario_endpoints(s), scenario_endpoints(s, viewer=True)
+        more = {t for t in viewed if viewed[t][1] == e[t][1] + 1}
+        assert more == {T.wire_topic(t, mode) for t in channel_topics(s) if t != T.SCENARIO}

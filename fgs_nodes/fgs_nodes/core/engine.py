@@ -143,7 +143,9 @@ class Result:
                             self.plate_scale_arcsec_per_mm, {n: c.stamp_s for n, c in self.cameras.items()})
         if len(self.roll_actuator_rad):
             m["roll_actuator"] = roll_metrics(self.t_s, self.roll_actuator_rad, self.roll_rad, self.roll_valid,
-                                              self.science_truth_mm, self.plate_scale_arcsec_per_mm, self.scenario)
+                                              self.science_truth_mm, self.plate_scale_arcsec_per_mm, self.scenario,
+                                              self.attitude_rad[:, 2],
+                                              roll_boresight_per_image(self.scenario.nodes["optics_plant"]))
         return m
 
 
@@ -299,6 +301,15 @@ def run(scenario: Scenario, *, progress: Callable[[float], None] | None = None) 
                   roll_actuator_rad=np.array(roll_act_l, dtype=float),
                   roll_integral_rad_s=np.array(roll_int_l, dtype=float),
                   roll_position_rad=np.array(roll_pos_l, dtype=float))
+
+
+def sigma_sci_without_roll_loop_arcsec(scenario: Scenario) -> float | None:
+    """σ̄_sci [arcsec] of the reference engine's run of ``scenario`` with its ``roll_actuator`` block removed (same
+    seed, duration and everything else): the counterfactual of a run with a roll loop, which can only be simulated.
+    None for a scenario without a roll actuator."""
+    if "roll_actuator" not in scenario.nodes:
+        return None
+    return run(scenario.without("roll_actuator")).metrics()["sigma_sci_arcsec"]
 
 
 def print_progress(label: str) -> Callable[[float], None]:

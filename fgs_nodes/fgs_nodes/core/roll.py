@@ -37,6 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .disturbance import ARCSEC_TO_RAD
 from .params import check_fields, resolve
 
 ARCHITECTURES = ("derotator", "roll_stage")
@@ -172,13 +173,21 @@ def corrected_attitude(attitude_rad, correction_rad: float):
 
 
 def roll_metrics(t_s, applied_rad, roll_estimate_rad, roll_valid, science_truth_mm, plate_scale_arcsec_per_mm: float,
-                 scenario) -> dict:
+                 scenario, disturbance_roll_rad, boresight_per_image: float) -> dict:
     """The roll loop's figures over the evaluated steps (``t_s >= settle_s``, as the metrics'), JSON-ready.
 
     ``travel_rad`` the largest ``|r|`` [rad] and ``rate_max_rad_per_s`` the largest ``|Δr| / Δt`` of the applied
     angle; ``estimate_rms_rad`` the rms of the valid roll estimates (the residual for the roll stage, the
     disturbance's image roll for the derotator); ``sigma_sci_translation_only_arcsec`` σ̄_sci of the science
     stars' mean motion (what is left with no field rotation at all).
+
+    The roll residual, the science field's true roll after the actuator: the boresight roll the science stars'
+    trace takes, ``δθ_z − r / g`` (the disturbance's roll ``disturbance_roll_rad`` less the actuator's angle
+    times ``boresight_per_image`` = ``1 / g``; for the derotator on the science trace alone, for the roll stage
+    the boresight roll that remains), and as image roll ``ω − r``. ``residual_rms_rad`` [rad] (image roll, the
+    unit of the angles above) and ``residual_boresight_rms_arcsec`` [arcsec] (gondola roll, the unit of the
+    disturbance's ``roll_amplitudes_arcsec``) are their rms about the mean, as the metrics' (spec §8), over the
+    evaluated steps whose disturbance roll is known (finite; NaN when none is).
     """
     from .metrics import sigma_sci
     dt = scenario.dt_s
@@ -186,7 +195,11 @@ def roll_metrics(t_s, applied_rad, roll_estimate_rad, roll_valid, science_truth_
     r = np.asarray(applied_rad, float)[keep]
     est = np.asarray(roll_estimate_rad, float)[keep & np.asarray(roll_valid, bool)]
     sci = np.asarray(science_truth_mm, float)[keep]
+    resid = np.asarray(disturbance_roll_rad, float)[keep] - r * boresight_per_image   # [rad] boresight roll
+    resid = resid[np.isfinite(resid)]
     return {"architecture": scenario.nodes["roll_actuator"]["architecture"],
             "travel_rad": float(np.max(np.abs(r))), "rate_max_rad_per_s": float(np.max(np.abs(np.diff(r))) / dt),
             "estimate_rms_rad": float(np.sqrt(np.mean(est ** 2))) if len(est) else float("nan"),
-            "sigma_sci_translation_only_arcsec": sigma_sci(sci.mean(axis=1, keepdims=True), plate_scale_arcsec_per_mm)}
+            "sigma_sci_translation_only_arcsec": sigma_sci(sci.mean(axis=1, keepdims=True), plate_scale_arcsec_per_mm),
+            "residual_rms_rad": float(np.std(resid / boresight_per_image)) if len(resid) else float("nan"),
+            "residual_boresight_rms_arcsec": float(np.std(resid) / ARCSEC_TO_RAD) if len(resid) else float("nan")}

@@ -148,6 +148,21 @@ class Scenario:
         apply_overrides(doc, values, **settings)
         return from_document(doc, source=self.source)
 
+    def without(self, node: str) -> "Scenario":
+        """A copy without node ``node``'s block (``"roll_actuator"``), re-validated as a whole; this one is unchanged.
+
+        Raises
+        ------
+        ScenarioError
+            ``node`` is not a block of the scenario, or the rest refuses to stand without it (a camera the
+            ``scenario:`` block lists).
+        """
+        doc = self.to_document()
+        if node not in self.nodes:
+            raise ScenarioError(f"{self.source or '<scenario>'}: no block {node!r} to remove")
+        del doc[node]
+        return from_document(doc, source=self.source)
+
     def value(self, path: str) -> Any:
         """The value at ``path`` (``"estimator.decay_s"``, ``"duration_s"``; see :meth:`with_overrides`).
 

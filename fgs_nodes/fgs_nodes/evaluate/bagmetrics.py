@@ -23,7 +23,8 @@ from ..core import flight_analysis as fa
 from ..core import gate
 from ..core.camera import CameraParams
 from ..core.metrics import RunInfo, compute_metrics
-from ..core.model import roll_actuator_params, scenario_plant_model
+from ..core.engine import sigma_sci_without_roll_loop_arcsec
+from ..core.model import roll_actuator_params, roll_boresight_per_image, scenario_plant_model
 from ..core.roll import initial_applied_rad, roll_metrics
 from ..core.scenario import Scenario
 
@@ -119,7 +120,9 @@ def roll_loop_metrics(data: BagData, sc: Scenario | None, truth_step, t_s, scien
     """The roll loop's figures of a bag with a roll actuator (:func:`fgs_nodes.core.roll.roll_metrics`, as the
     engine's ``Result.metrics``): over the truth rows ``truth_step`` (times ``t_s`` [s], science truth
     ``science_truth_mm``) that have an estimate and an applied angle (``/fgs/roll/state``; r_0 is
-    :func:`fgs_nodes.core.roll.initial_applied_rad`). None without a roll_actuator block or its state."""
+    :func:`fgs_nodes.core.roll.initial_applied_rad`); the roll residual from the disturbance's roll the bag
+    holds (``/fgs/attitude``, the attitude before the actuator; a row without one is left out of it). None
+    without a roll_actuator block or its state."""
     rp = roll_actuator_params(sc) if sc is not None else None
     if rp is None or data.roll_state_step.size == 0 or data.estimate_step.size == 0:
         return None
@@ -130,8 +133,19 @@ def roll_loop_metrics(data: BagData, sc: Scenario | None, truth_step, t_s, scien
     if keep.sum() < 2:
         return None
     i = np.searchsorted(data.estimate_step, steps[keep])
+    roll = dict(zip(data.attitude_step.tolist(), data.attitude_rad[:, 2].tolist())) if data.attitude_rad.size else {}
     return roll_metrics(np.asarray(t_s)[keep], [applied[k] for k in steps[keep].tolist()], data.estimate_roll_rad[i],
-                        data.estimate_roll_valid[i], np.asarray(science_truth_mm)[keep], plate_scale_arcsec_per_mm, sc)
+                        data.estimate_roll_valid[i], np.asarray(science_truth_mm)[keep], plate_scale_arcsec_per_mm, sc,
+                        [roll.get(k, np.nan) for k in steps[keep].tolist()],
+                        roll_boresight_per_image(sc.nodes["optics_plant"]))
+
+
+def without_roll_loop(sc: Scenario, part: dict | None) -> float:
+    """σ̄_sci [arcsec] without the roll loop: :func:`fgs_nodes.core.engine.sigma_sci_without_roll_loop_arcsec` of the
+    bag's scenario (its seed), over the recorded span of a partial run (``part``, :func:`partial_run`)."""
+    if part is not None and part["recorded_s"] > 0:
+        sc = sc.with_overrides(duration_s=part["recorded_s"])
+    return sigma_sci_without_roll_loop_arcsec(sc)
 
 
 def frame_stamps_s(data: BagData, names, sc: Scenario | None) -> dict:
@@ -311,7 +325,8 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
         and the commands) plus the evaluation's extras (``missing``, ``topics``, frame
         intervals, estimator weights and use, received messages the nodes rejected
         (``input_rejections``), measured centroid rms [px], disturbance rms [arcsec],
-        ``flight_analysis`` with an RSC, ``roll_actuator`` with a roll actuator (:func:`roll_loop_metrics`),
+        ``flight_analysis`` with an RSC, ``roll_actuator`` with a roll actuator (:func:`roll_loop_metrics`)
+        and ``sigma_sci_without_roll_loop_arcsec`` (:func:`without_roll_loop`, simulated),
         ``partial`` when the bag holds less than the planned
         run, :func:`partial_run`: its metrics are over the steps recorded); and what was known
         of the run.
@@ -352,6 +367,7 @@ def evaluate(data: BagData, *, default_plate_scale_arcsec_per_um: float = DEFAUL
         roll = roll_loop_metrics(data, sc, truth_step, t, data.science_truth_mm[rows], ctx.plate_scale_arcsec_per_mm)
         if roll is not None:
             out["roll_actuator"] = roll
+            out["sigma_sci_without_roll_loop_arcsec"] = without_roll_loop(sc, part)
     out["plate_scale_arcsec_per_mm"] = ctx.plate_scale_arcsec_per_mm
     out["estimator_mode"] = data.estimate_mode
     out["estimator_weights"] = weights_summary(data)

@@ -93,7 +93,14 @@ def markdown_report(m: dict, figs: dict[str, Path], out: Path) -> str:
                   f"rate {ra['rate_max_rad_per_s'] * 1e6:.2f} µrad/s, roll estimate rms "
                   f"{ra['estimate_rms_rad'] * 1e6:.3f} µrad (the residual roll for the roll stage; the disturbance's "
                   "image roll for the derotator, which the guide stars do not see); σ̄_sci of the science stars' "
-                  f"mean motion alone {ra['sigma_sci_translation_only_arcsec']:.4f}″."]
+                  f"mean motion alone {ra['sigma_sci_translation_only_arcsec']:.4f}″.",
+                  "", f"Roll residual of the science field (its true roll after the actuator, from the recorded "
+                  f"disturbance): {ra['residual_rms_rad'] * 1e6:.3f} µrad rms of image roll, "
+                  f"{ra['residual_boresight_rms_arcsec']:.4f}″ of gondola roll."]
+            wo = m.get("sigma_sci_without_roll_loop_arcsec")
+            if wo is not None:
+                L += ["", f"σ̄_sci with the roll loop {m['sigma_sci_arcsec']:.4f}″, without the roll loop {wo:.4f}″ "
+                      "(the reference engine, same scenario and seed, roll_actuator removed)."]
         rc = m.get("rotation_centre_mm")
         L += ["", "Fitted rotation centre of the science field: "
               + (f"({rc[0]:.2f}, {rc[1]:.2f}) mm" if rc is not None else "not available (no nominal positions)"), ""]

@@ -5,7 +5,8 @@ the graph waits for it or keeps history for it, and it publishes nothing on ROS 
 report (``topics.GRAPH_MATCHED``): the coordinator starts time once the bridge is connected too
 (``expect_viewer``), so a live view has the run from its first step. Every topic of
 ``topics.viewed_topics`` (each camera's centroids, the estimate, the FSM command and state, the plant truth with
-the science stars' displacements, /diagnostics, /fgs/scenario) is a channel of the same name in its own ROS 2
+the science stars' displacements, /diagnostics, /fgs/scenario; with a roll actuator its command and state:
+:func:`channel_topics`) is a channel of the same name in its own ROS 2
 schema (``ros2msg``, the text a bag's MCAP carries) with ``cdr`` encoding: the bytes go out as they came, so
 Foxglove decodes them as it decodes the run's bag. In lockstep the per-step topics arrive in blocks
 (``topics.BLOCK_TOPICS``); each carried message goes out on its own topic, as in the bag. A message's log time is
@@ -63,6 +64,12 @@ class _Listener:
         pass
 
 
+def channel_topics(sc) -> dict[str, str]:
+    """``{topic: type}`` of the bridge's channels for scenario ``sc``: ``topics.viewed_topics`` of its cameras, with
+    the roll command and state when it has a ``roll_actuator`` block."""
+    return T.viewed_topics(sc.cameras, roll='roll_actuator' in sc.nodes)
+
+
 class FoxgloveBridge(FgsNode):
     node_type = T.VIEWER_NODE
 
@@ -71,7 +78,7 @@ class FoxgloveBridge(FgsNode):
         sc = self.load_run_scenario()
         import foxglove
         from foxglove.websocket import Capability
-        self.topics = T.viewed_topics(sc.cameras)
+        self.topics = channel_topics(sc)
         self.listener = _Listener()
         ts = typestore()
         self.channels = {}   # before the server: a client that connects gets every channel in its first advertise

@@ -110,7 +110,7 @@ def expected_endpoints(cameras, inputs, *, recorder: bool = True, gyro: bool = F
     if lockstep:   # the cameras read their truth from topics.CAMERA_TRUTH, the PlantTruth is the recorder's
         e[T.PLANT_TRUTH], e[T.CAMERA_TRUTH] = (1, r), (1, C)
     if viewer:
-        for topic in T.viewed_topics(cameras):
+        for topic in T.viewed_topics(cameras, roll=roll):
             if topic != T.SCENARIO:
                 e[topic] = (e[topic][0], e[topic][1] + 1)
     mode = 'lockstep' if lockstep else 'realtime'
