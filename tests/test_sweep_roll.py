@@ -56,12 +56,12 @@ def test_a_sweep_over_a_list_valued_parameter_is_summarised():
     assert summ[0]["rigid"] == {"mean": pytest.approx(0.065), "min": 0.06, "max": 0.07, "n": 2}
 
 
-def test_the_node_graph_refuses_a_roll_actuator_scenario(tmp_path):
-    from fgs_nodes.core.scenario import ScenarioError, load_scenario
+def test_the_node_graph_runs_the_roll_actuator_node_only_for_a_roll_actuator_scenario(tmp_path):
+    from fgs_nodes.core.scenario import load_scenario
     from fgs_nodes.graph.run import graph_nodes
     from pathlib import Path
     scenarios = Path(__file__).resolve().parents[1] / "scenarios"
-    sc = load_scenario(scenarios / "gigabit_derotator.yaml")
-    with pytest.raises(ScenarioError, match="no roll actuator node"):
-        graph_nodes(sc, tmp_path)
-    assert graph_nodes(load_scenario(scenarios / "gigabit_rigid.yaml"), tmp_path)
+    names = [n.name for n in graph_nodes(load_scenario(scenarios / "gigabit_derotator.yaml"), tmp_path / "a")]
+    assert names.count("roll_actuator") == 1 and "optics_plant" in names
+    assert "roll_actuator" not in [n.name for n in graph_nodes(load_scenario(scenarios / "gigabit_rigid.yaml"),
+                                                                tmp_path / "b")]
