@@ -137,3 +137,17 @@ def test_structure_and_what_the_batch_leaves_to_the_scalar_engine():
                                                   duration_s=1.0))
     with pytest.raises(ValueError, match="structure"):
         run_batch([a, load_scenario(SCEN / "superbit_single.yaml", duration_s=2.0)])
+
+
+def test_rate_draws_below_the_minimum_are_redrawn_as_the_scalar_camera_does():
+    """A rate jitter wide beside min_rate_hz: many interval draws are redrawn, so a frame's draws are no longer three
+    a frame (the schedule made ahead walks the stream as :func:`fgs_nodes.core.camera.draw_interval_s` does)."""
+    jitter = {"fsc1.rate_sigma_hz": 6.0, "fsc1.min_rate_hz": 6.0, "fsc2.rate_sigma_hz": 9.0, "fsc2.min_rate_hz": 15.0}
+    scs = [load_scenario(SCEN / "superbit_multi.yaml", jitter, duration_s=4.0, seed=s) for s in (1, 2)]
+    batch = run_batch(scs, trajectories=True)
+    for sc, got, m in zip(scs, batch.results, batch.metrics):
+        want = run(sc)
+        assert_same_run(got, want)
+        assert_metrics_close(m, want.metrics())
+    iv = np.diff(batch.results[0].cameras["fsc1"].stamp_s)
+    assert iv.max() <= 1.0 / 6.0 + 0.01 and len(iv) > 20    # every interval from a redrawn rate >= 6 Hz
