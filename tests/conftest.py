@@ -59,10 +59,12 @@ def pytest_collection_finish(session):
 ROS_FREE_CORE_RUN = 'tests/test_import_layers.py::test_core_tests_run_without_ros'
 # the files that take longest (make test PYTEST_ARGS=--durations=40), started first so that pytest-xdist's
 # workers do not end on one of them alone; a scheduling hint only (a file not listed runs after these)
-LONG_FILES_FIRST = ('tests/test_import_layers.py', 'tests/graph/test_graph_bad_input.py', 'tests/test_docs_examples.py',
-                    'tests/test_results_unchanged.py', 'tests/graph/test_graph_split.py', 'tests/graph/test_graph_crash.py',
-                    'tests/evaluate/test_evaluate.py', 'tests/graph/test_graph_liveness.py',
-                    'tests/graph/test_graph_realtime.py', 'tests/graph/test_graph_lockstep.py')
+LONG_FILES_FIRST = ('tests/test_docs_examples.py', 'tests/graph/test_graph_bad_input.py', 'tests/test_results_unchanged.py',
+                    'tests/evaluate/test_evaluate_partial.py', 'tests/graph/test_graph_crash.py', 'tests/test_sweep.py',
+                    'tests/graph/test_graph_liveness.py', 'tests/graph/test_graph_processes.py',
+                    'tests/graph/test_graph_lockstep.py', 'tests/cli/test_cli_study.py', 'tests/replay/test_hil.py',
+                    'tests/graph/test_graph_orphans.py', 'tests/graph/test_graph_split.py',
+                    'tests/graph/test_graph_realtime.py')
 
 
 class _CoreIsBackground:

@@ -17,6 +17,8 @@ from fgs_nodes.loop.analysis import margins
 from fgs_nodes.loop.measure import broadband_scenario, estimate_s, summary
 from fgs_nodes.loop.model import LoopError, build_loop
 
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+
 SC = f'{REPO_ROOT}/scenarios'
 LATENCY_S = 0.1
 KI = {'x': 2e-4, 'y': 1e-4}

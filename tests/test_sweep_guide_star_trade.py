@@ -15,6 +15,8 @@ from fgs_nodes.core.photometry import readout_time_s
 from fgs_nodes.core.scenario import from_document
 from fgs_nodes.core.scenario import parse_yaml
 
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+
 
 def _cams(p):
     return {c.name: c for c in camera_params(from_document(parse_yaml(p.scenario_yaml)))}

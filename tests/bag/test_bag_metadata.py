@@ -5,6 +5,8 @@ import yaml
 
 from fgs_nodes import bag as B
 
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+
 
 def _bag_dir(tmp_path, info, name='bag'):
     d = tmp_path / name

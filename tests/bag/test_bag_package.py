@@ -6,7 +6,11 @@ import subprocess
 import sys
 import types
 
+import pytest
+
 import fgs_nodes.bag as B
+
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
 
 
 def test_every_name_is_its_module_s_object_after_every_module_is_imported():

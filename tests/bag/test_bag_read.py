@@ -8,6 +8,8 @@ from bag_samples import plain_bag, sample
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
 
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+
 A, C = '/test/a', '/test/c'
 STRING = 'std_msgs/msg/String'
 T0 = 1_700_000_000 * 10**9
