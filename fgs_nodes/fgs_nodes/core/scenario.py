@@ -239,8 +239,13 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-def parse_yaml(text: str):
-    """YAML text to Python objects, refusing duplicated keys (``yaml.YAMLError`` naming the line)."""
+def parse_yaml(text: str, *, written: bool = False):
+    """YAML text to Python objects, refusing duplicated keys (``yaml.YAMLError`` naming the line).
+
+    ``written``: the text is :meth:`Scenario.to_yaml`'s (a sweep point's, a batch exposure's), whose keys are
+    unique by construction: parsed by libyaml when PyYAML has it (the same objects, some eight times faster)."""
+    if written:
+        return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", _UniqueKeyLoader))
     return yaml.load(text, Loader=_UniqueKeyLoader)
 
 

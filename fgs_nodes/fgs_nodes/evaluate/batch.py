@@ -74,7 +74,8 @@ def run_exposures(task: tuple) -> list[tuple[int, list[dict]]]:
     kind, items, keep_bags = task
     if kind == "scalar":
         return [(it[0], run_exposure((*it, keep_bags))) for it in items]
-    scs = [text if isinstance(text, Scenario) else from_document(parse_yaml(text)) for _, text, _, _ in items]
+    scs = [text if isinstance(text, Scenario) else from_document(parse_yaml(text, written=True))
+           for _, text, _, _ in items]
     res = run_batch(scs, trajectories=keep_bags)
     out = []
     for j, (i, _text, drawn, bag) in enumerate(items):
@@ -91,7 +92,7 @@ def run_exposure(task: tuple) -> list[dict]:
     keep_bags)."""
     from ..core.scenario import parse_yaml
     i, text, drawn, bag, keep_bags = task
-    sc = text if isinstance(text, Scenario) else from_document(parse_yaml(text))
+    sc = text if isinstance(text, Scenario) else from_document(parse_yaml(text, written=True))
     bag = Path(bag)
     write_result(run(sc), bag, overwrite=True)
     m, _ = bagmetrics.evaluate(read_bag(bag))

@@ -42,7 +42,7 @@ def run_point(scenario_yaml: str) -> dict:
 
 def _scenario(text: str | Scenario) -> Scenario:
     """A point's scenario from its text (a Dask task's), or as it is (a run in this process)."""
-    return text if isinstance(text, Scenario) else from_document(parse_yaml(text))
+    return text if isinstance(text, Scenario) else from_document(parse_yaml(text, written=True))
 
 
 def run_points(task: tuple) -> list[dict]:
@@ -67,7 +67,7 @@ def batches(points: list[Point], workers: int | None = None, scenarios: list[Sce
     split over ``workers``; a point the batch does not run alone, on the scalar engine); ``scenarios``: the points'
     scenarios if already parsed."""
     from ..core.batch_engine import plan_batches
-    return plan_batches(scenarios or [from_document(parse_yaml(p.scenario_yaml)) for p in points], workers)
+    return plan_batches(scenarios or [_scenario(p.scenario_yaml) for p in points], workers)
 
 
 def point_metrics(metrics: dict, sc: Scenario, wall_s: float) -> dict:
@@ -230,7 +230,7 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
             if engine == "batch" and not graph and runner is run_point:
                 from ..core.batch_engine import pays_no_cluster
                 local = scheduler is None and jobqueue is None
-                scs = [from_document(parse_yaml(p.scenario_yaml)) for p in todo]
+                scs = [_scenario(p.scenario_yaml) for p in todo]
                 here = local and workers is None and pays_no_cluster(scs)   # no cluster: one process, sooner
                 tasks = batches(todo, 1 if here else (workers or os.cpu_count()) if local else None, scs)
                 here = here or (local and len(tasks) == 1)
