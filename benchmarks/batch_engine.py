@@ -4,8 +4,8 @@
    the scalar engine on ``--scalar-points`` of them (its points/s), the batched engine on all 48 in one batch;
    the ratio of points/s (CPU time of this process, which other load on the machine inflates less than wall
    time; wall time printed too); every batched point's metrics against the scalar ones run.
-2. ``fgs sweep --preset focal-plane-size`` end to end (a fresh process: planning, Dask, the batches, the table
-   and figure), wall time.
+2. ``fgs sweep --preset focal-plane-size`` end to end (a fresh process: planning, the batch, in that process as
+   the work is small, the table and figure), wall time.
 3. ``fgs batch -n 100 --seed 1 --no-bags`` end to end, wall time; with ``--batch-scalar`` also the same command
    with ``--engine scalar`` and the two tables compared.
 4. A ``fgs batch`` Monte Carlo of ``--exposures`` (default 1000) SuperBIT exposures (random roll phases and
