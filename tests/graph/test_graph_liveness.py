@@ -145,7 +145,8 @@ def _liveness_errors(bag):
     return out
 
 
-@pytest.mark.parametrize('node, on_silent', [('fsc1', 'continue'), ('estimator', 'stop')])
+@pytest.mark.realtime   # a wall-clock bound (2 s of silence) on every node: beside the parallel workers a starved one
+@pytest.mark.parametrize('node, on_silent', [('fsc1', 'continue'), ('estimator', 'stop')])   # is named too
 def test_realtime_silent_node_is_an_error_on_diagnostics(tmp_path, procs, ros_env, node, on_silent):
     run_dir = tmp_path / 'run'
     duration_s = 5.0 if on_silent == 'continue' else 60.0

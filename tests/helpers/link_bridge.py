@@ -47,7 +47,7 @@ Output (stdout, flushed, ``KEYWORD {json}``)::
     BRIDGE_READY {"routes": [...], "domain_a", "domain_b"}    endpoints created
     BRIDGE_STATS {"lead_ms", "routes": [{"topic", "dir", "received", "dropped", "forwarded",
                   "echoes", "pending", "late_ms": {p50, p99, max, min}}]}   every --stats-every s
-    BRIDGE_DONE  {...same...}                                 on SIGINT / SIGTERM / --timeout
+    BRIDGE_DONE  {...same...}                                 on SIGINT / SIGTERM / --timeout (before its teardown)
 
 ``late_ms``: publish time minus due time (the scheduling error; negative = early, by at most the
 lead; at delay 0 it is the bridge's receive hop). ``lead_ms``: the scheduler's current lead.
@@ -411,9 +411,10 @@ def main(argv=None):
         if next_stats is not None and time.monotonic() >= next_stats:
             print('BRIDGE_STATS ' + json.dumps(bridge.stats()), flush=True)
             next_stats += a.stats_every
-    final = bridge.stats()
+    # the final counts first, then the teardown (up to seconds when a context's shutdown waits on a spinning
+    # executor): a reader of BRIDGE_DONE waits for the counts, not for rclpy to stop
+    print('BRIDGE_DONE ' + json.dumps(bridge.stats()), flush=True)
     bridge.stop()
-    print('BRIDGE_DONE ' + json.dumps(final), flush=True)
     return 0
 
 
