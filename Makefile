@@ -1,7 +1,7 @@
 # fgs emulator -- entry points. Every target prints what it does.
 #   make setup   create .venv, install pinned requirements, repair the wheels,
 #                colcon build ros2_ws (idempotent; a no-op re-run takes ~0.1 s)
-#   make test    setup + pytest tests/ in the project environment (PYTEST_WORKERS=3 processes in parallel)
+#   make test    setup + pytest tests/ in the project environment (PYTEST_WORKERS=4 processes in parallel)
 #   make demo    setup + the SuperBIT single- vs multi-star study on the node graph, recorded and evaluated
 #                (DEMO_DURATION_S=30 for a shorter run)
 #   make clean   remove .venv and the colcon build/install/log trees
@@ -14,11 +14,13 @@ SHELL := /bin/bash
 FGS_SYSTEM_ROS ?= 0
 export FGS_SYSTEM_ROS
 PYTEST_ARGS ?=
-# pytest-xdist workers (the suite's graph runs wait on the wall clock as much as they compute: one more worker
-# than cores keeps both busy); each test file stays on one worker (its module fixtures run once). The tests
+# pytest-xdist workers (the suite's graph runs wait on the wall clock as much as they compute: two more workers
+# than cores keep both busy); each test file stays on one worker (its module fixtures run once). The tests
 # marked realtime (wall-clock rates and latencies) run after them, one at a time; beside those, the tests marked
 # background (CPU only: no graph, no clock) run at idle CPU priority in the cores' time the realtime runs leave.
-PYTEST_WORKERS ?= 3
+# Bytecode is written (PYTHONDONTWRITEBYTECODE unset): pytest's rewritten test modules and the .pyc of
+# what the suite's thousand processes import are compiled once, not in every process.
+PYTEST_WORKERS ?= 4
 BACKGROUND_WORKERS ?= 2
 IDLE_PRIORITY := $(shell command -v chrt >/dev/null 2>&1 && echo 'chrt --idle 0' || echo 'nice -n 19')
 DEMO_DURATION_S ?=
@@ -36,6 +38,7 @@ setup:
 test: setup
 	@echo "==> make test: pytest tests/ in the ros2_ws/env.sh environment"
 	@$(ENV); rc1=0; rc2=0; rc3=0; bg=$$(mktemp -d); \
+	unset PYTHONDONTWRITEBYTECODE; python -m compileall -q -j 0 tests >/dev/null; \
 	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile -m 'not realtime and not background' $(PYTEST_ARGS) || rc1=$$?; \
 	echo "==> make test: the wall-clock (realtime) tests one at a time; beside them, at idle CPU priority"; \
 	echo "    ($(IDLE_PRIORITY)), the CPU-only (background) tests: their output follows"; \

@@ -112,4 +112,10 @@ if [ "$(cat "$BUILD_STAMP" 2>/dev/null || true)" != "$build_hash" ]; then
 else
     say "workspace up to date ($WS/install)"
 fi
+
+# ---------------------------------------------------------------- 5: byte-compile fgs_nodes
+# Every node process, CLI and test session imports fgs_nodes from its sources (symlinked); with
+# PYTHONDONTWRITEBYTECODE set (as on some machines) no import writes their .pyc, and each process would
+# compile them again. compileall writes what is missing or stale (a no-op re-run only checks the times).
+"$PY" -m compileall -q -j 0 fgs_nodes/fgs_nodes >/dev/null
 say "done"
