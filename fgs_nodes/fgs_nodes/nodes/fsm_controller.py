@@ -17,21 +17,19 @@ from __future__ import annotations
 import math
 
 
-from fgs_msgs.msg import Estimate, FsmCommand
+from fgs_msgs.msg import FsmCommand
 from fgs_msgs.msg import FsmState as FsmStateMsg
 
 from .. import cdr
 from .. import topics as T
 from ..core.control import ControllerParams, FsmState, PiState, fsm_update, pi_update
-from ..core.timebase import n_steps, ns_from_s, sec_nanosec, stamp_s
 from .base import FgsNode
-from .inputs import InputChecks
+from .estimate_steps import EstimateSteps
 from .messages import view_stamp
 from .spin import spin_main
-from .stepbuffer import StepBuffer
 
 
-class FsmController(FgsNode):
+class FsmController(EstimateSteps, FgsNode):
     node_type = 'fsm_controller'
 
     def __init__(self, **node_options):
@@ -41,34 +39,18 @@ class FsmController(FgsNode):
         self.dt = self.p['dt_s']
         self.pi = PiState()
         self.fsm = FsmState()
-        self.estimates = StepBuffer()  # Estimate by step; .next: the next step to control
         q = self.time_mode
         # lockstep: the blocks go out in this order, the FsmState (what the plant waits for) first
         self.state_pub = self.topic_publisher(FsmStateMsg, T.FSM_STATE)
         self.cmd_pub = self.topic_publisher(FsmCommand, T.FSM_COMMAND)
         self.cmd_encoder = cdr.FixedEncoder('fsm', 'Q4d')     # step, tip, tilt, integral x, integral y
         self.state_encoder = cdr.FixedEncoder('fsm', 'Q2d')   # step, tip, tilt
-        self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
-        self.sub = self.topic_subscription(Estimate, T.ESTIMATE, self.on_estimate, read=cdr.estimate,
-                                           checks=self.checks)
+        self.follow_estimates(cdr.estimate)
 
     def describe(self) -> str:
         c = self.cp
         return (f'PI at {1 / self.dt:g} Hz ({"closed" if self.closed else "open"} loop), FSM tau {c.tau_s:g} s, '
                 f'limit {c.limit_rad:g} rad')
-
-    def on_estimate(self, msg: cdr.EstimateView) -> None:
-        if not self.lockstep:  # realtime: the newest estimate, skipping any that arrive late
-            if not self.checks.in_sequence(T.ESTIMATE, msg.step):
-                return
-            self.estimates.take(msg.step)
-            self.control(msg)
-            return
-        if not self.estimates.put(msg.step, msg):
-            self.checks.reject(T.ESTIMATE, 'seq_repeat', f'step {msg.step} already controlled')
-            return
-        for _k, (e,) in self.estimates.pop_ready():
-            self.control(e)
 
     def control(self, e: cdr.EstimateView) -> None:
         k = e.step
@@ -86,8 +68,7 @@ class FsmController(FgsNode):
         pi = self.pi
         self.cmd_pub.publish(self.cmd_encoder.pack(e.sec, e.nanosec, k, float(pi.tip_rad), float(pi.tilt_rad),
                                                    float(pi.integral_x_mm_s), float(pi.integral_y_mm_s)))
-        t_next = stamp_s(stamp) + self.dt if not self.lockstep else (k + 1) * self.dt
-        self.state_pub.publish(self.state_encoder.pack(*sec_nanosec(ns_from_s(t_next)), k + 1,
+        self.state_pub.publish(self.state_encoder.pack(*self.next_step_stamp(stamp, k), k + 1,
                                                        float(self.fsm.tip_rad), float(self.fsm.tilt_rad)))
         self.checks.step_done(k, stamp)
 

@@ -15,21 +15,19 @@ from __future__ import annotations
 
 import math
 
-from fgs_msgs.msg import Estimate, RollCommand, RollState
+from fgs_msgs.msg import RollCommand, RollState
 
 from .. import cdr
 from .. import topics as T
 from ..core.rng import stream
 from ..core.roll import STREAM, RollActuator, RollParams, RollPiState, roll_error_rad, roll_pi_update
-from ..core.timebase import n_steps, ns_from_s, sec_nanosec, stamp_s
 from .base import FgsNode
-from .inputs import InputChecks
+from .estimate_steps import EstimateSteps
 from .messages import view_stamp
 from .spin import spin_main
-from .stepbuffer import StepBuffer
 
 
-class RollActuatorNode(FgsNode):
+class RollActuatorNode(EstimateSteps, FgsNode):
     node_type = 'roll_actuator'
 
     def __init__(self, **node_options):
@@ -39,34 +37,18 @@ class RollActuatorNode(FgsNode):
         self.dt = self.p['dt_s']
         self.actuator = RollActuator(self.rp, stream(self.p['seed'], STREAM))
         self.pi = RollPiState()
-        self.estimates = StepBuffer()  # Estimate by step; .next: the next step to control
         # lockstep: the blocks go out in this order, the RollState (what the plant waits for) first
         self.state_pub = self.topic_publisher(RollState, T.ROLL_STATE)
         self.cmd_pub = self.topic_publisher(RollCommand, T.ROLL_COMMAND)
         self.cmd_encoder = cdr.FixedEncoder('roll_actuator', 'Q3d?')   # step, command, error, integral, held
         self.state_encoder = cdr.FixedEncoder('roll_actuator', 'Q3d')  # step, applied, position, rate
-        self.checks = InputChecks(self, n_steps=n_steps(self.p['duration_s'], self.dt))
-        self.sub = self.topic_subscription(Estimate, T.ESTIMATE, self.on_estimate, read=cdr.estimate_roll,
-                                           checks=self.checks)
+        self.follow_estimates(cdr.estimate_roll)
 
     def describe(self) -> str:
         r = self.rp
         return (f'{r.architecture} at {1 / self.dt:g} Hz ({"closed" if self.closed else "open"} loop), '
                 f'bandwidth {r.bandwidth_hz:g} Hz, range {r.range_rad:g} rad, PI kp {r.kp_rad_per_rad:g} '
                 f'ki {r.ki_rad_per_rad_s:g}')
-
-    def on_estimate(self, msg: cdr.EstimateRollView) -> None:
-        if not self.lockstep:  # realtime: the newest estimate, skipping any that arrive late
-            if not self.checks.in_sequence(T.ESTIMATE, msg.step):
-                return
-            self.estimates.take(msg.step)
-            self.control(msg)
-            return
-        if not self.estimates.put(msg.step, msg):
-            self.checks.reject(T.ESTIMATE, 'seq_repeat', f'step {msg.step} already controlled')
-            return
-        for _k, (e,) in self.estimates.pop_ready():
-            self.control(e)
 
     def control(self, e: cdr.EstimateRollView) -> None:
         k = e.step
@@ -87,8 +69,7 @@ class RollActuatorNode(FgsNode):
         pi, st = self.pi, self.actuator.state
         self.cmd_pub.publish(self.cmd_encoder.pack(e.sec, e.nanosec, k, float(pi.command_rad), float(error),
                                                    float(pi.integral_rad_s), not usable))
-        t_next = stamp_s(stamp) + self.dt if not self.lockstep else (k + 1) * self.dt
-        self.state_pub.publish(self.state_encoder.pack(*sec_nanosec(ns_from_s(t_next)), k + 1,
+        self.state_pub.publish(self.state_encoder.pack(*self.next_step_stamp(stamp, k), k + 1,
                                                        float(st.applied_rad), float(st.position_rad),
                                                        (st.applied_rad - r_k) / self.dt))
         self.checks.step_done(k, stamp)
