@@ -38,7 +38,7 @@ setup:
 test: setup
 	@echo "==> make test: pytest tests/ in the ros2_ws/env.sh environment"
 	@$(ENV); rc1=0; rc2=0; rc3=0; bg=$$(mktemp -d); \
-	unset PYTHONDONTWRITEBYTECODE; python -m compileall -q -j 0 tests >/dev/null; \
+	unset PYTHONDONTWRITEBYTECODE; \
 	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile -m 'not realtime and not background' $(PYTEST_ARGS) || rc1=$$?; \
 	echo "==> make test: the wall-clock (realtime) tests one at a time; beside them, at idle CPU priority"; \
 	echo "    ($(IDLE_PRIORITY)), the CPU-only (background) tests: their output follows"; \

@@ -43,9 +43,14 @@ if HELPERS_DIR not in sys.path:
 CORE_TESTS_DIR = os.path.join(TESTS_DIR, 'core')
 
 
+def _in_core(item) -> bool:
+    """Whether ``item`` is one of tests/core's (ROS-free) tests."""
+    return str(item.path).startswith(CORE_TESTS_DIR + os.sep)
+
+
 def pytest_collection_finish(session):
     """Every test but the pure-core ones (tests/core) needs the ROS environment: say how to get it."""
-    if all(str(item.path).startswith(CORE_TESTS_DIR + os.sep) for item in session.items):
+    if all(_in_core(item) for item in session.items):
         return
     try:
         import fgs_msgs.msg  # noqa: F401  (built by colcon, on PYTHONPATH via env.sh)
@@ -67,20 +72,11 @@ LONG_FILES_FIRST = ('tests/test_docs_examples.py', 'tests/graph/test_graph_bad_i
                     'tests/graph/test_graph_realtime.py')
 
 
-class _CoreIsBackground:
-    """tests/core is ROS-free and CPU only: its items are marked ``background`` before ``-m`` selects (``make
-    test`` runs them, as the ROS-free run, at idle CPU priority beside the realtime tests)."""
-
-    @pytest.hookimpl(tryfirst=True)
-    def pytest_collection_modifyitems(self, config, items):
-        prefix = os.path.relpath(CORE_TESTS_DIR, str(config.rootpath)).replace(os.sep, '/') + '/'
-        for item in items:
-            if item.nodeid.startswith(prefix):
-                item.add_marker(pytest.mark.background)
-
-
-def pytest_configure(config):
-    config.pluginmanager.register(_CoreIsBackground(), 'fgs-core-is-background')
+def pytest_itemcollected(item):
+    """tests/core is ROS-free and CPU only: its items are marked ``background`` as they are collected, before
+    ``-m`` selects (``make test`` runs them, as the ROS-free run, at idle CPU priority beside the realtime tests)."""
+    if _in_core(item):
+        item.add_marker(pytest.mark.background)
 
 
 @pytest.hookimpl(trylast=True)   # after -k / -m have deselected theirs: only what is really to run counts
@@ -94,11 +90,10 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: (item.nodeid != ROS_FREE_CORE_RUN, order.get(item.nodeid.split('::')[0], len(order))))
     if not any(item.nodeid == ROS_FREE_CORE_RUN for item in items):
         return
-    prefix = os.path.relpath(CORE_TESTS_DIR, str(config.rootpath)).replace(os.sep, '/') + '/'
-    core = [item for item in items if item.nodeid.startswith(prefix)]
+    core = [item for item in items if _in_core(item)]
     if core:
         config.hook.pytest_deselected(items=core)
-        items[:] = [item for item in items if not item.nodeid.startswith(prefix)]
+        items[:] = [item for item in items if not _in_core(item)]
 
 
 def allocate_domain_id():
