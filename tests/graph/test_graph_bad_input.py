@@ -98,9 +98,8 @@ def test_evaluation_excludes_the_recorded_bad_frames_and_reports_the_counts(inje
     assert f'| estimator | {T.centroid_topic("fsc2")} | future_stamp | {N_EACH} |' in text
 
 
-LOCKSTEP_S = 150.0  # [s] simulated: 6-12 wall seconds at 12-25x real time, so the stray acks (sent once the
-                    # helper, started with the run, sees /fgs/scenario and has its publisher matched) land while
-                    # the run is on; 60 s lasted under 3 s at 20x (300 s: 45 s of CI on a slow day)
+LOCKSTEP_S = 30.0   # [s] simulated, at MAX_SPEED: 10 wall seconds of run, so the stray acks (sent once the helper,
+MAX_SPEED = 3.0     # started with the run, sees /fgs/scenario and has its publisher matched) land while it is on
 
 
 def test_stray_step_acks_in_lockstep_are_dropped_counted_and_change_nothing(tmp_path):
@@ -112,8 +111,8 @@ def test_stray_step_acks_in_lockstep_are_dropped_counted_and_change_nothing(tmp_
         env = ros_env(lease.domain_id)
         run_dir = tmp_path / 'run'
         p = group.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', SCENARIO, '--out', run_dir, '--duration-s',
-                         str(LOCKSTEP_S), '--time-mode', 'lockstep', '--domain-id', str(lease.domain_id),
-                         '--share-domain', '--quiet'], env=env, name='fgs_run')
+                         str(LOCKSTEP_S), '--time-mode', 'lockstep', '--max-speed', str(MAX_SPEED),
+                         '--domain-id', str(lease.domain_id), '--share-domain', '--quiet'], env=env, name='fgs_run')
         stray = group.start([sys.executable, f'{HELPERS_DIR}/stray_acks.py', str(K)], env=env, name='stray_acks')
         wait_for(lambda: stray.popen.poll() is not None, 120, 'the stray acks to be sent\n' + group.describe())
         wait_for(lambda: p.popen.poll() is not None, 120, 'fgs run to end\n' + group.describe())
@@ -125,6 +124,8 @@ def test_stray_step_acks_in_lockstep_are_dropped_counted_and_change_nothing(tmp_
         lease.release()
     sent = [tuple(x) for x in out[-1]['sent']]
     summary = json.loads((run_dir / 'summary.json').read_text())
+    # --max-speed: the last /clock tick waited for its wall time (and the bag below is the engine's all the same)
+    assert summary['run_wall_s'] >= LOCKSTEP_S / MAX_SPEED, summary['run_wall_s']
     rej = summary['input_rejections']
     assert rej['estimator'] == {T.LOCKSTEP_ACK: {'seq_jump': 2}}, 'the two steps past the run, before its end'
     assert all(rej[n] == {} for n in ('optics_plant', 'fsc1', 'fsc2', 'fsm_controller'))

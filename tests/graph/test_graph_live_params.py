@@ -64,7 +64,9 @@ def _applied(log):
 
 def test_set_at_run_time_applies_from_the_next_step_and_is_recorded(tmp_path, procs, ros_env, ros_domain):
     run_dir = tmp_path / 'run'
-    p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', SCENARIO, '--out', run_dir, '--duration-s', '120',
+    # 60 s at 3x real time: 20 wall seconds of run, its first PROGRESS line at 2 s, for the parameters to be set
+    p = procs.start([sys.executable, '-m', 'fgs_nodes.cli', 'run', SCENARIO, '--out', run_dir, '--duration-s', '60',
+                     '--max-speed', '3',
                      '--domain-id', ros_domain, '--quiet'], env=ros_env, name='fgs_run')
     clock_log, logs = run_dir / 'logs' / 'lockstep_clock.log', run_dir / 'logs'
     wait_for(lambda: (clock_log.is_file() and 'PROGRESS' in clock_log.read_text()) or p.popen.poll() is not None, 60,

@@ -228,7 +228,7 @@ def _try_claim(did):
 
 def test_second_run_on_a_claimed_domain_is_refused_at_once(tmp_path, procs, ros_env):
     """`fgs run --domain-id N` while another fgs run holds N: refused at once, naming it, nothing started."""
-    first = _fgs_run(procs, ros_env, SINGLE, tmp_path / 'first', '--duration-s', '120')
+    first = _fgs_run(procs, ros_env, SINGLE, tmp_path / 'first', '--duration-s', '60', '--max-speed', '4')
     _wait_progress(procs, first, tmp_path / 'first')
     t0 = time.monotonic()
     second = _fgs_run(procs, ros_env, MULTI, tmp_path / 'second', '--duration-s', '1', name='second')
@@ -253,10 +253,10 @@ def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_c
     from fgs_nodes import bag as B
     from fgs_nodes.core.engine import run as engine_run
     first_dir = tmp_path / 'first'
-    # the first run: 60000 lockstep steps (~26 s alone at 23x real time), far more than it runs: it must still run
-    # when the second is refused (the second's start-up, its 3 s probe and the reading of the first's
+    # the first run: 60 s at 2x real time (--max-speed), 30 wall seconds, its first PROGRESS line at 3 s: it must
+    # still run when the second is refused (the second's start-up, its 3 s probe and the reading of the first's
     # /fgs/scenario: 12.5 s once in CI), then it is interrupted; it never runs to its end
-    first = _fgs_run(procs, ros_env, SINGLE, first_dir, '--duration-s', '600')
+    first = _fgs_run(procs, ros_env, SINGLE, first_dir, '--duration-s', '60', '--max-speed', '2')
     _wait_progress(procs, first, first_dir)
     second = _fgs_run(procs, ros_env, MULTI, tmp_path / 'second', '--duration-s', '1', '--share-domain',
                       name='second')
@@ -291,7 +291,7 @@ def test_shared_domain_is_refused_by_the_traffic_check_and_the_first_bag_stays_c
         steps = [m.step for m in msgs[topic]]        # (the disturbance runs blocks ahead: up to where each stopped)
         assert steps == list(range(len(steps))) and len(steps) > 100, topic
     sc = B.bag_scenario(first_dir / 'bag')
-    assert sc.name == 'superbit_single' and sc.duration_s == 600.0
+    assert sc.name == 'superbit_single' and sc.duration_s == 60.0
     clock_steps = [int(round((m.clock.sec + m.clock.nanosec * 1e-9) / sc.dt_s)) for m in msgs[T.CLOCK]]
     assert clock_steps == T.clock_ticks(sc.n_steps)[:len(clock_steps)] and clock_steps
     acks = {}

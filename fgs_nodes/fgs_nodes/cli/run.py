@@ -59,7 +59,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         s = run_scenario(scenario, out_dir=args.out, time_mode=args.time_mode, duration_s=args.duration_s,
                          domain_id=did, progress=not args.quiet, share_domain=args.share_domain,
                          allow_non_empty=allow_non_empty, namespace=args.namespace, split=args.split,
-                         compose=args.compose, pin_cpus=args.pin_cpus, foxglove=foxglove, domain_source=('ROS_DOMAIN_ID from the environment; --domain-id N for another'
+                         compose=args.compose, pin_cpus=args.pin_cpus, foxglove=foxglove,
+                         max_speed=args.max_speed, domain_source=('ROS_DOMAIN_ID from the environment; --domain-id N for another'
                                         if did is not None and args.domain_id is None else None))
     except DomainBusy as exc:
         print(f'fgs run: {exc}', file=sys.stderr)
@@ -94,6 +95,9 @@ def add_run_parser(sub) -> None:
                    help="the liveness bound [s] (the scenario's liveness_s): lockstep, no step progress this long, "
                         "or realtime, a node silent this long, ends the run naming the silent node(s) (default: "
                         "max(5 s, 3 frame intervals of the slowest camera))")
+    p.add_argument('--max-speed', type=positive_float, metavar='SIM_S_PER_WALL_S',
+                   help='lockstep: time goes at most this fast (1: at the run\'s own pace, to watch it live or act '
+                        'on it while it is on; default: as fast as the graph goes); the results do not depend on it')
     p.add_argument('--domain-id', type=domain_id, help='ROS_DOMAIN_ID (default: an exported ROS_DOMAIN_ID, else a free one is leased)')
     p.add_argument('--share-domain', action='store_true',
                    help='with --domain-id: run even if another fgs run holds it (a 3 s probe still refuses a '

@@ -390,6 +390,9 @@ OWN: dict[str, tuple[ParamSpec, ...]] = {
            "is then not paced by the recorder and leaves no bag)", True),
         _p("expect_viewer", "bool", "the graph has a Foxglove bridge (fgs run --foxglove): time starts once its "
            "subscriptions are connected too", False),
+        _p("max_sim_s_per_wall_s", "float", "[sim-s per wall-s] lockstep: time goes at most this fast (fgs run "
+           "--max-speed; 1: at the run's own pace, to watch it live); 0 = as fast as the graph goes", 0.0,
+           min=0.0, max=1e6),
     ),
     "foxglove_bridge": (
         _p("scenario_file", "str", "Resolved scenario YAML of the run (its cameras; served on /fgs/scenario)"),

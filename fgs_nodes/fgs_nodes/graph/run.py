@@ -18,6 +18,7 @@ MCAP) and ``summary.json``.
 """
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -70,7 +71,7 @@ def parse_foxglove(text) -> tuple[str, int]:
 
 
 def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool = True,
-                compose: bool = False, foxglove=None) -> list[NodeSpec]:
+                compose: bool = False, foxglove=None, max_speed: float = 0.0) -> list[NodeSpec]:
     """Every process of the run, in start order: recorder, scenario nodes, Foxglove bridge, coordinator.
 
     Scenario nodes get ``Scenario.ros_parameters`` (their ``params.SCHEMA``); the recorder and the
@@ -83,6 +84,8 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
     --foxglove``, the launch file's ``foxglove:=``): ``(host, port)`` of :func:`parse_foxglove`, the bridge
     :data:`BRIDGE_NODE` serving the run's topics over the Foxglove WebSocket protocol; the coordinator starts time
     once its subscriptions are connected too (``expect_viewer``), so a live view has the run from its start.
+    ``max_speed`` (keyword only; ``fgs run --max-speed``) [sim-s per wall-s]: lockstep time goes at most this
+    fast (the coordinator's ``max_sim_s_per_wall_s``; 0: as fast as the graph goes).
     """
     ns = T.normalize_namespace(namespace)
     scenario_file = str(Path(run_dir) / 'scenario.yaml')
@@ -96,7 +99,8 @@ def graph_nodes(scenario, run_dir: Path, *, namespace: str = '/', record: bool =
         specs.append(NodeSpec(BRIDGE_NODE, BRIDGE_NODE, {'scenario_file': scenario_file, 'host': host, 'port': int(port)},
                               namespace=ns))
     specs.append(NodeSpec(CLOCK_NODE, 'lockstep_clock', {'scenario_file': scenario_file, 'expect_recorder': bool(record),
-                                                          'expect_viewer': foxglove is not None}, namespace=ns))
+                                                          'expect_viewer': foxglove is not None,
+                                                          'max_sim_s_per_wall_s': float(max_speed or 0.0)}, namespace=ns))
     return specs
 
 
@@ -187,9 +191,12 @@ def parse_split(groups, node_names) -> dict[str, tuple[str, ...]]:
     return out
 
 
-def default_timeout_s(scenario, time_mode: str) -> float:
-    """A generous wall-clock limit [s] for a run: 120 s of start-up plus the run (x1.5 in realtime)."""
-    return 120.0 + scenario.duration_s * (1.5 if time_mode == 'realtime' else 1.0)
+def default_timeout_s(scenario, time_mode: str, max_speed: float | None = None) -> float:
+    """A generous wall-clock limit [s] for a run: 120 s of start-up plus the run (x1.5 in realtime; lockstep at
+    ``max_speed`` [sim-s per wall-s], 1.5 times the run's wall time at that speed)."""
+    if time_mode == 'realtime':
+        return 120.0 + scenario.duration_s * 1.5
+    return 120.0 + scenario.duration_s * max(1.0, 1.5 / max_speed if max_speed else 0.0)
 
 
 class _Interrupts:
@@ -253,7 +260,7 @@ def _stop_graph(procs, stacks=None, *, bag_closed: bool = False) -> dict:
 def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, duration_s=None,
                  progress=True, timeout_s=None, extra_env=None, share_domain=False,
                  allow_non_empty=True, domain_source=None, namespace=None, split=None,
-                 compose=False, pin_cpus=False, foxglove=None) -> RunSummary:
+                 compose=False, pin_cpus=False, foxglove=None, max_speed=None) -> RunSummary:
     """Run one scenario on the node graph; returns the :class:`RunSummary` (also in ``summary.json``).
 
     Parameters
@@ -304,6 +311,10 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     foxglove : (str, int), optional
         Keyword only (``fgs run --foxglove [HOST:]PORT``, :func:`parse_foxglove`): also start the Foxglove bridge
         (:mod:`fgs_nodes.nodes.foxglove_bridge`) on that address; it fails the run if it cannot listen there.
+    max_speed : float, optional
+        Keyword only (``fgs run --max-speed``) [sim-s per wall-s]: lockstep time goes at most this fast, e.g. 1
+        to watch a run at its own pace or to act on a run while it is on; default as fast as the graph goes.
+        The results do not depend on it. ``ValueError`` if it is not finite and > 0, or the run is not lockstep.
 
     Returns
     -------
@@ -325,19 +336,23 @@ def run_scenario(scenario_or_path, *, out_dir, time_mode=None, domain_id=None, d
     imported numpy and the ROS-free modules once for all of them; ``FGS_FORKSERVER=0`` (in ``extra_env`` or
     the environment) starts each as its own executable instead.
     """
+    if max_speed is not None and not (math.isfinite(max_speed) and max_speed > 0):
+        raise ValueError(f'max_speed: expected a finite number > 0 [sim-s per wall-s], got {max_speed!r}')
     with run_fork_server(out_dir, extra_env) as forkserver:
         return _run_scenario(scenario_or_path, out_dir=out_dir, time_mode=time_mode, domain_id=domain_id,
                              duration_s=duration_s, progress=progress, timeout_s=timeout_s, extra_env=extra_env,
                              share_domain=share_domain, allow_non_empty=allow_non_empty,
                              domain_source=domain_source, namespace=namespace, split=split, compose=compose,
-                             pin_cpus=pin_cpus, foxglove=foxglove, forkserver=forkserver)
+                             pin_cpus=pin_cpus, foxglove=foxglove, max_speed=max_speed, forkserver=forkserver)
 
 
 def _run_scenario(scenario_or_path, *, out_dir, time_mode, domain_id, duration_s, progress, timeout_s, extra_env,
                   share_domain, allow_non_empty, domain_source, namespace, split, compose, pin_cpus, foxglove,
-                  forkserver) -> RunSummary:
+                  max_speed, forkserver) -> RunSummary:
     sc = load_run_scenario(scenario_or_path, duration_s, time_mode=time_mode)
     mode = sc.time_mode
+    if max_speed is not None and mode != 'lockstep':
+        raise ValueError(f'max_speed (fgs run --max-speed): only in lockstep; this run is {mode}')
     ns = T.normalize_namespace(namespace)
     prefixes = parse_split(split or (), [x.name for x in graph_nodes(sc, Path(out_dir), namespace=ns,
                                                                      compose=compose, foxglove=foxglove)])
@@ -359,7 +374,8 @@ def _run_scenario(scenario_or_path, *, out_dir, time_mode, domain_id, duration_s
         lease.release()
         raise
     specs = [replace(x, prefix=prefixes.get(x.name, ())) for x in graph_nodes(sc, run_dir, namespace=ns,
-                                                                              compose=compose, foxglove=foxglove)]
+                                                                              compose=compose, foxglove=foxglove,
+                                                                              max_speed=max_speed or 0.0)]
     if pin_cpus:
         plan = cpu_plan(specs, loop_camera_order(sc), os.sched_getaffinity(0))
         specs = [replace(x, cpus=plan.get(x.name, ())) for x in specs]
@@ -396,7 +412,7 @@ def _run_scenario(scenario_or_path, *, out_dir, time_mode, domain_id, duration_s
                     start_nodes(specs, env=env, env_for=env_for, **start)
                     outcome = supervise(procs, events, time_mode=mode, since=t0, domain_id=domain_id,
                                         liveness_s=sc.liveness_bound_s,
-                                        timeout_s=default_timeout_s(sc, mode) if timeout_s is None else timeout_s)
+                                        timeout_s=default_timeout_s(sc, mode, max_speed) if timeout_s is None else timeout_s)
             except KeyboardInterrupt:
                 interrupted = True
             finally:

@@ -166,6 +166,7 @@ class LockstepClock(FgsNode):
         self.K = sc.n_steps
         self.recorder = self.p['expect_recorder']
         self.viewer = self.p['expect_viewer']
+        self.max_speed = self.p['max_sim_s_per_wall_s'] if self.lockstep else 0.0   # 0: as fast as it goes
         self.expected = scenario_endpoints(sc, recorder=self.recorder, viewer=self.viewer)
         if not self.lockstep:   # this node reports silent nodes on /diagnostics
             npub, nsub = self.expected[T.DIAGNOSTICS]
@@ -311,6 +312,9 @@ class LockstepClock(FgsNode):
         self.live_timer = self.create_timer(LIVENESS_CHECK_S, self._check_alive,
                                             clock=RosClock(clock_type=ClockType.STEADY_TIME))
         if self.lockstep:
+            if self.max_speed:   # paced: a tick held for its wall time is published by this timer
+                period = min(0.05, max(0.005, T.CLOCK_EVERY_STEPS * self.dt / self.max_speed / 5.0))
+                self.pace_timer = self.create_timer(period, self._tick)
             self._tick()
             self._seen = -1
             self.heartbeat = self.create_timer(0.5, self._heartbeat)
@@ -434,11 +438,19 @@ class LockstepClock(FgsNode):
     def _tick(self) -> None:
         # tick at every CLOCK_EVERY_STEPS-th completed step (deterministic tick steps; the nodes
         # work up to RUN_AHEAD_STEPS > CLOCK_EVERY_STEPS past the last tick, so this never stalls)
+        # paced (max_sim_s_per_wall_s): a tick also waits for its wall time, the run's start + its sim time / speed
         every = T.CLOCK_EVERY_STEPS
+        if self.done.done():
+            return
         while True:
             nxt = min((self.clock_step // every + 1) * every, self.K)
             if nxt > self.completed or nxt - self.recorded > T.RECORDER_LAG_STEPS or self.clock_step >= self.K:
                 break
+            if self.max_speed:
+                now = time.monotonic()
+                if now - self.started < nxt * self.dt / self.max_speed:
+                    self.t_progress = now   # held on purpose: not a stall (the liveness bound counts from here)
+                    break
             self._publish(nxt)
         if self.K and self.completed >= self.next_report * self.K:
             wall = time.monotonic() - self.started
