@@ -42,7 +42,7 @@ import numpy as np
 from .batch_camera import CameraBatch
 from .batch_camera import unsupported as camera_unsupported
 from .batch_stats import RunStats
-from .raytrace import CameraStepTrace, FieldTrace
+from .raytrace import CameraStepTrace, FieldTrace, rotation
 from .engine import CameraRecord, Result
 from .estimator import MIN_SPREAD_MM
 from .metrics import RunInfo
@@ -51,7 +51,7 @@ from .scenario import Scenario
 
 HOLD_MODES = ("single", "multi", "rigid")
 BLOCK_ELEMENTS = 1 << 18   # a block of steps holds about this many (step, point, camera) rays
-FIELD_ELEMENTS = 1 << 16   # the metrics trace this many (step, point, star) at a time
+FIELD_ELEMENTS = 1 << 15   # the metrics trace this many (step, point, star) at a time
 
 
 def structure_key(sc: Scenario) -> tuple:
@@ -274,10 +274,11 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         T = k1 - k0
         t_blk = np.arange(k0, k1) * dt
         att = xp.asarray(np.stack([m.attitude_rad(t_blk) for m in modes], axis=1))     # (T, B, 3)
+        rot = rotation(xp, att)                                                             # (T, B) each
         if steps is not None:
-            rays = steps.rays(att)                                                          # (2, 3, T, B, Ct)
+            rays = steps.rays(att, rot)                                                     # (2, 3, Ct, T, B)
             rays_r, rays_p = rays[0], rays[1]
-            rays_k = xp.ascontiguousarray(xp.moveaxis(rays, 2, 0))                         # (T, 2, 3, B, Ct)
+            rays_k = steps.step_rays(rays)                                                  # (T, 2, 3, B, Ct)
         roll_blk = None
         if rolls:
             rx_ = att[:, :, 2, None] * rsc_k[None]
@@ -430,20 +431,21 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             fr_valid[lo:hi] = np.asarray(xp.stack([r[2] for r in rec]))[sel]
             if cams.guiding:
                 fr_mode[lo:hi] = np.asarray(xp.stack([r[3] for r in rec]))[sel]
-        # the block's metrics: every focal-plane point traced with the applied FSM angles
+        # the block's metrics: the cameras' truth and every focal-plane point traced with the applied FSM angles
         fsm_a, cmd_a = xp.stack(fsm_blk), xp.stack(cmd_blk)                            # (T, B, 2)
+        parts = []
+        if steps is not None:
+            parts.append(steps.step(rays_r, rays_p, fsm_a[:, :, 0], fsm_a[:, :, 1]))
+        if rolls:
+            parts.append(roll_blk)
+        cam_truth = parts[0] if len(parts) == 1 else xp.concatenate(parts, axis=2)
+        if perm is not None:
+            cam_truth = cam_truth[:, :, perm]
+        stats.add_steps(t_blk, cam_truth, cmd_a)
+        coef = field.coefficients(att, fsm_a[:, :, 0], fsm_a[:, :, 1], rot)
         for j0 in range(0, T, sub):
             j1 = min(T, j0 + sub)
-            sci = field.displacement_mm(att[j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1])
-            parts = []
-            if steps is not None:
-                parts.append(steps.step(rays_r[:, j0:j1], rays_p[:, j0:j1], fsm_a[j0:j1, :, 0], fsm_a[j0:j1, :, 1]))
-            if rolls:
-                parts.append(roll_blk[j0:j1])
-            cam_truth = parts[0] if len(parts) == 1 else xp.concatenate(parts, axis=2)
-            if perm is not None:
-                cam_truth = cam_truth[:, :, perm]
-            stats.add(t_blk[j0:j1], cam_truth, sci, cmd_a[j0:j1])
+            stats.add_field(t_blk[j0:j1], field.field_mm(coef, j0, j1))
         if trajectories:
             traj["fsm"].append(fsm_a)
             traj["cmd"].append(cmd_a)

@@ -22,19 +22,21 @@ class Moments:
         self.xp = xp
         self.n = self.mean = self.m2 = None
 
-    def add(self, x, keep, all_kept: bool = False) -> None:
+    def add(self, x, keep, all_kept: bool = False, axis: int = 0) -> None:
+        """A block: ``x`` with time along ``axis`` (0: (T, B, ...)), ``keep`` broadcastable to it (0: (T, B)),
+        ``all_kept`` when every step is kept."""
         xp = self.xp
         if all_kept:
-            n = xp.full(x.shape[1:], float(x.shape[0]))
-            mean = x.sum(axis=0) / n
-            dev = x - mean
-            m2 = (dev * dev).sum(axis=0)
+            n = xp.full(x.shape[:axis] + x.shape[axis + 1:], float(x.shape[axis]))
+            mean = x.sum(axis=axis) / n
+            dev = x - xp.expand_dims(mean, axis)
+            m2 = (dev * dev).sum(axis=axis)
         else:
-            w = xp.reshape(keep, keep.shape + (1,) * (x.ndim - 2)).astype(float)
-            n = w.sum(axis=0)
+            w = (xp.reshape(keep, keep.shape + (1,) * (x.ndim - 2)) if axis == 0 else keep).astype(float)
+            n = xp.broadcast_to(w, x.shape).sum(axis=axis)
             safe = xp.where(n > 0, n, 1.0)
-            mean = (w * x).sum(axis=0) / safe
-            m2 = (w * (x - mean) ** 2).sum(axis=0)
+            mean = (w * x).sum(axis=axis) / safe
+            m2 = (w * (x - xp.expand_dims(mean, axis)) ** 2).sum(axis=axis)
         if self.n is None:
             self.n, self.mean, self.m2 = n, mean, m2
             return
@@ -70,16 +72,23 @@ class RunStats:
         self.perp = xp.stack([-pm[..., 1], pm[..., 0]], axis=-1)                 # (B, S, 2)
         self.perp2 = (self.perp * self.perp).sum(axis=(1, 2))                   # (B,)
         self.pbar = xp.stack([-p[..., 1].mean(axis=1), p[..., 0].mean(axis=1)], axis=-1)   # (B, 2)
+        self.perp_f = xp.transpose(self.perp, (2, 1, 0))[:, None]                # (2, 1, S, B)
+        self.pbar_f = xp.transpose(self.pbar)[:, None]                           # (2, 1, B)
         self.w2 = self.wtx = self.wty = 0.0
 
     def add(self, t_s, camera_mm, science_mm, command_rad) -> None:
         """One block: ``t_s`` (T,) [s], ``camera_mm`` (T, B, C, 2), ``science_mm`` (T, B, S, 2) [mm],
         ``command_rad`` (T, B, 2) [rad]."""
+        self.add_steps(t_s, camera_mm, command_rad)
+        self.add_field(t_s, self.xp.transpose(science_mm, (3, 0, 2, 1)))
+
+    def add_steps(self, t_s, camera_mm, command_rad) -> None:
+        """The cameras and the FSM command of a block: ``t_s`` (T,) [s], ``camera_mm`` (T, B, C, 2) [mm],
+        ``command_rad`` (T, B, 2) [rad]."""
         xp = self.xp
         keep = xp.asarray(t_s)[:, None] >= self.settle[None, :]                 # (T, B)
         every = bool(keep.all())
         self.cam.add(camera_mm, keep, every)
-        self.sci.add(science_mm, keep, every)
         v = command_rad * 1e6
         self.cmd.add(v, keep, every)
         if every:
@@ -94,16 +103,24 @@ class RunStats:
         else:
             self.cmd_sq, self.cmd_min, self.cmd_max = (self.cmd_sq + sq, xp.minimum(self.cmd_min, lo),
                                                        xp.maximum(self.cmd_max, hi))
+
+    def add_field(self, t_s, science_mm) -> None:
+        """The science stars of a block: ``t_s`` (T,) [s], ``science_mm`` (2, T, S, B) [mm] (x and y, step, star,
+        point: :meth:`fgs_nodes.core.raytrace.FieldTrace.field_mm`'s layout)."""
+        xp = self.xp
         d = science_mm
+        keep = xp.asarray(t_s)[:, None] >= self.settle[None, :]                 # (T, B)
+        every = bool(keep.all())
+        self.sci.add(d, keep[None, :, None, :], every, axis=1)
         # ω from the rotational part (core.metrics.rotation_centre_mm); the positions are centred (Σ perp = 0), so
         # the displacements need not be: Σ (d - d̄)·perp = Σ d·perp up to rounding
-        omega = (d * self.perp).sum(axis=(2, 3)) / self.perp2                   # (T, B)
-        trans = d.mean(axis=2) - omega[..., None] * self.pbar                   # (T, B, 2)
+        omega = (d * self.perp_f).sum(axis=(0, 2)) / self.perp2                 # (T, B)
+        trans = d.mean(axis=2) - omega * self.pbar_f                            # (2, T, B)
         if not every:
             omega = xp.where(keep, omega, 0.0)
         self.w2 = self.w2 + (omega * omega).sum(axis=0)
-        self.wtx = self.wtx + (omega * trans[..., 0]).sum(axis=0)
-        self.wty = self.wty + (omega * trans[..., 1]).sum(axis=0)
+        self.wtx = self.wtx + (omega * trans[0]).sum(axis=0)
+        self.wty = self.wty + (omega * trans[1]).sum(axis=0)
 
     def metrics(self, b: int, plate_scale_arcsec_per_mm: float, frame_stamps: Mapping[str, np.ndarray]) -> dict:
         """Point ``b``'s metrics table, the layout of :func:`fgs_nodes.core.metrics.compute_metrics`."""
@@ -118,7 +135,7 @@ class RunStats:
                 continue
             r = cam_rms[i] * k
             fsc[name] = {"x_arcsec": float(r[0]), "y_arcsec": float(r[1]), "total_arcsec": float(np.hypot(*r))}
-        s = np.asarray(self.sci.std()[b]) * k
+        s = np.asarray(self.sci.std()[:, :, b]).T * k                          # (S, 2)
         n = float(np.asarray(self.cmd.n)[b][0])
         std, sq = np.asarray(self.cmd.std()[b]), np.asarray(self.cmd_sq[b])
         lo, hi = np.asarray(self.cmd_min[b]), np.asarray(self.cmd_max[b])

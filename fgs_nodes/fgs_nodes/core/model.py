@@ -93,7 +93,7 @@ class PlantModel:
         for i0 in range(0, len(att), TRACE_BLOCK):
             sl = slice(i0, i0 + TRACE_BLOCK)
             if self.traced:
-                r, p = self._camera_trace.rays(att[sl, None])
+                r, p = self._camera_trace.rays(att[sl, None])                       # (3, Ct, T, 1) each
                 xy = self._camera_trace.step(r, p, tip[sl, None], tilt[sl, None])
                 for j, i in enumerate(self.traced):
                     cols[i] = cols[i] or []

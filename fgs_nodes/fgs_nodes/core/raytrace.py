@@ -65,27 +65,47 @@ class CameraStepTrace:
         self.axes2 = [xp.stack([self.axes[0][j], self.axes[1][j]]) for j in range(3)]              # (2, B, 1) each
         self.nominal2 = xp.stack(self.nominal)                                                     # (2, B, Ct)
         self.jac2 = [xp.stack([self.jac[0][j], self.jac[1][j]]) for j in range(2)]                 # (2, B, 1)
+        # a block's constants (rays, step), laid out (..., Ct, T, B)
+        B_ = len(plants)
+        blk = lambda a: xp.asarray(np.ascontiguousarray(np.moveaxis(np.asarray(a), 1, -1))[:, :, None, :])  # noqa
+        self.r_blk, self.p_blk = list(blk(self.r_in0)), list(blk(self.p_rel))              # (Ct, 1, B) each
+        self.pb_blk = [xp.reshape(self.pb[i], (1, 1, B_)) for i in range(3)]
+        self.pfp_b = [xp.reshape(self.pfp[i], (B_,)) for i in range(3)]
+        self.nfp_b = [xp.reshape(self.nfp[i], (B_,)) for i in range(3)]
+        self.ax_blk = [xp.reshape(self.axes2[j], (2, 1, 1, B_)) for j in range(3)]
+        self.nom_blk = xp.asarray(np.ascontiguousarray(np.moveaxis(np.asarray(self.nominal2), 1, -1))[:, :, None, :])
+        self.g_b = xp.reshape(self.g, (B_,))
+        self.jac_blk = [xp.reshape(self.jac2[j], (2, 1, 1, B_)) for j in range(2)]
         # one step's constants (step_now): C_bm's columns (3, B, 1), the axes (3, 2, B, 1), the FSM at rest
         self.cb_col = [xp.reshape(self.cbm3[:, j], (3, len(plants), 1)) for j in range(3)]
         self.ax3 = xp.stack(self.axes2)
         self.rest = xp.zeros((len(plants), 2))
+        full = lambda a, shape: xp.asarray(np.ascontiguousarray(np.broadcast_to(np.asarray(a), shape)))  # noqa: E731
+        ct_shape = (len(plants), self.n)
+        self.pfp_f, self.nfp_f = full(self.pfp, (3,) + ct_shape), full(self.nfp, (3,) + ct_shape)   # (3, B, Ct)
+        self.g_f = full(self.g, (2,) + ct_shape)                                                   # (2, B, Ct)
 
-    def rays(self, att):
+    def rays(self, att, c=None):
         """The attitude's part over a block of steps: ``att`` (T, B, 3) [rad] to the rotated input rays and
-        origins, ``rp`` (2, 3, T, B, Ct): ``rp[0]`` the directions, ``rp[1]`` the origins (the fast path's
-        Rodrigues series and sums, in its order)."""
+        origins, ``rp`` (2, 3, Ct, T, B): ``rp[0]`` the directions, ``rp[1]`` the origins (the fast path's
+        Rodrigues series and sums, in its order); ``c`` the attitude's :func:`rotation` if made already. The
+        plants' axis is inside (long loops); :meth:`step_rays` gives one step's for :meth:`step_now`."""
         xp = self.xp
-        c = [[v[..., None] for v in row] for row in rotation(xp, att)]
-        r0, r1, r2 = self.r_in0[0], self.r_in0[1], self.r_in0[2]
-        q0, q1, q2 = self.p_rel[0], self.p_rel[1], self.p_rel[2]
+        c = rotation(xp, att) if c is None else c
+        r0, r1, r2 = self.r_blk
+        q0, q1, q2 = self.p_blk
         r = [c[i][0] * r0 + c[i][1] * r1 + c[i][2] * r2 for i in range(3)]
-        p = [self.pb[i] + c[i][0] * q0 + c[i][1] * q1 + c[i][2] * q2 for i in range(3)]
+        p = [self.pb_blk[i] + c[i][0] * q0 + c[i][1] * q1 + c[i][2] * q2 for i in range(3)]
         return xp.stack([xp.stack(r), xp.stack(p)])
+
+    def step_rays(self, rp):
+        """:meth:`rays`' block as one step's rays each, laid out for :meth:`step_now`: (T, 2, 3, B, Ct)."""
+        return self.xp.ascontiguousarray(self.xp.transpose(rp, (3, 0, 1, 4, 2)))
 
     def step_now(self, rp, u):
         """:meth:`step` at one step in fewer and cheaper array operations (the same arithmetic in the same order, so
         the same bits; the three-term sums written out, as small reductions cost several additions): ``rp``
-        (2, 3, B, Ct) from :meth:`rays`, ``u`` (B, 2) the applied FSM angles (tip, tilt) [rad]; returns the
+        (2, 3, B, Ct) from :meth:`step_rays`, ``u`` (B, 2) the applied FSM angles (tip, tilt) [rad]; returns the
         displacement (B, Ct, 2) [mm]."""
         xp = self.xp
         a = u if self.exact else self.rest
@@ -99,45 +119,42 @@ class CameraStepTrace:
         s = -((a3[1, 0] + a3[1, 1]) + a3[1, 2]) / rn
         sp_ = p + s * r
         q = r - (2.0 * rn) * n
-        num, den = (self.pfp - sp_) * self.nfp, q * self.nfp
+        pfp, nfp = self.pfp_f, self.nfp_f     # the constants at full shape: no broadcasting (cheaper)
+        num, den = (pfp - sp_) * nfp, q * nfp
         t = ((num[0] + num[1]) + num[2]) / ((den[0] + den[1]) + den[2])
-        d = (sp_ + t * q) - self.pfp
+        d = (sp_ + t * q) - pfp
         dd = d[:, None] * self.ax3                                                          # (3, 2, B, Ct)
-        xy = self.g * (((dd[0] + dd[1]) + dd[2]) - self.nominal2)                           # (2, B, Ct)
+        xy = self.g_f * (((dd[0] + dd[1]) + dd[2]) - self.nominal2)                         # (2, B, Ct)
         if not self.exact:
             xy = xy + (self.jac2[0] * u[None, :, 0:1] + self.jac2[1] * u[None, :, 1:2])
         return xy.transpose(1, 2, 0)
 
     def step(self, r, p, tip, tilt):
-        """The traced cameras' displacement at one step: ``r``, ``p`` (3, B, Ct) from :meth:`rays`, the applied
-        FSM angles ``tip``, ``tilt`` (B,) [rad]; returns the displacement (B, Ct, 2) [mm]. Any leading shape of the
-        angles with the rays' matching ((T, B): a block of steps)."""
+        """The traced cameras' displacement over a block of steps: ``r``, ``p`` (3, Ct, T, B) from :meth:`rays`,
+        the applied FSM angles ``tip``, ``tilt`` (T, B) [rad]; returns the displacement (T, B, Ct, 2) [mm]."""
         xp = self.xp
         if self.exact:
             ct, st, cp, sp = xp.cos(tip), xp.sin(tip), xp.cos(tilt), xp.sin(tilt)
         else:
             z = xp.zeros_like(tip)
             ct, st, cp, sp = xp.cos(z), xp.sin(z), xp.cos(z), xp.sin(z)
-        m = xp.stack([ct * cp, ct * sp, -st * cp])                                       # (3, ..., B)
-        cb = xp.reshape(self.cbm3, (3, 3) + (1,) * (m.ndim - 2) + self.cbm3.shape[2:])
-        n = (cb * m[None]).sum(axis=1)[..., None]          # ((c0 m0 + c1 m1) + c2 m2) per row: (3, ..., B, 1)
-        lead = (3,) + (1,) * (r.ndim - 3) + self.pfp.shape[1:]     # a block's step axis, if any
-        pfp, nfp = xp.reshape(self.pfp, lead), xp.reshape(self.nfp, lead)
-        rn = (r * n).sum(axis=0)
-        s = -((p * n).sum(axis=0)) / rn
-        sp_ = p + s * r
-        q = r - (2.0 * rn) * n
-        t = ((pfp - sp_) * nfp).sum(axis=0) / (q * nfp).sum(axis=0)
-        d = (sp_ + t * q) - pfp
-        if r.ndim == 3:
-            ax, nom, jac = self.axes2, self.nominal2, self.jac2
-        else:
-            to = lambda a: xp.reshape(a, a.shape[:1] + (1,) * (r.ndim - 3) + a.shape[1:])   # noqa: E731
-            ax, nom, jac = [to(a) for a in self.axes2], to(self.nominal2), [to(a) for a in self.jac2]
-        xy = self.g * (d[0] * ax[0] + d[1] * ax[1] + d[2] * ax[2] - nom)                   # (2, ..., B, Ct)
+        m0, m1, m2 = ct * cp, ct * sp, -st * cp                                             # (T, B)
+        cb = self.cbm
+        n = [(cb[i][0] * m0 + cb[i][1] * m1) + cb[i][2] * m2 for i in range(3)]             # (T, B)
+        rn = (r[0] * n[0] + r[1] * n[1]) + r[2] * n[2]                                      # (Ct, T, B)
+        s = -((p[0] * n[0] + p[1] * n[1]) + p[2] * n[2]) / rn
+        sp_ = p + s * r                                                                     # (3, Ct, T, B)
+        tr = 2.0 * rn
+        q = r - xp.stack([tr * n[0], tr * n[1], tr * n[2]])
+        pfp, nfp = self.pfp_b, self.nfp_b                                                   # (B,) each
+        t = (((pfp[0] - sp_[0]) * nfp[0] + (pfp[1] - sp_[1]) * nfp[1]) + (pfp[2] - sp_[2]) * nfp[2]) / (
+            (q[0] * nfp[0] + q[1] * nfp[1]) + q[2] * nfp[2])
+        d = [(sp_[i] + t * q[i]) - pfp[i] for i in range(3)]                                # (Ct, T, B)
+        ax = self.ax_blk                                                                    # (2, 1, 1, B) each
+        xy = self.g_b * ((((d[0] * ax[0] + d[1] * ax[1]) + d[2] * ax[2])) - self.nom_blk)  # (2, Ct, T, B)
         if not self.exact:
-            xy = xy + (jac[0] * tip[..., None] + jac[1] * tilt[..., None])
-        return xp.moveaxis(xy, 0, -1)
+            xy = xy + (self.jac_blk[0] * tip + self.jac_blk[1] * tilt)
+        return xp.transpose(xy, (2, 3, 1, 0))
 
 
 def rotation(xp, att):
@@ -159,6 +176,12 @@ class FieldTrace:
     """Every traced point of ``B`` plants over a block of steps (module docstring): elementwise only, so a
     point's values do not depend on the block's shape (one plant over a run, or a batch of plants).
 
+    What depends on the step alone (the rotation, the mirror normal ``n``, the vectors ``Cᵀ v``, the products
+    ``2 n·v``) is made for a block of steps at once (:meth:`coefficients`); :meth:`field_mm` then takes any slice
+    of those steps to every point, in the layout (x/y, step, point, plant) whose long axes are inside. On the
+    boresight (``p_b = 0``, every shipped scenario) the ray meets the mirror at the origin and the terms in ``w``
+    (zeros) are left out; ``(2 r·n) v·n`` is ``(r·n)(2 v·n)`` to the bit (doubling is exact).
+
     Parameters
     ----------
     optics : sequence of OpticsPlant, length B
@@ -174,6 +197,7 @@ class FieldTrace:
         self.exact = ops[0].params.projection == "exact"
         col = lambda f: _stack(xp, [f(o) for o in ops])   # noqa: E731
         self.r0 = [col(lambda o, j=j: o._r_in0[first:, j]) for j in range(3)]             # (B, N) each
+        self.r0_nb = [xp.asarray(np.ascontiguousarray(np.asarray(r).T)) for r in self.r0]  # (N, B)
         self.pb = [col(lambda o, j=j: o._pb[j])[:, None] for j in range(3)]                # (B, 1)
         self.on_axis = not any(np.any(o._pb) for o in ops)   # p_b = 0: w = 0 (the terms in w add zeros)
         self.cbm = [[col(lambda o, i=i, j=j: o._c_bm[i, j]) for j in range(3)] for i in range(3)]   # (B,)
@@ -183,54 +207,74 @@ class FieldTrace:
         pfp = [col(lambda o, j=j: o._p_fp[j]) for j in range(3)]
         self.d = (pfp[0] * self.nfp[0] + pfp[1] * self.nfp[1] + pfp[2] * self.nfp[2])[:, None]
         self.pfp_e = [(pfp[0] * e[0] + pfp[1] * e[1] + pfp[2] * e[2])[:, None] for e in (self.ex, self.ey)]
+        pe = np.stack([np.asarray(v)[:, 0] for v in self.pfp_e])                            # (2, B)
+        # x - (+0.0) is x to the bit: the focal plane's centre on its normal (every shipped optics) subtracts nothing
+        self.pe_f = None if not np.any(pe) and not np.any(np.signbit(pe)) else xp.asarray(pe[:, None, None, :])
+        self.d_f = xp.asarray(np.asarray(self.d)[:, 0])                                     # (B,)
         self.g = col(lambda o: o.params.empirical_gain)[:, None]                            # (B, 1)
+        self.g_f = xp.asarray(np.asarray(self.g)[:, 0])                                     # (B,)
         self.jac = [[col(lambda o, i=i, j=j: o.boresight_jacobian_mm_per_rad[i, j]) for j in range(2)]
                     for i in range(2)]
         z = xp.zeros((1, len(ops)))
         self.nominal = None
-        self.nominal = self._raw(xp.zeros((1, len(ops), 3)), z, z)[0]                      # (B, N, 2), no gain
+        at_rest = self.coefficients(xp.zeros((1, len(ops), 3)), z, z)
+        self.nominal = self._raw(at_rest)                                                  # (2, 1, N, B), no gain
 
-    def _raw(self, att, tip, tilt):
-        """(T, B, N, 2) focal-plane coordinates less the nominal ones, no gain."""
+    def coefficients(self, att, tip, tilt, c=None):
+        """What a block of steps' points need of each step: ``att`` (T, B, 3) [rad], ``tip``, ``tilt`` (T, B) [rad]
+        the applied FSM angles, ``c`` the attitude's :func:`rotation` if made already. For :meth:`field_mm`, which
+        may take any slice of the steps."""
         xp = self.xp
-        c = rotation(xp, att)                                                               # (T, B) each
+        if c is None:
+            c = rotation(xp, att)                                                           # (T, B) each
+        shift = None
+        if not self.exact:   # the uniform projection: the field at rest, shifted by the boresight's Jacobian
+            j = self.jac
+            shift = xp.stack([j[0][0] * tip + j[0][1] * tilt, j[1][0] * tip + j[1][1] * tilt])[:, :, None, :]
+            tip = tilt = xp.zeros_like(tip)                                                # shift (2, T, 1, B)
         ct, st, cp, sp = xp.cos(tip), xp.sin(tip), xp.cos(tilt), xp.sin(tilt)
         m = (ct * cp, ct * sp, -st * cp)
         cb = self.cbm
         n = [cb[i][0] * m[0] + cb[i][1] * m[1] + cb[i][2] * m[2] for i in range(3)]          # (T, B)
         vecs = (n, self.nfp, self.ex, self.ey)
-
-        def dot_c(v):   # r·v = r_0·(Cᵀ v) for every point: (T, B, N)
-            u = [(c[0][j] * v[0] + c[1][j] * v[1] + c[2][j] * v[2])[..., None] for j in range(3)]
-            return u[0] * self.r0[0] + u[1] * self.r0[1] + u[2] * self.r0[2]
-
-        rn, rf, rex, rey = (dot_c(v) for v in vecs)
-        nv = [(n[0] * v[0] + n[1] * v[1] + n[2] * v[2])[..., None] for v in vecs]
-        tr = 2.0 * rn
-        out = []
-        if self.on_axis:   # the general case's arithmetic with w = 0, whose terms add (signed) zeros: the same bits
-            t = self.d / (rf - tr * nv[1])
-            for e, ne, pe in ((rex, nv[2], self.pfp_e[0]), (rey, nv[3], self.pfp_e[1])):
-                out.append(t * (e - tr * ne) - pe)
-        else:
+        # Cᵀ v per component j: (4, T, 1, B), v = n, n_fp, e_x, e_y
+        u = [xp.stack([c[0][j] * v[0] + c[1][j] * v[1] + c[2][j] * v[2] for v in vecs])[:, :, None, :]
+             for j in range(3)]
+        nv2 = xp.stack([2.0 * (n[0] * v[0] + n[1] * v[1] + n[2] * v[2]) for v in vecs[1:]])[:, :, None, :]
+        w = None
+        if not self.on_axis:
             w = [self.pb[i][:, 0] - (c[i][0] * self.pb[0][:, 0] + c[i][1] * self.pb[1][:, 0]
                                      + c[i][2] * self.pb[2][:, 0]) for i in range(3)]   # (T, B)
-            wv = [(w[0] * v[0] + w[1] * v[1] + w[2] * v[2])[..., None] for v in vecs]
-            alpha = wv[0] / rn
-            t = (self.d - wv[1] + alpha * rf) / (rf - tr * nv[1])
-            for e, we, ne, pe in ((rex, wv[2], nv[2], self.pfp_e[0]), (rey, wv[3], nv[3], self.pfp_e[1])):
-                out.append((we - alpha * e) + t * (e - tr * ne) - pe)
-        raw = xp.stack(out, axis=-1)
-        return raw if self.nominal is None else raw - self.nominal
+            w = xp.stack([w[0] * v[0] + w[1] * v[1] + w[2] * v[2] for v in vecs])[:, :, None, :]   # (4, T, 1, B)
+        return u, nv2, w, shift
 
-    def displacement_mm(self, att, tip, tilt):
+    def _raw(self, coef, lo: int = 0, hi: int | None = None):
+        """(2, T, N, B) focal-plane coordinates less the nominal ones, no gain."""
+        u, nv2, w, _ = coef
+        r0, r1, r2 = self.r0_nb
+        dots = (u[0][:, lo:hi] * r0 + u[1][:, lo:hi] * r1) + u[2][:, lo:hi] * r2         # (4, T, N, B): r·v
+        rn, rf, re = dots[0], dots[1], dots[2:]
+        nv2 = nv2[:, lo:hi]                                                               # 2 n·v, v = n_fp, e_x, e_y
+        q = re - rn * nv2[1:]                                                             # r·e - (2 r·n) n·e
+        if w is None:
+            out = (self.d_f / (rf - rn * nv2[0])) * q
+        else:
+            wv = w[:, lo:hi]
+            alpha = wv[0] / rn
+            t = (self.d_f - wv[1] + alpha * rf) / (rf - rn * nv2[0])
+            out = (wv[2:] - alpha * re) + t * q
+        if self.pe_f is not None:
+            out = out - self.pe_f
+        return out if self.nominal is None else out - self.nominal
+
+    def field_mm(self, coef, lo: int = 0, hi: int | None = None):
+        """Every point's displacement [mm], gain included, at steps ``lo:hi`` of a block's :meth:`coefficients`,
+        laid out (2, T, N, B): x and y, step, point, plant."""
+        out = self.g_f * self._raw(coef, lo, hi)
+        shift = coef[3]
+        return out if shift is None else out + shift[:, lo:hi]
+
+    def displacement_mm(self, att, tip, tilt, c=None):
         """Every point's displacement [mm], gain included: ``att`` (T, B, 3) [rad], ``tip``, ``tilt`` (T, B)
         [rad] the applied FSM angles; returns (T, B, N, 2)."""
-        xp = self.xp
-        if self.exact:
-            return self.g[..., None] * self._raw(att, tip, tilt)
-        z = xp.zeros_like(tip)
-        j = self.jac
-        fx = j[0][0] * tip + j[0][1] * tilt
-        fy = j[1][0] * tip + j[1][1] * tilt
-        return self.g[..., None] * self._raw(att, z, z) + xp.stack([fx, fy], axis=-1)[..., None, :]
+        return self.xp.transpose(self.field_mm(self.coefficients(att, tip, tilt, c)), (1, 3, 2, 0))
