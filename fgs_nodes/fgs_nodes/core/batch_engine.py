@@ -213,7 +213,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     corr = xp.asarray(f_arr(lambda e: (e.correction_x_mm, e.correction_y_mm)).reshape(B, 2))
     onehot_h = (np.arange(I)[None, :] == act_h[:, None]).astype(float)
     held = xp.zeros((B, I, 2))                       # the held centroids (x, y) [mm]
-    hvalid = xp.zeros((B, I), dtype=bool)
+    hvalid2 = xp.zeros((B, I, 2), dtype=bool)        # whether valid, once per coordinate (same-shape operations)
     identity = cam_of == list(range(C))
     in_cols = None if identity else (slice(cam_of[0], cam_of[0] + I) if cam_of == list(range(cam_of[0], cam_of[0] + I))
                                      else cam_of)    # the inputs' columns of the cameras' arrays
@@ -225,9 +225,11 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     kp = xp.stack([c_arr(lambda c: c.kp_y_rad_per_mm), -c_arr(lambda c: c.kp_x_rad_per_mm)], axis=-1)
     ki = xp.stack([c_arr(lambda c: c.ki_y_rad_per_mm_s), -c_arr(lambda c: c.ki_x_rad_per_mm_s)], axis=-1)
     sgn = xp.asarray([1.0, -1.0])
-    lim = c_arr(lambda c: c.limit_rad)[:, None]
+    # the per-point constants at the state's shape (B, 2): numpy's broadcasting costs more than the arithmetic
+    full2 = lambda a: xp.stack([a, a], axis=-1)   # noqa: E731
+    lim = full2(c_arr(lambda c: c.limit_rad))
     neg_lim = -lim
-    a_fsm = c_arr(lambda c: 1.0 - math.exp(-dt / c.tau_s))[:, None]
+    a_fsm = full2(c_arr(lambda c: 1.0 - math.exp(-dt / c.tau_s)))
     integ = cmd = u = xp.zeros((B, 2))              # integrators (y, x) [mm s], command and FSM (tip, tilt) [rad]
 
     stats = RunStats([RunInfo.from_scenario(s) for s in scs], np.stack([p.science_mm for p in plants]), xp)
@@ -268,6 +270,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     pending: dict[int, list] = {}                             # latency: publication step -> frames read out
     sum_xy, n_samp = xp.zeros((B, C, 2)), xp.zeros((B, C))
     g_on = cams.g_on if cams.guiding else None
+    pix2 = xp.asarray(np.ascontiguousarray(np.broadcast_to(np.asarray(cams.pix2), np.shape(cams.half))))   # (B, C, 2)
 
     for k0 in range(0, K, chunk):
         k1 = min(K, k0 + chunk)
@@ -289,9 +292,11 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         grid = lambda v, fill, dtype: _scatter((T, B, C) + np.shape(v)[1:], (fk, fb, fc), v, fill, dtype)  # noqa
         due_blk = xp.asarray(grid(np.ones(hi - lo, bool), False, bool))
         noise_blk = xp.asarray(grid(ft.noise_px[lo:hi], 0.0, float))
-        ok_blk = xp.asarray(grid(ft.ok[lo:hi], False, bool))
+        dup = lambda a: xp.asarray(np.repeat(a[..., None], 2, axis=-1))   # noqa: E731  (..., 2): once per coordinate
+        ok2_blk = dup(grid(ft.ok[lo:hi], False, bool))                                    # (T, B, C, 2)
         now_blk = grid(now_h[lo:hi], False, bool)
-        now_blk = xp.asarray(now_blk if identity else now_blk[:, :, cam_of])
+        now_blk = now_blk if identity else now_blk[:, :, cam_of]
+        now2_blk = dup(now_blk)                                                           # (T, B, I, 2)
         if late_at:
             late_blk = xp.asarray(grid(late_h[lo:hi], False, bool))
             kpub_blk = xp.asarray(grid(ft.k_pub[lo:hi], 0, np.int64))
@@ -315,16 +320,16 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         st = np.maximum.accumulate(st, axis=0)[1:]
         stamp_carry = st[-1]
         age_h = t_blk[:, None, None] - st                                                 # (T, B, I)
-        fresh_blk = xp.asarray(age_h <= max_age_h[None])
-        if mixed:
+        fresh_h = age_h <= max_age_h[None]
+        fresh_blk = xp.asarray(fresh_h)
+        if mixed:   # an input's weight where its hold is fresh (0 where stale), once per coordinate
             w_h = np.where(is_single_h[None, :, None], onehot_h[None], wt_h * np.exp(-np.maximum(age_h, 0.0) / decay_h))
-            w_blk = xp.asarray(w_h)
+            wf2_blk = dup(np.where(fresh_h, w_h, 0.0))                                  # (T, B, I, 2)
         if trajectories:
             age_blk = xp.asarray(age_h)
         fsm_blk, cmd_blk, rec = [], [], []
-        where, pix2, half = xp.where, cams.pix2, cams.half    # looked up once (the loop's names)
+        where, half = xp.where, cams.half    # looked up once (the loop's names)
         step_now = steps.step_now if steps is not None else None
-        now3_blk = now_blk[..., None]
         for kk in range(T):
             k = k0 + kk
             # 3. cameras: the truth with the applied FSM state u_k where a shutter is open; read out where due
@@ -351,16 +356,19 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                         n_samp = xp.where(due, 0.0, n_samp)
                     xy_px = mean / pix2 + noise_blk[kk]
                     a_ = xp.abs(xy_px) <= half
-                    valid_f = ok_blk[kk] & a_[..., 0] & a_[..., 1]
+                    valid2 = (ok2_blk[kk] & a_) & a_[..., ::-1]      # (B, C, 2): ok, |x| and |y| within, per coordinate
+                    valid_f = valid2[..., 0]
                     mode_f = None
                     if cams.guiding:
                         mode_f, valid_f = cams._guide(pub_blk[kk], valid_f, snr_blk[kk], flux_blk[kk], xy_px)
+                        valid2 = xp.stack([valid_f, valid_f], axis=-1)
                     xy_mm = xy_px * pix2
                     rec.append((kk, xy_px, valid_f, mode_f))
                     # 3b. published at once (no latency): the zero-order hold of every input
-                    mm_in, v_in = (xy_mm, valid_f) if in_cols is None else (xy_mm[:, in_cols], valid_f[:, in_cols])
-                    held = where(now3_blk[kk], mm_in, held)
-                    hvalid = where(now_blk[kk], v_in, hvalid)
+                    mm_in, v_in = (xy_mm, valid2) if in_cols is None else (xy_mm[:, in_cols], valid2[:, in_cols])
+                    now2 = now2_blk[kk]
+                    held = where(now2, mm_in, held)
+                    hvalid2 = where(now2, v_in, hvalid2)
                     if k in late_at:   # read out now, published at a later step
                         lb, lc = xp.nonzero(late_blk[kk])
                         kp_ = np.asarray(kpub_blk[kk][lb, lc])
@@ -371,30 +379,34 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             # 3b. (with a latency) the frames whose readout and processing are over by t_k, in readout order
             if pending and k in pending:
                 got = pending.pop(k)
-                held, hvalid = _hold_latest(xp, held, hvalid, xp.concatenate([g[0] for g in got]),
+                held, hvalid = _hold_latest(xp, held, hvalid2[..., 0], xp.concatenate([g[0] for g in got]),
                                             xp.concatenate([g[1] for g in got]),
                                             xp.concatenate([g[3] for g in got]),
                                             xp.concatenate([g[2] for g in got]), slot_of, I)
+                hvalid2 = xp.stack([hvalid, hvalid], axis=-1)
             # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
-            usable = hvalid & fresh_blk[kk]      # hvalid: false before an input's first frame
             raw = total = None
             if not mixed:   # the active input's hold (a where per input: cheaper than a gather)
+                usable = hvalid2[..., 0] & fresh_blk[kk]      # hvalid: false before an input's first frame
                 e, valid = held[:, 0], usable[:, 0]
                 for i in range(1, I):
                     e, valid = where(act_is2[i], held[:, i], e), where(act_is[i], usable[:, i], valid)
                 e = where(valid[:, None], e, 0.0)                                           # (B, 2)
-            else:   # single as multi with the active input's weight 1 and the others' 0 (adds exact zeros)
-                raw = where(usable, w_blk[kk], 0.0)
-                wh = raw[..., None] * held
-                total, sxy = raw[:, 0], wh[:, 0]
+                use = valid[:, None]         # e is finite: a point with a non-finite frame is run on the scalar engine
+            else:   # single as multi with the active input's weight 1 and the others' 0 (adds exact zeros); the
+                # weights, their sum and the test on it once per coordinate (B, I, 2), (B, 2): no broadcasting
+                raw2 = where(hvalid2, wf2_blk[kk], 0.0)     # hvalid: false before an input's first frame
+                wh = raw2 * held
+                total2, sxy = raw2[:, 0], wh[:, 0]
                 for i in range(1, I):
-                    total = total + raw[:, i]
+                    total2 = total2 + raw2[:, i]
                     sxy = sxy + wh[:, i]
-                ok = total > 0.0
-                safe = where(ok, total, 1.0)
-                e = where(ok[:, None], sxy / safe[:, None], 0.0)
-                valid = ok
+                use = total2 > 0.0
+                safe2 = where(use, total2, 1.0)
+                e = where(use, sxy / safe2, 0.0)
+                raw, total, valid = raw2[..., 0], total2[:, 0], use[:, 0]
                 if any_rigid:
+                    safe, ok = safe2[:, 0], valid
                     rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)
                     is_r = ~(is_single | is_multi)
                     e = xp.where(is_r[:, None], rxy, e)
@@ -404,7 +416,6 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             # 5. controller and FSM (core.control.pi_update, fsm_update)
             fsm_blk.append(u)
             if closed:
-                use = valid[:, None]         # e is finite: a point with a non-finite frame is run on the scalar engine
                 ey = e[:, ::-1]                                          # (y, x)
                 i_new = integ + ey * dt
                 c_new = kp * ey + ki * i_new
