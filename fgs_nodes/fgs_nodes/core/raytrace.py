@@ -161,12 +161,16 @@ def rotation(xp, att):
     """``C = exp([δθ]×)`` entries ``c[i][j]``, each of shape ``att.shape[:-1]``: the Rodrigues formula of
     :meth:`~fgs_nodes.core.optics.OpticsPlant.displacement_fast_mm`, in its order of operations (its series
     below ``|δθ|² = 1e-8``)."""
-    ax, ay, az = att[..., 0], att[..., 1], att[..., 2]
+    ax, ay, az = xp.ascontiguousarray(xp.moveaxis(att, -1, 0))      # contiguous components (cheaper loops)
     a2 = ax * ax + ay * ay + az * az
     small = a2 < 1e-8
-    a = xp.sqrt(xp.where(small, 1.0, a2))
-    sa = xp.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, xp.sin(a) / a)
-    ca = xp.where(small, 0.5 - a2 / 24.0 + a2 * a2 / 720.0, (1.0 - xp.cos(a)) / xp.where(small, 1.0, a2))
+    sa_s, ca_s = 1.0 - a2 / 6.0 + a2 * a2 / 120.0, 0.5 - a2 / 24.0 + a2 * a2 / 720.0
+    if bool(xp.all(small)):   # every angle small (the usual case): the series alone, the same values
+        sa, ca = sa_s, ca_s
+    else:
+        a = xp.sqrt(xp.where(small, 1.0, a2))
+        sa = xp.where(small, sa_s, xp.sin(a) / a)
+        ca = xp.where(small, ca_s, (1.0 - xp.cos(a)) / xp.where(small, 1.0, a2))
     return [[1.0 - ca * (ay * ay + az * az), -sa * az + ca * ax * ay, sa * ay + ca * ax * az],
             [sa * az + ca * ax * ay, 1.0 - ca * (ax * ax + az * az), -sa * ax + ca * ay * az],
             [-sa * ay + ca * ax * az, sa * ax + ca * ay * az, 1.0 - ca * (ax * ax + ay * ay)]]
