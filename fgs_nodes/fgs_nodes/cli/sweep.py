@@ -44,6 +44,15 @@ def _jobqueue(args: argparse.Namespace):
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .. import sweep as S
+    from ..sweep.outputs import FigureProcess
+    figure = FigureProcess()   # imports matplotlib beside the sweep
+    try:
+        return _sweep(args, S, figure)
+    finally:
+        figure.close()
+
+
+def _sweep(args: argparse.Namespace, S, figure) -> int:
     try:
         axes = [S.parse_set(t) for t in args.set]
         links = [S.parse_link(t) for t in args.link]
@@ -92,7 +101,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"fgs sweep: {exc}; the points done are kept in {args.out}, running the sweep again resumes",
               file=sys.stderr)
         return 1
-    paths = S.write_outputs(rows, [a.path for a in axes], args.out, title=title, zipped=zip_axes, x_label=x_label)
+    paths = S.write_outputs(rows, [a.path for a in axes], args.out, title=title, zipped=zip_axes, x_label=x_label,
+                            figure=figure)
     if args.preset == "guide-star-trade":
         paths.update(S.write_trade(rows, args.out))
     if args.preset == "roll-actuator-bandwidth":

@@ -33,6 +33,31 @@ from .params import (CALIBRATION_SETTINGS, FROM_SCENARIO, OPTIONAL_NODE_TYPES, S
                      SCENARIO_SETTINGS, UNSET_UNLESS_GIVEN, ParamSpec, own_table, spec_table)
 from .timebase import n_steps
 
+
+def dump_yaml(doc: Any) -> str:
+    """``yaml.safe_dump(doc, sort_keys=False)``'s text, written by libyaml's emitter (some 5 times faster) where the
+    two write the same: the emitters fold a long escaped (double-quoted) string differently, so a string that is
+    not printable ASCII must fit on its line; else PyYAML's."""
+    c_dumper = getattr(yaml, "CSafeDumper", None)
+    return yaml.dump(doc, Dumper=c_dumper if c_dumper is not None and _no_fold(doc, 0) else yaml.SafeDumper,
+                     sort_keys=False)
+
+
+def _no_fold(v: Any, indent: int) -> bool:
+    """True if no escaped string of ``v`` (a mapping or sequence written in block style at ``indent``) reaches the
+    emitters' 80-column fold; every key printable ASCII."""
+    def fits(x, column):
+        return not isinstance(x, str) or (x.isascii() and x.isprintable()) or \
+            column + len(x.encode("unicode_escape")) + 2 <= 76
+    if isinstance(v, dict):
+        for k, x in v.items():
+            if not (isinstance(k, str) and k.isascii() and k.isprintable()):
+                return False
+            if not (_no_fold(x, indent + 2) if isinstance(x, (dict, list, tuple)) else fits(x, indent + len(k) + 2)):
+                return False
+        return True
+    return all(_no_fold(x, indent + 2) if isinstance(x, (dict, list, tuple)) else fits(x, indent + 2) for x in v)
+
 FIXED_NODES = tuple(t for t in SCENARIO_NODE_TYPES if t != "fsc_camera" and t not in OPTIONAL_NODE_TYPES)
 OPTIONAL_NODES = OPTIONAL_NODE_TYPES  # a block named like the type adds the node (``gyro``)
 SCENARIO_KEYS: dict[str, ParamSpec] = {p.name: p for p in SCENARIO_SETTINGS}
@@ -185,7 +210,7 @@ class Scenario:
         return doc
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.to_document(), sort_keys=False)
+        return dump_yaml(self.to_document())
 
     def ros_parameters(self, node: str) -> dict[str, Any]:
         """The ROS parameters of scenario node ``node`` (``params.SCHEMA`` of its type).

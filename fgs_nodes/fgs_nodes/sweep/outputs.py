@@ -43,10 +43,10 @@ def summarise(rows: list[dict], axes: list[str]) -> list[dict]:
 
 
 def write_outputs(rows: list[dict], axes: list[str], out: str | Path, *, title: str = "", zipped: bool = False,
-                  x_label: str | None = None) -> dict[str, Path]:
+                  x_label: str | None = None, figure: "FigureProcess | None" = None) -> dict[str, Path]:
     """``points.csv`` and ``points.parquet`` (the tidy table, same columns), ``summary.json`` and ``sweep.png`` in
     ``out`` (the figure: against the first axis; one curve per combination of the others, or a single curve when
-    the axes were ``zipped``)."""
+    the axes were ``zipped``; drawn by ``figure`` if given, else, or if it fails, in this process)."""
     import csv
     out = Path(out)
     flat = tidy(rows)
@@ -60,8 +60,68 @@ def write_outputs(rows: list[dict], axes: list[str], out: str | Path, *, title: 
     (out / "summary.json").write_text(json.dumps({"axes": axes, "points": summ}, indent=1) + "\n")
     paths = {"csv": out / "points.csv", "parquet": out / "points.parquet", "summary": out / "summary.json"}
     if axes and summ:
-        paths["figure"] = _figure(summ, axes, out / "sweep.png", title, zipped=zipped, x_label=x_label)
+        args, kw = (summ, axes, out / "sweep.png", title), {"zipped": zipped, "x_label": x_label}
+        paths["figure"] = (figure.draw(*args, **kw) if figure is not None else None) or _figure(*args, **kw)
     return paths
+
+
+class FigureProcess:
+    """``sweep.png`` drawn in a forked process that imports matplotlib (about a second) while the sweep runs.
+
+    Start it before the work (:meth:`draw` hands it the summary; :meth:`close` ends it unused); where ``fork`` is
+    not available, or the process fails, :meth:`draw` returns None and the caller draws the figure itself."""
+
+    def __init__(self) -> None:
+        import multiprocessing
+        import sys
+        self._conn = self._proc = None
+        try:
+            ctx = multiprocessing.get_context("fork")
+        except ValueError:
+            return
+        sys.stdout.flush()
+        sys.stderr.flush()   # nothing buffered is written twice
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_figure_server, args=(child, self._conn), daemon=True)
+        self._proc.start()
+        child.close()
+
+    def draw(self, *args, **kw) -> Path | None:
+        """:func:`_figure` of these arguments in the process: its path, or None if the process failed."""
+        if self._conn is None:
+            return None
+        try:
+            self._conn.send((args, kw))
+            ok, out = self._conn.recv()
+        except (EOFError, OSError):
+            ok, out = False, None
+        finally:
+            self.close()
+        return out if ok else None
+
+    def close(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+            self._proc.join(timeout=10)
+            if self._proc.is_alive():
+                self._proc.terminate()
+            self._conn = None
+
+
+def _figure_server(conn, parent_end) -> None:
+    """The figure process: imports matplotlib, then draws the one figure it is sent (or ends when the pipe closes)."""
+    parent_end.close()
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+    try:
+        args, kw = conn.recv()
+    except EOFError:
+        return
+    try:
+        conn.send((True, _figure(*args, **kw)))
+    except Exception as exc:   # the parent draws it then, and sees the error itself
+        conn.send((False, repr(exc)))
 
 
 def write_parquet(flat: list[dict], cols: list[str], path: Path) -> Path:

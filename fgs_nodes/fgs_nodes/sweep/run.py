@@ -219,13 +219,17 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
             if fb.tell() and (fb.seek(-1, os.SEEK_END), fb.read(1))[1] != b"\n":
                 fb.write(b"\n")
         with open(out / RESULTS, "a") as f:
-            def write(p: Point, result: dict) -> None:
+            def write(p: Point, result: dict, sync: bool = True) -> None:
                 row = {"key": p.key, "params": p.params, "seed": p.seed, "mode": p.mode, **result,
                        "runner": kind, "scenario_yaml": p.scenario_yaml}
                 f.write(json.dumps(row) + "\n")
+                if sync:
+                    flush()
+                done[p.key] = row
+
+            def flush() -> None:
                 f.flush()
                 os.fsync(f.fileno())
-                done[p.key] = row
 
             if engine == "batch" and not graph and runner is run_point:
                 from ..core.batch_engine import pays_no_cluster
@@ -244,8 +248,9 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
                                                    scheduler=scheduler, workers=workers, jobqueue=jobqueue,
                                                    what="sweep points" if all(k == "scalar" for k, _ in tasks)
                                                    else "sweep batches", log=log, in_process=here):
-                    for j, result in zip(tasks[i][1], results):
-                        write(todo[j], result)
+                    for j, result in zip(tasks[i][1], results):   # a batch's rows on disk together
+                        write(todo[j], result, sync=False)
+                    flush()
             else:
                 for i, result in map_as_completed(runner, [p.scenario_yaml for p in todo],
                                                   keys=[f"fgs-point-{p.key}" for p in todo], scheduler=scheduler,
