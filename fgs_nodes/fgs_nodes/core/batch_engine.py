@@ -176,7 +176,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     dt, K = s0.dt_s, s0.n_steps
     closed = bool(s0.settings["loop_closed"])
     cparams = [camera_params(s) for s in scs]
-    plants = [plant_model(s.nodes["optics_plant"], c) for s, c in zip(scs, cparams)]
+    plants = _plants(scs, cparams)
     eps_ = [estimator_params(s) for s in scs]
     cps = [controller_params(s) for s in scs]
     modes = [disturbance_modes(s.nodes["disturbance"]) for s in scs]
@@ -476,6 +476,18 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             if results is not None:
                 results[b] = r
     return BatchResult(scs, metrics, records, results, time.perf_counter() - wall0)
+
+
+def _plants(scs, cparams) -> list:
+    """Each point's plant model; points with the same optics and cameras (seeds, modes) share one."""
+    built: dict = {}
+    out = []
+    for s, c in zip(scs, cparams):
+        key = (repr(s.nodes["optics_plant"]), c)
+        if key not in built:
+            built[key] = plant_model(s.nodes["optics_plant"], c)
+        out.append(built[key])
+    return out
 
 
 def _scatter(shape, index, values, fill, dtype):
