@@ -243,6 +243,24 @@ def test_parquet_table_equals_the_csv_table(tmp_path):
     assert pq.read_table(mixed).to_pylist() == [{'a': '1', 'b': 'x'}, {'a': 'two', 'b': None}]
 
 
+def test_the_figure_process_draws_the_figure_drawn_in_process(tmp_path):
+    """sweep.png from FigureProcess (forked, matplotlib imported beside the sweep) is the in-process figure byte for
+    byte; a process that cannot draw (its pipe closed) leaves the caller to draw it."""
+    from fgs_nodes.sweep.outputs import FigureProcess
+    rows = [{'key': f'k{i}', 'params': {'fsc1.position_y_mm': y}, 'seed': seed, 'mode': mode,
+             'sigma_sci_arcsec': 0.1 + 0.01 * i, 'fsc_rms_arcsec': {'fsc1': 0.2}}
+            for i, (y, seed, mode) in enumerate((y, s, m) for y in (10.0, 20.0) for s in (1, 2) for m in ('single', 'multi'))]
+    out = {k: tmp_path / k for k in ('own', 'forked', 'closed')}
+    for k, d in out.items():
+        d.mkdir()
+        fig = None if k == 'own' else FigureProcess()
+        if k == 'closed':
+            fig.close()
+        S.write_outputs(rows, ['fsc1.position_y_mm'], d, title='t', zipped=True, figure=fig)
+    own = (out['own'] / 'sweep.png').read_bytes()
+    assert own and (out['forked'] / 'sweep.png').read_bytes() == own == (out['closed'] / 'sweep.png').read_bytes()
+
+
 JOB_ARGS = ['--jobs', '3', '--job-cores', '4', '--job-memory', '16GB', '--job-walltime', '02:00:00',
             '--job-queue', 'normal', '--job-account', 'astro', '--job-interface', 'lo']
 

@@ -140,3 +140,18 @@ def test_non_finite_numbers_are_refused(tmp_path, block, key, text):
                  f"{block}:\n  ros__parameters:\n    {key}: {text}\n")
     with pytest.raises(ScenarioError, match=f"{block}.ros__parameters.{key}: expected a finite number"):
         load_scenario(f)
+
+
+def test_dump_yaml_writes_safe_dumps_text():
+    """dump_yaml (libyaml's emitter where it writes the same) gives yaml.safe_dump's bytes on every shipped scenario,
+    and on escaped strings long enough to fold (where it falls back to PyYAML's emitter)."""
+    from fgs_nodes.core.scenario import dump_yaml
+    docs = [load_scenario(p).to_document() for p in sorted(SCEN.glob("*.yaml")) if p.name != "study_reference.yaml"]
+    for n in (20, 60, 100):
+        d = yaml.safe_load(yaml.safe_dump(docs[0]))
+        d["scenario"]["description"] = ("spec § 8, " * 20)[:n]
+        docs.append(d)
+    assert len(docs) > 20
+    for d in docs:
+        assert dump_yaml(d) == yaml.safe_dump(d, sort_keys=False)
+

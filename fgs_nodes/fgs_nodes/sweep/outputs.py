@@ -49,6 +49,9 @@ def write_outputs(rows: list[dict], axes: list[str], out: str | Path, *, title: 
     the axes were ``zipped``; drawn by ``figure`` if given, else, or if it fails, in this process)."""
     import csv
     out = Path(out)
+    summ = summarise(rows, axes)
+    args, kw = (summ, axes, out / "sweep.png", title), {"zipped": zipped, "x_label": x_label}
+    drawing = figure is not None and bool(axes and summ) and figure.submit(*args, **kw)   # drawn beside the tables
     flat = tidy(rows)
     cols = list(dict.fromkeys(k for d in flat for k in d))
     with open(out / "points.csv", "w", newline="") as f:
@@ -56,20 +59,19 @@ def write_outputs(rows: list[dict], axes: list[str], out: str | Path, *, title: 
         w.writeheader()
         w.writerows(flat)
     write_parquet(flat, cols, out / "points.parquet")
-    summ = summarise(rows, axes)
     (out / "summary.json").write_text(json.dumps({"axes": axes, "points": summ}, indent=1) + "\n")
     paths = {"csv": out / "points.csv", "parquet": out / "points.parquet", "summary": out / "summary.json"}
     if axes and summ:
-        args, kw = (summ, axes, out / "sweep.png", title), {"zipped": zipped, "x_label": x_label}
-        paths["figure"] = (figure.draw(*args, **kw) if figure is not None else None) or _figure(*args, **kw)
+        paths["figure"] = (figure.result() if drawing else None) or _figure(*args, **kw)
     return paths
 
 
 class FigureProcess:
     """``sweep.png`` drawn in a forked process that imports matplotlib (about a second) while the sweep runs.
 
-    Start it before the work (:meth:`draw` hands it the summary; :meth:`close` ends it unused); where ``fork`` is
-    not available, or the process fails, :meth:`draw` returns None and the caller draws the figure itself."""
+    Start it before the work (:meth:`submit` hands it the summary, :meth:`result` waits for the figure, :meth:`draw`
+    does both; :meth:`close` ends it unused); where ``fork`` is not available, or the process fails, they return
+    False or None and the caller draws the figure itself."""
 
     def __init__(self) -> None:
         import multiprocessing
@@ -86,18 +88,32 @@ class FigureProcess:
         self._proc.start()
         child.close()
 
-    def draw(self, *args, **kw) -> Path | None:
-        """:func:`_figure` of these arguments in the process: its path, or None if the process failed."""
+    def submit(self, *args, **kw) -> bool:
+        """Hand the process :func:`_figure`'s arguments; False if it cannot take them."""
+        if self._conn is None:
+            return False
+        try:
+            self._conn.send((args, kw))
+            return True
+        except OSError:
+            self.close()
+            return False
+
+    def result(self) -> Path | None:
+        """The submitted figure's path once drawn, or None if the process failed."""
         if self._conn is None:
             return None
         try:
-            self._conn.send((args, kw))
             ok, out = self._conn.recv()
         except (EOFError, OSError):
             ok, out = False, None
         finally:
             self.close()
         return out if ok else None
+
+    def draw(self, *args, **kw) -> Path | None:
+        """:func:`_figure` of these arguments in the process: its path, or None if the process failed."""
+        return self.result() if self.submit(*args, **kw) else None
 
     def close(self) -> None:
         if self._conn is not None:
