@@ -218,7 +218,7 @@ def test_the_runtime_check_catches_an_indirect_ros_import(fake_package):
     assert r.returncode == 1 and 'FORBIDDEN rclpy' in r.stdout, r.stdout + r.stderr
 
 
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(1800)   # a hang guard: make test runs it at idle CPU priority
 @pytest.mark.background
 def test_core_tests_run_without_ros():
     """tests/core needs no ROS at all: with rclpy and fgs_msgs made unimportable, it still passes. This is where a
@@ -226,7 +226,7 @@ def test_core_tests_run_without_ros():
     same tests, run once, in the stricter place)."""
     code = ("import sys; sys.modules['rclpy'] = None; sys.modules['fgs_msgs'] = None; import pytest; "
             "sys.exit(pytest.main(['-q', '-p', 'no:cacheprovider', '-rfE', '--tb=short', 'tests/core']))")
-    p = _run([sys.executable, '-c', code], cwd=REPO_ROOT, timeout_s=840)
+    p = _run([sys.executable, '-c', code], cwd=REPO_ROOT, timeout_s=1700)
     assert p.returncode == 0, p.stdout[-8000:] + p.stderr[-2000:]
     tail = p.stdout.strip().splitlines()[-1]
     assert re.fullmatch(r'=* ?\d+ passed(, \d+ warnings?)? in [\d.]+s( \([\d:]+\))? ?=*', tail), p.stdout[-3000:]

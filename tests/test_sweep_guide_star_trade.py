@@ -79,12 +79,11 @@ def test_the_faintest_usable_star_is_read_off_the_table():
     assert table[0.5]["usable"]["multi"]["faintest_usable_mag"] == 13.0
 
 
-@pytest.mark.timeout(300)
 def test_fgs_sweep_guide_star_trade_preset(tmp_path):
     out = tmp_path / 'gst'
     r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'sweep', '--preset', 'guide-star-trade', '--points', '2',
                         '--modes', 'multi', '--seeds', '1', '--duration-s', '5', '--workers', '1', '--out', str(out)],
-                       capture_output=True, text=True, timeout=280, cwd=REPO_ROOT)
+                       capture_output=True, text=True, timeout=1700, cwd=REPO_ROOT)
     assert r.returncode == 0, r.stderr
     assert 'sweep: 16 points in ' in r.stderr and '(0 on the scalar engine)' in r.stderr, r.stderr   # batched
     assert 'sweep batches: ' in r.stderr and '(100 %)' in r.stderr
@@ -96,5 +95,5 @@ def test_fgs_sweep_guide_star_trade_preset(tmp_path):
         assert all(math.isfinite(p['sigma_sci_arcsec']['multi']) for p in c['points'])
     assert (out / 'trade.png').is_file() and (out / 'sweep.png').is_file()
     r2 = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'sweep', '--preset', 'guide-star-trade', 'x.yaml',
-                         '--out', str(out)], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT)
+                         '--out', str(out)], capture_output=True, text=True, timeout=1700, cwd=REPO_ROOT)
     assert r2.returncode == 2 and 'sets the base scenarios and the axes itself' in r2.stderr

@@ -190,3 +190,33 @@ def test_read_bag_without_fgs_topics_is_empty_with_shapes(two_topics):
               'command_rad': (0, 2), 'integral_mm_s': (0, 2), 'fsm_rad': (0, 2), 'truth_step': (0,)}
     assert {k: getattr(d, k).shape for k in shapes} == shapes
     assert d.truth_step.dtype == np.int64 and d.estimate_valid.dtype == bool and d.estimate_mode is None
+
+
+def test_topic_infos_are_read_once_and_again_when_the_bag_changes(tmp_path, monkeypatch):
+    """topic_infos keeps what rosbags read of a finished bag (its YAML parse is slow): a second call opens no
+    storage; a bag written anew in the same folder, or cut short after the first read, is read again."""
+    import shutil
+    from rosbags.rosbag2 import Reader
+    from fgs_nodes.bag import read as R
+    opened = []
+    real_init = Reader.__init__
+
+    def counting(self, *a, **k):
+        opened.append(1)
+        real_init(self, *a, **k)
+
+    monkeypatch.setattr(Reader, '__init__', counting)
+    path = plain_bag(tmp_path / 'bag', [(A, STRING, T0 + i * DT_NS, _string(i)) for i in range(30)])
+    first = B.topic_infos(path)
+    assert {t: i.count for t, i in first.items()} == {A: 30} and len(opened) == 1
+    assert B.topic_infos(path) == first and B.topic_counts(path) == {A: 30} and len(opened) == 1
+    shutil.rmtree(path)   # the same folder, another bag
+    plain_bag(path, [(C, STRING, T0 + i * DT_NS, _string(i)) for i in range(12)])
+    assert {t: i.count for t, i in B.topic_infos(path).items()} == {C: 12} and len(opened) == 2
+    f = next(path.glob('*.mcap'))
+    f.write_bytes(f.read_bytes()[:len(f.read_bytes()) // 2])   # cut short: recovered (warned), never kept
+    assert R.needs_recovery(path) is not None
+    B.topic_infos(path)
+    B.topic_infos(path)
+    assert len(R._INFOS) <= R._INFOS_MAX and not any(k[0] == str(path.resolve()) and k[1] == R._files_signature(path)
+                                                     for k in R._INFOS)

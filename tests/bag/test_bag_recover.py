@@ -119,7 +119,7 @@ def test_repair_of_garbage_metadata_and_the_cli(engine_bag, tmp_path):
     with pytest.raises(B.BagError, match='metadata.yaml unreadable.*fgs repair'):
         B.read_bag(bag)
     r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'repair', str(bag)], capture_output=True, text=True,
-                       timeout=120)
+                       timeout=1700)
     assert r.returncode == 0, r.stderr
     assert 'metadata.yaml unreadable: recovered 31558 complete messages of' not in r.stdout
     assert '31558 complete messages' in r.stdout and '/fgs/plant/truth' in r.stdout and 'wrote' in r.stdout

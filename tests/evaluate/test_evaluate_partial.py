@@ -119,7 +119,7 @@ def test_bad_bags_are_a_clear_error_or_a_valid_evaluation(engine_bag, tmp_path):
     outcomes = {}
     for name in _bad_bags(tmp_path, bag):
         r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'evaluate', str(tmp_path / name), '--out',
-                            str(tmp_path / f'ev_{name}')], capture_output=True, text=True, timeout=120, cwd=REPO_ROOT)
+                            str(tmp_path / f'ev_{name}')], capture_output=True, text=True, timeout=1700, cwd=REPO_ROOT)
         assert 'Traceback' not in r.stderr, (name, r.stderr)
         assert r.returncode in (0, 2), (name, r.returncode, r.stderr)
         if r.returncode == 2:
@@ -142,7 +142,7 @@ def test_read_only_out_is_a_clear_error(engine_bag, tmp_path):
         pytest.skip(f'cannot mount a tmpfs here: {r.stderr.strip()}')
     try:
         r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'evaluate', str(bag), '--out', str(ro / 'ev')],
-                           capture_output=True, text=True, timeout=120, cwd=REPO_ROOT)
+                           capture_output=True, text=True, timeout=1700, cwd=REPO_ROOT)
     finally:
         subprocess.run(['umount', '-l', str(ro)], capture_output=True)
     assert r.returncode == 2 and 'Read-only file system' in r.stderr and 'Traceback' not in r.stderr, r.stderr

@@ -335,6 +335,20 @@ def _xy(x, y) -> np.ndarray:
     return np.column_stack([x, y]) if len(x) == len(y) else np.zeros((max(len(x), len(y)), 0))
 
 
+def _all_finite(rows: list, fields) -> np.ndarray:
+    """Per row, whether every value at the indices ``fields`` is finite (a field is a number or an array of the
+    same shape in every row: one array operation a field; rows of other shapes are checked one by one)."""
+    ok = np.ones(len(rows), bool)
+    for i in fields:
+        try:
+            a = np.asarray([r[i] for r in rows], dtype=float)
+        except (ValueError, TypeError):   # ragged (a malformed row's lengths) or not numbers: row by row
+            ok &= np.array([bool(np.isfinite(r[i]).all()) for r in rows], bool)
+            continue
+        ok &= np.isfinite(a.reshape(len(rows), -1)).all(axis=1)
+    return ok
+
+
 def _screen(topic: str, rows: list, skipped: dict, *, key=None, finite=()) -> list:
     """The rows ``(step, t, *fields)`` of a per-step topic that a reader can trust, sorted by step.
 
@@ -352,9 +366,9 @@ def _screen(topic: str, rows: list, skipped: dict, *, key=None, finite=()) -> li
         common = Counter(keys).most_common(1)[0][0]
         bad["malformed"] = sum(k != common for k in keys)
         rows = [r for r, k in zip(rows, keys) if k == common]
-    if finite:
+    if finite and rows:
         n = len(rows)
-        rows = [r for r in rows if all(np.isfinite(r[i]).all() for i in finite)]
+        rows = [r for r, ok in zip(rows, _all_finite(rows, finite)) if ok]
         bad["non_finite"] = n - len(rows)
     rows.sort(key=lambda r: r[0])
     steps = {r[0] for r in rows}

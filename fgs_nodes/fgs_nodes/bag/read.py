@@ -17,6 +17,7 @@ MCAP and sqlite3 storage. Errors are :class:`~fgs_nodes.bag.metadata.BagError`.
 """
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ from pathlib import Path
 
 from ..core.timebase import NS_PER_S, ns_from_s
 from .metadata import BagError, BagMetadata, bag_folder, parse_metadata, parse_scenario
-from .recover import one_warning, recover, warn
+from .recover import needs_recovery, one_warning, recover, warn
 from .typestore import with_definitions
 
 Message = tuple[int, str, bytes]   # (log time [ns], topic, raw CDR bytes)
@@ -331,12 +332,39 @@ def decoded(path, *, topics: Iterable[str] | None = None, damage: dict | None = 
     warn_damage(folder, damage)
 
 
+#: ``topic_infos`` of finished bags that rosbags read cleanly, by folder and its files' size, mtime and inode
+#: (rosbags parses ``metadata.yaml`` and every topic's QoS with a pure-Python YAML reader: a tenth of a second
+#: a bag, and a reading of a bag asks for its topics more than once)
+_INFOS: dict[tuple, dict[str, TopicInfo]] = {}
+_INFOS_MAX = 64
+
+
+def _files_signature(folder: Path) -> tuple | None:
+    """What changes when a bag folder's files do: ``(name, size, mtime_ns, inode)`` of each; None if unreadable."""
+    try:
+        return tuple(sorted((e.name, st.st_size, st.st_mtime_ns, st.st_ino)
+                            for e in os.scandir(folder) if e.is_file() for st in (e.stat(),)))
+    except OSError:
+        return None
+
+
 @one_warning
 def topic_infos(path) -> dict[str, TopicInfo]:
     """``{topic: TopicInfo}`` of the bag at ``path`` (folder or data file), from its storage index."""
+    folder = bag_folder(path)
+    sig = _files_signature(folder)
+    key = (str(folder.resolve()), sig)
+    if sig is not None and key in _INFOS:
+        return dict(_INFOS[key])
+    clean = sig is not None and needs_recovery(folder) is None
     infos: dict[str, TopicInfo] = {}
-    for _ in _records(bag_folder(path), (), infos=infos):
+    damage: dict = {}
+    for _ in _records(folder, (), infos=infos, damage=damage):
         pass
+    if clean and not damage and _files_signature(folder) == sig:   # read by rosbags, unchanged meanwhile
+        if len(_INFOS) >= _INFOS_MAX:
+            _INFOS.pop(next(iter(_INFOS)))
+        _INFOS[key] = dict(infos)
     return infos
 
 

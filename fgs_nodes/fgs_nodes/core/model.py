@@ -133,9 +133,11 @@ class PlantModel:
         att = att.reshape(-1, 3)
         tip = np.broadcast_to(np.asarray(tip_rad, float), att.shape[:1])
         tilt = np.broadcast_to(np.asarray(tilt_rad, float), att.shape[:1])
-        out = np.concatenate([self._field_trace.displacement_mm(att[i:i + TRACE_BLOCK, None], tip[i:i + TRACE_BLOCK, None],
+        # C order, whatever layout the trace works in: a reduction's rounding follows the memory layout (the
+        # roll metrics' mean over the stars of the engine's and of a bag's science truth must be the same bits)
+        out = np.ascontiguousarray(np.concatenate([self._field_trace.displacement_mm(att[i:i + TRACE_BLOCK, None], tip[i:i + TRACE_BLOCK, None],
                                                                 tilt[i:i + TRACE_BLOCK, None])[:, 0]
-                              for i in range(0, len(att), TRACE_BLOCK)]) if len(att) else \
+                              for i in range(0, len(att), TRACE_BLOCK)])) if len(att) else \
             np.zeros((0, len(self.science_mm), 2))
         return out[0] if one else out
 
