@@ -438,12 +438,12 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         if rec:
             rk = np.array([r[0] for r in rec])
             sel = np.asarray(due_blk)[rk]
-            fr_xy[lo:hi] = np.asarray(xp.stack([r[1] for r in rec]))[sel]
-            fr_valid[lo:hi] = np.asarray(xp.stack([r[2] for r in rec]))[sel]
+            fr_xy[lo:hi] = _stack_steps(np, [np.asarray(r[1]) for r in rec])[sel]
+            fr_valid[lo:hi] = _stack_steps(np, [np.asarray(r[2]) for r in rec])[sel]
             if cams.guiding:
-                fr_mode[lo:hi] = np.asarray(xp.stack([r[3] for r in rec]))[sel]
+                fr_mode[lo:hi] = _stack_steps(np, [np.asarray(r[3]) for r in rec])[sel]
         # the block's metrics: the cameras' truth and every focal-plane point traced with the applied FSM angles
-        fsm_a, cmd_a = xp.stack(fsm_blk), xp.stack(cmd_blk)                            # (T, B, 2)
+        fsm_a, cmd_a = _stack_steps(xp, fsm_blk), _stack_steps(xp, cmd_blk)                            # (T, B, 2)
         parts = []
         if steps is not None:
             parts.append(steps.step(rays_r, rays_p, fsm_a[:, :, 0], fsm_a[:, :, 1]))
@@ -476,6 +476,11 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             if results is not None:
                 results[b] = r
     return BatchResult(scs, metrics, records, results, time.perf_counter() - wall0)
+
+
+def _stack_steps(xp, arrays):
+    """``xp.stack`` of a block's per-step arrays (numpy: its conversion of a list, in C, some 3 times faster)."""
+    return np.asarray(arrays) if xp is np else xp.stack(arrays)
 
 
 def _plants(scs, cparams) -> list:

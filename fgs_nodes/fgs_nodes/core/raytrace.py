@@ -280,5 +280,6 @@ class FieldTrace:
 
     def displacement_mm(self, att, tip, tilt, c=None):
         """Every point's displacement [mm], gain included: ``att`` (T, B, 3) [rad], ``tip``, ``tilt`` (T, B)
-        [rad] the applied FSM angles; returns (T, B, N, 2)."""
-        return self.xp.transpose(self.field_mm(self.coefficients(att, tip, tilt, c)), (1, 3, 2, 0))
+        [rad] the applied FSM angles; returns (T, B, N, 2), C-contiguous (the metrics' sums run in memory order)."""
+        xp = self.xp
+        return xp.ascontiguousarray(xp.transpose(self.field_mm(self.coefficients(att, tip, tilt, c)), (1, 3, 2, 0)))
