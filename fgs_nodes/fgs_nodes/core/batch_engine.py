@@ -347,10 +347,10 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                     sum_xy = xp.where(on[..., None], sum_xy + xy, sum_xy)
                     n_samp = xp.where(on, n_samp + 1.0, n_samp)
                 if read_at[k]:
-                    due = due_blk[kk]
                     if cams.instantaneous:
                         mean = xy
                     else:
+                        due = due_blk[kk]
                         mean = sum_xy / xp.where(due, n_samp, 1.0)[..., None]
                         sum_xy = xp.where(due[..., None], 0.0, sum_xy)
                         n_samp = xp.where(due, 0.0, n_samp)
@@ -404,7 +404,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                 use = total2 > 0.0
                 safe2 = where(use, total2, 1.0)
                 e = where(use, sxy / safe2, 0.0)
-                raw, total, valid = raw2[..., 0], total2[:, 0], use[:, 0]
+                if trajectories or any_rigid:
+                    raw, total, valid = raw2[..., 0], total2[:, 0], use[:, 0]
                 if any_rigid:
                     safe, ok = safe2[:, 0], valid
                     rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)

@@ -127,9 +127,20 @@ class FigureProcess:
 def _figure_server(conn, parent_end) -> None:
     """The figure process: imports matplotlib, then draws the one figure it is sent (or ends when the pipe closes)."""
     parent_end.close()
+    import io
+
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot  # noqa: F401
+    import matplotlib.pyplot as plt
+    # a first figure loads the fonts and fills the text and path caches: drawn now, not when the sweep is done
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.plot([0, 1], [0, 1], "-o", label="σ̄_sci [%]")
+    ax.fill_between([0, 1], [0, 0], [1, 1], alpha=0.2)
+    ax.legend(fontsize=8)
+    fig.suptitle("multi-star", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(io.BytesIO(), format="png", dpi=110)
+    plt.close(fig)
     try:
         args, kw = conn.recv()
     except EOFError:
