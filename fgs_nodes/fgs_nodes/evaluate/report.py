@@ -10,7 +10,7 @@ import numpy as np
 from ..bag import read_bag
 from ..bag.files import atomic_write_text
 from ..core.engine import print_progress
-from . import bagmetrics, figures
+from . import bagmetrics
 
 
 def _log(msg: str) -> None:
@@ -158,6 +158,7 @@ def evaluate_bags(bags: list[Path], out: Path, *, plate_scale: float = bagmetric
     also the side-by-side closed-loop figure and compare table in ``out``. Returns {bag: metrics}."""
     out = Path(out)
     loaded = [load(b, plate_scale=plate_scale) for b in bags]
+    from . import figures   # matplotlib (half a second of imports) only once the bags have been read
     results = {}
     for b, name, (data, m, ctx) in zip(bags, _names(bags), loaded):
         d = out if len(bags) == 1 else out / name
