@@ -99,6 +99,31 @@ def _walk(z: np.ndarray, p: CameraParams, n_frames: int) -> tuple[np.ndarray, np
     return np.array(pos, dtype=np.int64), np.array(iv)
 
 
+def _schedule(seed: int, p: CameraParams, t_end: float, n_steps: int, dt_s: float):
+    """A camera's frames in a run as the scalar camera draws them (its ``camera/<name>`` stream: x noise, y noise,
+    then interval draws until one is at least ``min_rate_hz``): the frames' normals (n, 2) for the noise, their
+    scheduled readout times [s] and readout steps (one readout per step at most)."""
+    n_fr = max(int(math.ceil((t_end - p.start_offset_s) * (p.rate_hz + 4.0 * p.rate_sigma_hz))), 0) + 8
+    rng = stream(seed, f"camera/{p.name}")
+    z = rng.standard_normal(3 * n_fr + DRAW_MARGIN)
+    while True:
+        w = _walk(z, p, n_fr)
+        if w is None:
+            z = np.concatenate([z, rng.standard_normal(len(z))])
+            continue
+        pos, iv = w
+        nr = np.add.accumulate(np.concatenate([[p.start_offset_s], iv]))[:-1]   # scheduled readouts
+        kc = first_step_at(nr, dt_s)
+        j = np.arange(len(kc))
+        k = np.maximum.accumulate(kc - j) + j                  # one readout per step at most
+        if len(k) and k[-1] >= n_steps:
+            break
+        n_fr *= 2
+    keep = k < n_steps
+    pos, nr, k = pos[keep], nr[keep], k[keep]
+    return np.stack([z[pos], z[pos + 1]], axis=-1), nr, k
+
+
 class CameraBatch:
     """Per-(point, camera) constants of a batch, its frames (:meth:`frames`) and the guider's state.
 
@@ -196,27 +221,14 @@ class CameraBatch:
         lost_iv = (host(self.lost_start), host(self.lost_end)) if self.lost_start is not None else None
         g_on = host(self.g_on) if self.guiding else np.zeros((B, C), dtype=bool)
         t_end = (n_steps - 1) * dt_s
+        schedules: dict = {}   # points of one seed and camera timing (other geometry, mode) share the schedule
         for bi in range(B):
             for ci in range(C):
                 p = self.params[bi][ci]
-                n_fr = max(int(math.ceil((t_end - p.start_offset_s) * (p.rate_hz + 4.0 * p.rate_sigma_hz))), 0) + 8
-                rng = stream(self.seeds[bi], f"camera/{p.name}")
-                z = rng.standard_normal(3 * n_fr + DRAW_MARGIN)
-                while True:
-                    w = _walk(z, p, n_fr)
-                    if w is None:
-                        z = np.concatenate([z, rng.standard_normal(len(z))])
-                        continue
-                    pos, iv = w
-                    nr = np.add.accumulate(np.concatenate([[p.start_offset_s], iv]))[:-1]   # scheduled readouts
-                    kc = first_step_at(nr, dt_s)
-                    j = np.arange(len(kc))
-                    k = np.maximum.accumulate(kc - j) + j                  # one readout per step at most
-                    if len(k) and k[-1] >= n_steps:
-                        break
-                    n_fr *= 2
-                keep = k < n_steps
-                pos, nr, k = pos[keep], nr[keep], k[keep]
+                key = (self.seeds[bi], p.name, p.rate_hz, p.rate_sigma_hz, p.min_rate_hz, p.start_offset_s)
+                if key not in schedules:
+                    schedules[key] = _schedule(self.seeds[bi], p, t_end, n_steps, dt_s)
+                z_xy, nr, k = schedules[key]
                 n = len(k)
                 t = k * dt_s
                 s_, snr, fl, clear = (np.full(n, v) for v in (sig[bi, ci], snr0[bi, ci], flux0[bi, ci],
@@ -242,7 +254,7 @@ class CameraBatch:
                 k_pub = k
                 if lat[bi, ci] > 0.0:
                     k_pub = np.maximum.accumulate(np.maximum(first_step_at(t + lat[bi, ci], dt_s), k))
-                noise = np.stack([z[pos], z[pos + 1]], axis=-1) * s_[:, None]
+                noise = z_xy * s_[:, None]
                 for key, v in (("b", np.full(n, bi)), ("c", np.full(n, ci)), ("k_read", k), ("k_pub", k_pub),
                                ("k_open", k_open), ("noise_px", noise), ("ok", clear & ~lost), ("published", pub),
                                ("seq", np.cumsum(pub) - pub), ("snr", snr), ("flux_e", fl)):
