@@ -25,9 +25,6 @@ PYTEST_WORKERS ?= 4
 BACKGROUND_WORKERS ?= 2
 BACKGROUND_TIMEOUT_S ?= 1800
 IDLE_PRIORITY := $(shell command -v chrt >/dev/null 2>&1 && echo 'chrt --idle 0' || echo 'nice -n 19')
-# the realtime tests at a real-time priority (SCHED_RR) where this user may set one: they then run beside the
-# others from the start, which cannot delay their wall-clock rates and latencies; else after them
-RT_PRIORITY := $(shell chrt --rr 1 true >/dev/null 2>&1 && echo 'chrt --rr 1')
 DEMO_DURATION_S ?=
 ENV := . ros2_ws/env.sh
 
@@ -45,14 +42,15 @@ test: setup
 	@$(ENV); rc1=0; rc2=0; rc3=0; bg=$$(mktemp -d); \
 	unset PYTHONDONTWRITEBYTECODE; \
 	echo "==> make test [$$(date +%T)]: the CPU-only (background) tests at idle CPU priority ($(IDLE_PRIORITY)) all along,"; \
-	echo "    the others on $(PYTEST_WORKERS) workers, the wall-clock (realtime) ones one at a time$(if $(RT_PRIORITY), beside them at real-time priority ($(RT_PRIORITY)), after them); their output at the end"; \
-	( $(IDLE_PRIORITY) python -m pytest tests -n $(BACKGROUND_WORKERS) --dist loadfile -m background \
-	  -o timeout=$(BACKGROUND_TIMEOUT_S) $(PYTEST_ARGS) > $$bg/out 2>&1; echo $$? > $$bg/rc ) & \
-	$(if $(RT_PRIORITY),( $(RT_PRIORITY) python -m pytest tests -m realtime $(PYTEST_ARGS) > $$bg/rt 2>&1; echo $$? > $$bg/rtrc ) & rt=$$!;) \
+	echo "    their output at the end; the others on $(PYTEST_WORKERS) workers, then the wall-clock (realtime) ones one at a time"; \
+	( rc=0; $(IDLE_PRIORITY) python -m pytest tests -n $(BACKGROUND_WORKERS) --dist loadfile -m background \
+	  -o timeout=$(BACKGROUND_TIMEOUT_S) $(PYTEST_ARGS) > $$bg/out 2>&1 || rc=$$?; echo $$rc > $$bg/rc ) & \
 	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile -m 'not realtime and not background' $(PYTEST_ARGS) || rc1=$$?; \
-	echo "==> make test [$$(date +%T)]: the wall-clock (realtime) tests"; \
-	$(if $(RT_PRIORITY),wait $$rt; cat $$bg/rt; rc2=$$(cat $$bg/rtrc);,python -m pytest tests -m realtime $(PYTEST_ARGS) || rc2=$$?;) \
-	wait; echo "==> make test [$$(date +%T)]: the background tests"; cat $$bg/out; rc3=$$(cat $$bg/rc); rm -rf $$bg; \
+	echo "==> make test [$$(date +%T)]: the wall-clock (realtime) tests one at a time"; \
+	python -m pytest tests -m realtime $(PYTEST_ARGS) || rc2=$$?; \
+	echo "==> make test [$$(date +%T)]: the background tests"; wait; cat $$bg/out; \
+	rc3=$$(cat $$bg/rc); rm -rf $$bg; \
+	echo "==> make test [$$(date +%T)]: done"; \
 	if [ $$rc1 -eq 5 ] && [ $$rc2 -eq 5 ] && [ $$rc3 -eq 5 ]; then echo "make test: pytest collected no tests -- failing" >&2; exit 1; fi; \
 	for rc in $$rc1 $$rc2 $$rc3; do if [ $$rc -ne 0 ] && [ $$rc -ne 5 ]; then exit $$rc; fi; done
 

@@ -83,6 +83,10 @@ def test_set_at_run_time_applies_from_the_next_step_and_is_recorded(tmp_path, pr
         }
         ok_w = client.set('estimator', 'weights', [1.0, 3.0])
         wait_for(lambda: _applied(logs / 'estimator.log'), 30, 'the estimator to apply the weights')
+        # the gain once the run is on past that step (paced, the loop waits at a /clock tick, where the controller
+        # is still on the estimator's step): the coordinator's next PROGRESS line, 6 s of the run later
+        n = clock_log.read_text().count('PROGRESS')
+        wait_for(lambda: clock_log.read_text().count('PROGRESS') > n, 30, 'the run to go on')
         ok_g = client.set('fsm_controller', 'gain_scale', 2.0)
         wait_for(lambda: _applied(logs / 'fsm_controller.log'), 30, 'the controller to apply the gain')
     finally:
