@@ -74,7 +74,7 @@ LONG_FILES_FIRST = ('tests/test_docs_examples.py', 'tests/graph/test_graph_bad_i
 
 def pytest_itemcollected(item):
     """tests/core is ROS-free and CPU only: its items are marked ``background`` as they are collected, before
-    ``-m`` selects (``make test`` runs them, as the ROS-free run, at idle CPU priority beside the realtime tests)."""
+    ``-m`` selects (``make test`` runs them, as the ROS-free run, at idle CPU priority all along)."""
     if _in_core(item):
         item.add_marker(pytest.mark.background)
 

@@ -17,7 +17,7 @@ from fgs_nodes.loop.analysis import margins
 from fgs_nodes.loop.measure import broadband_scenario, estimate_s, summary
 from fgs_nodes.loop.model import LoopError, build_loop
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 SC = f'{REPO_ROOT}/scenarios'
 LATENCY_S = 0.1

@@ -15,7 +15,7 @@ from fgs_nodes.core.photometry import readout_time_s
 from fgs_nodes.core.scenario import from_document
 from fgs_nodes.core.scenario import parse_yaml
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 
 def _cams(p):

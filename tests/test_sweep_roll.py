@@ -8,7 +8,7 @@ from fgs_nodes import sweep as S
 from fgs_nodes.core.batch_engine import unsupported
 from fgs_nodes.core.scenario import from_document, parse_yaml
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 
 @pytest.fixture(scope="module")

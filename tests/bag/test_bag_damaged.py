@@ -19,7 +19,7 @@ from conftest import REPO_ROOT
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 DAMAGE_BYTES = 4096
 

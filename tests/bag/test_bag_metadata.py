@@ -5,7 +5,7 @@ import yaml
 
 from fgs_nodes import bag as B
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 
 def _bag_dir(tmp_path, info, name='bag'):

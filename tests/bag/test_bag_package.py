@@ -10,7 +10,7 @@ import pytest
 
 import fgs_nodes.bag as B
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 
 def test_every_name_is_its_module_s_object_after_every_module_is_imported():

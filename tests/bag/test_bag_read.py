@@ -8,7 +8,7 @@ from bag_samples import plain_bag, sample
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 A, C = '/test/a', '/test/c'
 STRING = 'std_msgs/msg/String'

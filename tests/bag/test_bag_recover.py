@@ -23,7 +23,7 @@ from conftest import REPO_ROOT
 from fgs_nodes import bag as B
 from fgs_nodes import topics as T
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 CUTS = (0.1, 0.5, 0.9)
 STRING = 'std_msgs/msg/String'

@@ -13,7 +13,7 @@ from fgs_nodes.core.engine import run
 from fgs_nodes.core.model import camera_params
 from fgs_nodes.core.scenario import load_scenario
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CAMERAS = ('fsc1', 'fsc2', 'rsc')

@@ -16,7 +16,7 @@ from fgs_nodes.core.params import ESTIMATOR_MODES, PROJECTIONS
 from fgs_nodes.core.scenario import from_document, load_scenario
 from fgs_nodes.study import ESTIMATOR_GEOMETRIES, mode_scenarios, requirement
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 REPO = Path(__file__).resolve().parents[2]
 SCEN = REPO / "scenarios"

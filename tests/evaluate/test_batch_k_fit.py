@@ -9,7 +9,7 @@ from fgs_nodes.core.coupling import predict_k_fit
 from fgs_nodes.core.scenario import load_scenario
 from fgs_nodes.evaluate import batch
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 SCEN = os.path.join(os.path.dirname(__file__), "..", "..", "scenarios")
 DRAW = dict(duration_s=60.0, roll_amplitude_arcsec=(0.5, 2.0), roll_frequency_hz=(0.4, 0.6),

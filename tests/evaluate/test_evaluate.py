@@ -13,7 +13,7 @@ from fgs_nodes.bag import read_bag, typestore, write_result
 from fgs_nodes.core.timebase import ns_from_s, stamp_from_s
 from fgs_nodes.evaluate import bagmetrics, report
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCEN = os.path.join(REPO, "scenarios")

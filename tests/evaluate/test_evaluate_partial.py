@@ -25,7 +25,7 @@ from fgs_nodes.bag.files import atomic_write_text
 from fgs_nodes.cli import main as fgs
 from fgs_nodes.evaluate import bagmetrics
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 DURATION_S = 20.0
 

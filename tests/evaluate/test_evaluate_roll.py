@@ -17,7 +17,7 @@ from fgs_nodes.core.scenario import load_scenario
 from fgs_nodes.evaluate import bagmetrics
 from fgs_nodes.evaluate.report import markdown_report
 
-pytestmark = pytest.mark.background   # CPU only: make test runs it at idle priority beside the realtime tests
+pytestmark = pytest.mark.background   # CPU only: make test runs it at idle CPU priority all along
 
 
 @pytest.mark.parametrize('name', ['gigabit_derotator', 'gigabit_roll_feedback'])
