@@ -16,16 +16,14 @@ export FGS_SYSTEM_ROS
 PYTEST_ARGS ?=
 # pytest-xdist workers (the suite's graph runs wait on the wall clock as much as they compute: two more workers
 # than cores keep both busy); each test file stays on one worker (its module fixtures run once). The tests
-# marked realtime (wall-clock rates and latencies) run after them, REALTIME_WORKERS at a time (a graph in
-# realtime takes about a third of a core), then those also marked alone (a millisecond bound) with nothing
-# beside them. The tests marked background
+# marked realtime (wall-clock rates and latencies) run after them, one at a time (two at a time, the
+# millisecond bounds of replay, the link bridge and the split graph were missed). The tests marked background
 # (CPU only: no graph, no clock) run from the start at idle CPU priority (SCHED_IDLE: only in the cores' time
 # the others leave), so their per-test limit is a hang guard of BACKGROUND_TIMEOUT_S.
 # Bytecode is written (PYTHONDONTWRITEBYTECODE unset): pytest's rewritten test modules and the .pyc of
 # what the suite's thousand processes import are compiled once, not in every process.
 PYTEST_WORKERS ?= 4
 BACKGROUND_WORKERS ?= 2
-REALTIME_WORKERS ?= 2
 BACKGROUND_TIMEOUT_S ?= 1800
 IDLE_PRIORITY := $(shell command -v chrt >/dev/null 2>&1 && echo 'chrt --idle 0' || echo 'nice -n 19')
 DEMO_DURATION_S ?=
@@ -45,13 +43,12 @@ test: setup
 	@$(ENV); rc1=0; rc2=0; rc3=0; bg=$$(mktemp -d); \
 	unset PYTHONDONTWRITEBYTECODE; \
 	echo "==> make test [$$(date +%T)]: the CPU-only (background) tests at idle CPU priority ($(IDLE_PRIORITY)) all along,"; \
-	echo "    their output at the end; the others on $(PYTEST_WORKERS) workers, then the wall-clock (realtime) ones"; \
+	echo "    their output at the end; the others on $(PYTEST_WORKERS) workers, then the wall-clock (realtime) ones one at a time"; \
 	( rc=0; $(IDLE_PRIORITY) python -m pytest tests -n $(BACKGROUND_WORKERS) --dist loadfile -m background \
 	  -o timeout=$(BACKGROUND_TIMEOUT_S) $(PYTEST_ARGS) > $$bg/out 2>&1 || rc=$$?; echo $$rc > $$bg/rc ) & \
 	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile -m 'not realtime and not background' $(PYTEST_ARGS) || rc1=$$?; \
-	echo "==> make test [$$(date +%T)]: the wall-clock (realtime) tests, $(REALTIME_WORKERS) at a time, then those marked alone"; \
-	python -m pytest tests -m 'realtime and not alone' -n $(REALTIME_WORKERS) --dist loadfile $(PYTEST_ARGS) || rc2=$$?; \
-	python -m pytest tests -m 'realtime and alone' $(PYTEST_ARGS) || { rc=$$?; if [ $$rc2 -eq 0 ] || [ $$rc2 -eq 5 ]; then if [ $$rc -ne 5 ] || [ $$rc2 -eq 5 ]; then rc2=$$rc; fi; fi; }; \
+	echo "==> make test [$$(date +%T)]: the wall-clock (realtime) tests one at a time"; \
+	python -m pytest tests -m realtime $(PYTEST_ARGS) || rc2=$$?; \
 	echo "==> make test [$$(date +%T)]: the background tests"; wait; cat $$bg/out; \
 	rc3=$$(cat $$bg/rc); rm -rf $$bg; \
 	echo "==> make test [$$(date +%T)]: done"; \

@@ -143,7 +143,6 @@ def bridge_done(br):
 
 
 @pytest.mark.realtime   # wall-clock latencies: run apart from the suite's parallel workers (make test)
-@pytest.mark.alone      # a 2 ms floor, 1 ms about the delay: with no other test beside it
 @pytest.mark.parametrize('delay', [0.0, 0.002, 0.010])
 def test_the_bridge_adds_the_requested_one_way_delay(ros_domain, other_domain, procs, delay):
     from fgs_nodes.graph import ros_env

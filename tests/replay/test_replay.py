@@ -178,7 +178,6 @@ FLOOR_FACTOR = 3.0   # replay p99 may be at most this many times the bare loop's
 
 
 @pytest.mark.realtime   # wall-clock timing: run apart from the suite's parallel workers (make test)
-@pytest.mark.alone   # 2 ms p99: with no other test beside it (make test)
 @pytest.mark.parametrize('rate', [1.0, 4.0])
 def test_recorded_timing(tmp_path, procs, ros_domain, listener_factory, rate):
     """Issue 6: at --rate 1 the received inter-message intervals match the recorded ones within 2 ms p99;
