@@ -267,6 +267,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     hold_b = ft.b[to_hold][hold_order]
     hold_slot = f_slot[to_hold][hold_order]
     hold_stamp = (ft.k_read[to_hold] * dt)[hold_order]
+    if mixed:   # the age weights' exp per group of points with the same held stamps and decay (a few, not B)
+        exp_cols, exp_of = _weight_groups(hold_k, hold_b, hold_slot, hold_stamp, decay_h[:, 0], ~is_single_h)
     stamp_carry = np.zeros((B, I))                            # the held stamps [s] (none yet: 0, age t)
     fr_xy = np.zeros((F, 2))                                  # what the loop adds: the centroid [px], validity, mode
     fr_valid = np.zeros(F, dtype=bool)
@@ -285,7 +287,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         if steps is not None:
             rays = steps.rays(att, rot)                                                     # (2, 3, Ct, T, B)
             rays_r, rays_p = rays[0], rays[1]
-            rays_k = steps.step_rays(rays)                                                  # (T, 2, 3, B, Ct)
+            rays_k = steps.step_rays(rays)                                                  # (T, 3, ..., N)
         roll_blk = None
         if rolls:
             rx_ = att[:, :, 2, None] * rsc_k[None]
@@ -327,7 +329,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         fresh_h = age_h <= max_age_h[None]
         fresh_blk = xp.asarray(fresh_h)
         if mixed:   # an input's weight where its hold is fresh (0 where stale), once per coordinate
-            w_h = np.where(is_single_h[None, :, None], onehot_h[None], wt_h * np.exp(-np.maximum(age_h, 0.0) / decay_h))
+            arg = -np.maximum(age_h[:, exp_cols], 0.0) / decay_h[exp_cols]
+            w_h = np.where(is_single_h[None, :, None], onehot_h[None], wt_h * _libm_exp(arg)[:, exp_of])
             wf2_blk = dup(np.where(fresh_h, w_h, 0.0))                                  # (T, B, I, 2)
         if trajectories:
             age_blk = xp.asarray(age_h)
@@ -339,7 +342,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             # 3. cameras: the truth with the applied FSM state u_k where a shutter is open; read out where due
             if open_at[k]:
                 if step_now is not None:
-                    xy = step_now(rays_k[kk], u)
+                    xy = step_now(rays_k, kk, u)
                     if rolls:
                         xy = xp.concatenate([xy, roll_blk[kk]], axis=1)
                 else:
@@ -481,6 +484,32 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             if results is not None:
                 results[b] = r
     return BatchResult(scs, metrics, records, results, time.perf_counter() - wall0)
+
+
+def _libm_exp(x: np.ndarray) -> np.ndarray:
+    """``math.exp`` of every element, as the scalar estimator takes it: numpy's vectorised exp (its AVX-512 loops)
+    differs from the C library's in the last bit for about one argument in twenty."""
+    return np.array([math.exp(v) for v in x.ravel().tolist()], dtype=float).reshape(x.shape)
+
+
+def _weight_groups(hold_k, hold_b, hold_slot, hold_stamp, decay_s, weighted) -> tuple[np.ndarray, np.ndarray]:
+    """Points whose inputs hold the same stamps from the same steps on (hence the same ages) and decay alike have the
+    same weights' exponentials: ``cols`` one point of each group of the ``weighted`` points (the others: the first
+    point's group), ``of`` each point's index into ``cols``."""
+    order = np.argsort(hold_b, kind="stable")
+    bounds = np.searchsorted(hold_b[order], np.arange(len(decay_s) + 1))
+    first: dict = {}
+    cols, of = [], np.zeros(len(decay_s), dtype=np.int64)
+    for b in range(len(decay_s)):
+        if not weighted[b]:
+            continue
+        j = order[bounds[b]:bounds[b + 1]]
+        key = (float(decay_s[b]), hold_k[j].tobytes(), hold_slot[j].tobytes(), hold_stamp[j].tobytes())
+        if key not in first:
+            first[key] = len(cols)
+            cols.append(b)
+        of[b] = first[key]
+    return np.array(cols or [0], dtype=np.int64), of
 
 
 def _stack_steps(xp, arrays):

@@ -84,6 +84,23 @@ class CameraStepTrace:
         ct_shape = (len(plants), self.n)
         self.pfp_f, self.nfp_f = full(self.pfp, (3,) + ct_shape), full(self.nfp, (3,) + ct_shape)   # (3, B, Ct)
         self.g_f = full(self.g, (2,) + ct_shape)                                                   # (2, B, Ct)
+        # step_now's: the rays flattened (..., N), N = B × Ct; the normal's m_j = X_j Y_j gathered from (cos, sin)
+        # of (tip, tilt) at (j, i, ray), the terms c_ij m_j with m_2 = -(st cp): (-c_i2) (st cp), the same bits
+        B_, Ct_ = ct_shape
+        N_ = B_ * Ct_
+        self.xy_shape = (2,) + ct_shape
+        ray_b = np.repeat(np.arange(B_), Ct_)
+        rows = np.array([[0, 0, 2], [1, 3, 1]])                                        # X = ct ct st, Y = cp sp cp
+        self.m_idx = xp.asarray(np.ascontiguousarray(np.broadcast_to(rows[:, :, None, None] * B_ + ray_b,
+                                                                      (2, 3, 3, N_))))
+        cb = np.repeat(np.transpose(np.asarray(self.cbm3), (1, 0, 2)), Ct_, axis=-1)      # (3j, 3i, N)
+        cb[2] = -cb[2]
+        self.cb_t = xp.asarray(cb)
+        self.pfp_n, self.nfp_n = (xp.reshape(v, (3, N_)) for v in (self.pfp_f, self.nfp_f))
+        self.ax_n = xp.asarray(np.ascontiguousarray(np.broadcast_to(np.asarray(self.ax3), (3, 2) + ct_shape))
+                               .reshape(3, 2, N_))
+        self.nom_n = xp.reshape(self.nominal2, (2, N_))
+        self.g_n = xp.reshape(self.g_f, (2, N_))
 
     def rays(self, att, c=None):
         """The attitude's part over a block of steps: ``att`` (T, B, 3) [rad] to the rotated input rays and
@@ -99,32 +116,34 @@ class CameraStepTrace:
         return xp.stack([xp.stack(r), xp.stack(p)])
 
     def step_rays(self, rp):
-        """:meth:`rays`' block as one step's rays each, laid out for :meth:`step_now`: (T, 2, 3, B, Ct)."""
-        return self.xp.ascontiguousarray(self.xp.transpose(rp, (3, 0, 1, 4, 2)))
-
-    def step_now(self, rp, u):
-        """:meth:`step` at one step in fewer and cheaper array operations (the same arithmetic in the same order, so
-        the same bits; the three-term sums written out, as small reductions cost several additions): ``rp``
-        (2, 3, B, Ct) from :meth:`step_rays`, ``u`` (B, 2) the applied FSM angles (tip, tilt) [rad]; returns the
-        displacement (B, Ct, 2) [mm]."""
+        """:meth:`rays`' block laid out for :meth:`step_now`, N = B × Ct rays: the directions and origins by component
+        ``(T, 3, 2, N)`` (the dot products' terms) and each alone, ``(T, 3, N)``."""
         xp = self.xp
-        a = u if self.exact else self.rest
-        cu, su = xp.cos(a), xp.sin(a)
-        ct, cp, st, sp = cu[:, 0:1], cu[:, 1:2], su[:, 0:1], su[:, 1:2]                   # (B, 1)
-        cb = self.cb_col   # n = (c0 m0 + c1 m1) + c2 m2 with m2 = -st cp: (...) - c2 (st cp), the same bits
-        n = (cb[0] * (ct * cp) + cb[1] * (ct * sp)) - cb[2] * (st * cp)                     # (3, B, 1)
-        r, p = rp[0], rp[1]
-        a3 = rp * n                                                                         # (2, 3, B, Ct)
-        rn = (a3[0, 0] + a3[0, 1]) + a3[0, 2]
-        s = -((a3[1, 0] + a3[1, 1]) + a3[1, 2]) / rn
-        sp_ = p + s * r
+        t = xp.ascontiguousarray(xp.transpose(rp, (3, 1, 0, 4, 2)))                      # (T, 3, 2, B, Ct)
+        t = xp.reshape(t, t.shape[:3] + (-1,))
+        return t, xp.ascontiguousarray(t[:, :, 0]), xp.ascontiguousarray(t[:, :, 1])
+
+    def step_now(self, rays, k, u):
+        """:meth:`step` at step ``k`` of a block in fewer and cheaper array operations (the same arithmetic in the same
+        order, so the same bits: every three-term sum as rows of contiguous arrays added in order, the per-point
+        constants laid out at the rays' shape): ``rays`` from :meth:`step_rays`, ``u`` (B, 2) the applied FSM
+        angles (tip, tilt) [rad]; returns the displacement (B, Ct, 2) [mm]."""
+        xp = self.xp
+        at = (u if self.exact else self.rest).T                                            # (2, B): tip, tilt
+        trig = xp.concatenate((xp.cos(at), xp.sin(at))).reshape(-1)                       # ct, cp, st, sp (4B,)
+        xyg = trig[self.m_idx]                                                             # (2, 3j, 3i, N)
+        pm = self.cb_t * (xyg[0] * xyg[1])                                                 # c_ij m_j (3j, 3i, N)
+        n = (pm[0] + pm[1]) + pm[2]                                                        # the mirror normal (3, N)
+        a3 = rays[0][k] * n[:, None]                                                       # (3, 2, N)
+        rnp = (a3[0] + a3[1]) + a3[2]                                                      # r·n, p·n (2, N)
+        r, rn = rays[1][k], rnp[0]
+        sp_ = rays[2][k] - (rnp[1] / rn) * r     # p + s r, s = -(p·n) / (r·n): p - ((p·n) / (r·n)) r, the same bits
         q = r - (2.0 * rn) * n
-        pfp, nfp = self.pfp_f, self.nfp_f     # the constants at full shape: no broadcasting (cheaper)
-        num, den = (pfp - sp_) * nfp, q * nfp
+        nfp = self.nfp_n
+        num, den = (self.pfp_n - sp_) * nfp, q * nfp
         t = ((num[0] + num[1]) + num[2]) / ((den[0] + den[1]) + den[2])
-        d = (sp_ + t * q) - pfp
-        dd = d[:, None] * self.ax3                                                          # (3, 2, B, Ct)
-        xy = self.g_f * (((dd[0] + dd[1]) + dd[2]) - self.nominal2)                         # (2, B, Ct)
+        dd = ((sp_ + t * q) - self.pfp_n)[:, None] * self.ax_n                             # (3, 2, N)
+        xy = (self.g_n * (((dd[0] + dd[1]) + dd[2]) - self.nom_n)).reshape(self.xy_shape)  # (2, B, Ct)
         if not self.exact:
             xy = xy + (self.jac2[0] * u[None, :, 0:1] + self.jac2[1] * u[None, :, 1:2])
         return xy.transpose(1, 2, 0)
