@@ -1,11 +1,10 @@
 """Batched reference engine: each point of a batch is the scalar engine's run of that point.
 
-The loop (frames, estimates, commands, FSM angles) to the bit where numpy's ``exp`` is the C library's
-(:data:`EXP_IS_LIBM`); where numpy dispatches its own AVX-512 ``exp`` (about 5 % of arguments one ulp
-from ``math.exp``: the batch's input weights), the floats to 1e-12 of each field's scale and the flags,
-counts, steps and stamps still exactly. The metrics taken on the fly to 1e-12 relative (block-wise sums
-instead of numpy.std over the run); with trajectories, each point's Result and its metrics as the loop.
-A few seconds of simulated time per point.
+The loop (frames, estimates, commands, FSM angles) to the bit on every CPU (the batch takes the estimator's
+weights with ``math.exp`` as the scalar estimator does: numpy's own AVX-512 ``exp`` differs from it by an ulp
+for about 5 % of arguments, :func:`test_the_batch_weights_exp_is_the_c_librarys`); the metrics taken on the
+fly to 1e-12 relative (block-wise sums instead of numpy.std over the run); with trajectories, each point's
+Result and its metrics to the bit. A few seconds of simulated time per point.
 """
 import math
 from pathlib import Path
@@ -13,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fgs_nodes.core.batch_engine import run_batch, structure_key, unsupported
+from fgs_nodes.core.batch_engine import _libm_exp, run_batch, structure_key, unsupported
 from fgs_nodes.core.engine import run
 from fgs_nodes.core.scenario import load_scenario
 
@@ -47,45 +46,20 @@ STEP_FIELDS = ("fsm_rad", "command_rad", "integral_mm_s", "estimate_mm", "estima
 FRAME_FIELDS = ("stamp_s", "frame_seq", "valid", "x_px", "y_px", "x_mm", "y_mm", "step", "mode", "snr", "flux_e")
 
 
-def _exp_is_libm() -> bool:
-    """Whether numpy's ``exp`` gives ``math.exp``'s bits (the batch computes the estimator's weights with the one,
-    the scalar engine with the other); on a CPU where numpy uses its AVX-512 ``exp`` some 5 % differ by an ulp."""
-    x = -np.linspace(0.0, 8.0, 4099)
-    return bool(np.array_equal(np.exp(x), [math.exp(v) for v in x]))
-
-
-EXP_IS_LIBM = _exp_is_libm()
-#: fields no rounding reaches (flags, counts, steps, the schedule's stamps and ages): exact on every CPU
-EXACT_FIELDS = ("estimate_valid", "roll_valid", "ages_s", "stamp_s", "frame_seq", "valid", "step", "mode")
-
-
-def assert_same_field(got, want, name, exact: bool = EXP_IS_LIBM) -> None:
-    got, want = np.asarray(got), np.asarray(want)
-    if exact or name in EXACT_FIELDS or want.dtype.kind != "f":
-        assert np.array_equal(got, want), name
-        return
-    assert got.shape == want.shape, name
-    scale = float(np.max(np.abs(want), initial=0.0))
-    np.testing.assert_allclose(got, want, rtol=REL, atol=REL * scale, err_msg=name)
-
-
 def assert_same_run(got, want) -> None:
     for f in STEP_FIELDS:
-        assert_same_field(getattr(got, f), getattr(want, f), f)
+        assert np.array_equal(getattr(got, f), getattr(want, f)), f
     assert got.cameras.keys() == want.cameras.keys()
     for n, c in want.cameras.items():
         for f in FRAME_FIELDS:
-            assert_same_field(getattr(got.cameras[n], f), getattr(c, f), f"{n}.{f}")
+            assert np.array_equal(getattr(got.cameras[n], f), getattr(c, f)), (n, f)
 
 
-def test_the_tolerant_comparison_can_fail():
-    """Off the bit-exact path the comparison still catches a difference of one part in 1e9 and a changed flag."""
-    want = np.array([1.0, -2.0, 3.0])
-    assert_same_field(want * (1 + 1e-15), want, "fsm_rad", exact=False)
-    with pytest.raises(AssertionError):
-        assert_same_field(want * (1 + 1e-9), want, "fsm_rad", exact=False)
-    with pytest.raises(AssertionError):
-        assert_same_field(np.array([True, False]), np.array([True, True]), "estimate_valid", exact=False)
+def test_the_batch_weights_exp_is_the_c_librarys():
+    """The weights' exponentials are math.exp's bits, whatever numpy's exp gives (on AVX-512 CPUs it is numpy's
+    own, an ulp off for some arguments)."""
+    x = -np.linspace(0.0, 8.0, 4098).reshape(-1, 3)
+    assert _libm_exp(x).tolist() == [[math.exp(v) for v in row] for row in x.tolist()]
 
 
 @pytest.fixture(scope="module")
@@ -100,14 +74,11 @@ def mixed():
     return scs, run_batch(scs, trajectories=True), [run(s) for s in scs]
 
 
-def test_every_point_of_a_mixed_batch_is_the_scalar_run(mixed):
+def test_every_point_of_a_mixed_batch_is_the_scalar_run_to_the_bit(mixed):
     scs, batch, scalar = mixed
     for got, want in zip(batch.results, scalar):
         assert_same_run(got, want)
-        if EXP_IS_LIBM:
-            assert got.metrics() == want.metrics()
-        else:
-            assert_metrics_close(got.metrics(), want.metrics())
+        assert got.metrics() == want.metrics()
 
 
 def test_on_the_fly_metrics_equal_the_scalar_metrics(mixed):

@@ -6,8 +6,7 @@ readout times (the last plus an interval drawn from the camera's stream), the no
 budgets, star losses, the guider's SNR and flux draws. :meth:`CameraBatch.frames` makes all of them for the
 whole run as one table (:class:`FrameTable`), in the scalar code's order of operations, so the loop only
 adds each frame's mean truth, checks it is on the detector and runs the guider
-(:meth:`CameraBatch._guide`), and each point's frames are the scalar engine's to the bit (given the same applied FSM angles: see
-:mod:`.batch_engine` on numpy's ``exp``).
+(:meth:`CameraBatch._guide`), and each point's frames are the scalar engine's to the bit.
 
 The random draws are each point's own named streams (``camera/<name>``, :func:`fgs_nodes.core.rng.stream`):
 without dropouts a camera's stream is a sequence of standard normals (x noise, y noise, then the interval's

@@ -10,11 +10,10 @@ truth traced only where a shutter is open. The step is the scalar engine's (:fun
 the same order: disturbance → plant → cameras → estimator → controller), each step function's
 arithmetic done on arrays in the scalar code's order, and
 each point draws the scalar engine's named random streams, so **each point's loop is the scalar engine's
-run of that point to the bit** (frames, estimates, commands, FSM angles) where numpy's ``exp`` is the C
-library's. On a CPU where numpy dispatches its own AVX-512 ``exp`` (about 5 % of arguments one ulp from
-``math.exp``), the input weights, which the batch takes with ``numpy.exp`` and the scalar estimator with
-``math.exp``, can differ by an ulp, and the loop's floats agree to about 1e-15 relative instead; flags,
-counts, steps and stamps stay exact.
+run of that point to the bit** (frames, estimates, commands, FSM angles), on every CPU: the input weights'
+exponentials are ``math.exp``'s, as the scalar estimator takes them (numpy's own AVX-512 ``exp``, which
+numpy dispatches where the CPU has it, is an ulp off for about 5 % of arguments), once per group of points
+with the same held stamps and decay.
 
 Points of one batch share their structure (:func:`structure_key`: step, steps, cameras and roles,
 estimator inputs, projection, whether the loop is closed); parameters, seeds and disturbances differ.
