@@ -15,7 +15,8 @@ FGS_SYSTEM_ROS ?= 0
 export FGS_SYSTEM_ROS
 PYTEST_ARGS ?=
 # pytest-xdist workers (the suite's graph runs wait on the wall clock as much as they compute: two more workers
-# than cores keep both busy); each test file stays on one worker (its module fixtures run once). The tests
+# than cores keep both busy); each test file stays on one worker (its module fixtures run once), the files in
+# tests/conftest.py's order (the longest first: --no-loadscope-reorder, else xdist sorts by tests per file). The tests
 # marked realtime (wall-clock rates and latencies) run after them, one at a time (two at a time, the
 # millisecond bounds of replay, the link bridge and the split graph were missed). The tests marked background
 # (CPU only: no graph, no clock) run from the start at idle CPU priority (SCHED_IDLE: only in the cores' time
@@ -44,9 +45,9 @@ test: setup
 	unset PYTHONDONTWRITEBYTECODE; \
 	echo "==> make test [$$(date +%T)]: the CPU-only (background) tests at idle CPU priority ($(IDLE_PRIORITY)) all along,"; \
 	echo "    their output at the end; the others on $(PYTEST_WORKERS) workers, then the wall-clock (realtime) ones one at a time"; \
-	( rc=0; $(IDLE_PRIORITY) python -m pytest tests -n $(BACKGROUND_WORKERS) --dist loadfile -m background \
+	( rc=0; $(IDLE_PRIORITY) python -m pytest tests -n $(BACKGROUND_WORKERS) --dist loadfile -m background --no-loadscope-reorder \
 	  -o timeout=$(BACKGROUND_TIMEOUT_S) $(PYTEST_ARGS) > $$bg/out 2>&1 || rc=$$?; echo $$rc > $$bg/rc ) & \
-	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile -m 'not realtime and not background' $(PYTEST_ARGS) || rc1=$$?; \
+	python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder -m 'not realtime and not background' $(PYTEST_ARGS) || rc1=$$?; \
 	echo "==> make test [$$(date +%T)]: the wall-clock (realtime) tests one at a time"; \
 	python -m pytest tests -m realtime $(PYTEST_ARGS) || rc2=$$?; \
 	echo "==> make test [$$(date +%T)]: the background tests"; wait; cat $$bg/out; \

@@ -63,12 +63,19 @@ def pytest_collection_finish(session):
 
 ROS_FREE_CORE_RUN = 'tests/test_import_layers.py::test_core_tests_run_without_ros'
 # the files that take longest (make test PYTEST_ARGS=--durations=40), started first so that pytest-xdist's
-# workers do not end on one of them alone; a scheduling hint only (a file not listed runs after these)
-LONG_FILES_FIRST = ('tests/test_docs_examples.py', 'tests/graph/test_graph_bad_input.py', 'tests/test_results_unchanged.py',
-                    'tests/evaluate/test_evaluate_partial.py', 'tests/graph/test_graph_crash.py', 'tests/test_sweep.py',
-                    'tests/graph/test_graph_liveness.py', 'tests/graph/test_graph_processes.py',
-                    'tests/graph/test_graph_lockstep.py', 'tests/cli/test_cli_study.py', 'tests/replay/test_hil.py',
-                    'tests/graph/test_graph_orphans.py', 'tests/graph/test_graph_split.py',
+# workers do not end on one of them alone (make test passes --no-loadscope-reorder: xdist's own order is by
+# the number of tests in a file); a scheduling hint only (a file not listed runs after these)
+LONG_FILES_FIRST = ('tests/test_docs_examples.py', 'tests/graph/test_graph_crash.py', 'tests/graph/test_graph_liveness.py',
+                    'tests/graph/test_graph_lockstep_kalman.py', 'tests/graph/test_graph_lockstep.py',
+                    'tests/graph/test_graph_bad_input.py', 'tests/test_tune.py', 'tests/cli/test_cli_study.py',
+                    'tests/test_sweep.py', 'tests/replay/test_hil.py', 'tests/graph/test_graph_orphans.py',
+                    'tests/evaluate/test_evaluate_graph.py', 'tests/graph/test_graph_live_params.py',
+                    'tests/graph/test_graph_processes.py', 'tests/graph/test_graph_lockstep_roll.py',
+                    'tests/graph/test_graph_nodes.py', 'tests/graph/test_graph_split.py',
+                    'tests/graph/test_graph_compose.py',
+                    # the background part's (CPU only)
+                    'tests/test_results_unchanged.py', 'tests/cli/test_cli_estimators.py', 'tests/evaluate/test_evaluate.py',
+                    'tests/bag/test_bag_recover.py', 'tests/evaluate/test_evaluate_partial.py', 'tests/bag/test_bag_read.py',
                     'tests/graph/test_graph_realtime.py')
 
 
