@@ -59,14 +59,21 @@ def test_evaluate_says_partial(engine_bag, tmp_path, capsys, metadata):
     for frac in (0.1, 0.5, 0.9):
         cut = cut_bag(bag, tmp_path / f'cut{int(frac * 100)}', frac, metadata=metadata)
         out = tmp_path / f'ev{int(frac * 100)}'
-        assert fgs(['evaluate', str(cut), '--out', str(out)]) == 0
+        drawn = frac == 0.5     # one cut with its figures; the others without (--no-figures: 2 s of CPU less each)
+        assert fgs(['evaluate', str(cut), '--out', str(out)] + ([] if drawn else ['--no-figures'])) == 0
         captured = capsys.readouterr()
         assert 'partial: recorded' in captured.out and 'fgs: warning:' in captured.err
         m = json.loads((out / 'metrics.json').read_text())
         p = m['partial']
         assert p['planned_s'] == DURATION_S and 0 < p['recorded_s'] < DURATION_S and p['bag_recovered']
         assert p['steps_planned'] == 2000 and p['recorded_s'] == pytest.approx(p['steps_recorded'] * 0.01)
-        assert 'Partial run' in (out / 'report.md').read_text()
+        report_md = (out / 'report.md').read_text()
+        assert 'Partial run' in report_md
+        pngs = sorted(x.name for x in out.glob('*.png'))
+        if drawn:
+            assert {'centroids.png', 'psd.png'} <= set(pngs) and set(m['figures']) >= {'centroids', 'psd'}, pngs
+        else:
+            assert pngs == [] and m['figures'] == {} and 'None drawn' in report_md, pngs
         spans.append(p['recorded_s'])
         # the metrics are over the recorded steps: the engine's science residual over those steps
         d = B.read_bag(cut)
@@ -119,7 +126,7 @@ def test_bad_bags_are_a_clear_error_or_a_valid_evaluation(engine_bag, tmp_path):
     outcomes = {}
     for name in _bad_bags(tmp_path, bag):
         r = subprocess.run([sys.executable, '-m', 'fgs_nodes.cli', 'evaluate', str(tmp_path / name), '--out',
-                            str(tmp_path / f'ev_{name}')], capture_output=True, text=True, timeout=1700, cwd=REPO_ROOT)
+                            str(tmp_path / f'ev_{name}'), '--no-figures'], capture_output=True, text=True, timeout=1700, cwd=REPO_ROOT)
         assert 'Traceback' not in r.stderr, (name, r.stderr)
         assert r.returncode in (0, 2), (name, r.returncode, r.stderr)
         if r.returncode == 2:

@@ -175,7 +175,7 @@ def test_sigkill_of_the_recorder_loses_at_most_about_a_second(tmp_path, procs, r
         assert {c.topic: c.msgcount for c in rd.connections if c.msgcount} == {t: n for t, n in counts.items() if n}
     assert B.topic_counts(bag) == counts
     assert 'fgs: warning' not in capsys.readouterr().err     # repaired: read like any complete bag
-    ev = _fgs('evaluate', bag, '--out', tmp_path / 'ev')
+    ev = _fgs('evaluate', bag, '--out', tmp_path / 'ev', '--no-figures')   # a cut bag's figures: test_evaluate_partial
     assert ev.returncode == 0 and 'Traceback' not in ev.stderr, ev.stderr
     m = json.loads((tmp_path / 'ev' / 'metrics.json').read_text())
     assert m['partial']['planned_s'] == 120.0 and 0 < m['partial']['recorded_s'] < 120.0

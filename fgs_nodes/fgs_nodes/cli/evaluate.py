@@ -14,7 +14,7 @@ def cmd_evaluate(args) -> int:
     from ..evaluate import report
     out = args.out or (Path(args.bags[0]) / "evaluation" if len(args.bags) == 1 else Path("runs/evaluation"))
     res = report.evaluate_bags([Path(b) for b in args.bags], Path(out), plate_scale=args.plate_scale,
-                               labels=args.labels)
+                               labels=args.labels, figures=not args.no_figures)
     for b, m in res.items():
         s = m.get("sigma_sci_arcsec")
         print(f"{b}: sigma_sci = {s:.4f} arcsec" if s is not None else f"{b}: no science truth in the bag")
@@ -101,6 +101,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--labels", nargs="+", help="column labels for the side-by-side figure (default: estimator mode)")
     p.add_argument("--plate-scale", type=positive_float, default=DEFAULT_PLATE_SCALE_ARCSEC_PER_UM,
                    help="[arcsec/um] plate scale for bags without /fgs/scenario (default: SuperBIT's 0.0376, spec §2)")
+    p.add_argument("--no-figures", action="store_true",
+                   help="metrics.json and report.md only, no PNG figures (about 2 s of CPU less a bag)")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("repair", help="recover every complete message of a cut-short MCAP bag (recorder killed, "

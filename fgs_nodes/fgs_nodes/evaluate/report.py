@@ -141,7 +141,8 @@ def markdown_report(m: dict, figs: dict[str, Path], out: Path) -> str:
               f"{v['max_fsc_range_px']:.2f} | {v['rsc_range_px']:.2f} | {v['range_ok']} | {v['high_roll']} |"
               for n, v in fl["by_fsc"].items()]
     L += ["", "## Figures", ""]
-    L += [f"- {k}: ![{k}]({p.relative_to(out) if p.is_relative_to(out) else p})" for k, p in figs.items()]
+    L += [f"- {k}: ![{k}]({p.relative_to(out) if p.is_relative_to(out) else p})" for k, p in figs.items()] or [
+        "None drawn (`fgs evaluate --no-figures`)."]
     return "\n".join(L) + "\n"
 
 
@@ -153,36 +154,49 @@ def _names(bags) -> list[str]:
 
 
 def evaluate_bags(bags: list[Path], out: Path, *, plate_scale: float = bagmetrics.DEFAULT_PLATE_SCALE_ARCSEC_PER_UM,
-                  labels: list[str] | None = None) -> dict:
+                  labels: list[str] | None = None, figures: bool = True) -> dict:
     """Evaluate each bag into ``out/<bag name>/`` (or ``out`` for a single bag); with two or more bags
-    also the side-by-side closed-loop figure and compare table in ``out``. Returns {bag: metrics}."""
+    also the side-by-side closed-loop figure and compare table in ``out``. Returns {bag: metrics}.
+
+    ``figures=False`` writes ``metrics.json``, ``report.md`` (and the compare table) only: no PNG, and
+    matplotlib is not imported (about 2 s of CPU less for one bag's five figures)."""
     out = Path(out)
     loaded = [load(b, plate_scale=plate_scale) for b in bags]
-    from . import figures   # matplotlib (half a second of imports) only once the bags have been read
+    F = None
+    if figures:
+        from . import figures as F   # matplotlib (half a second of imports) only once the bags have been read
     results = {}
     for b, name, (data, m, ctx) in zip(bags, _names(bags), loaded):
         d = out if len(bags) == 1 else out / name
         d.mkdir(parents=True, exist_ok=True)
-        _log(f"figures for {name} -> {d}")
-        figs = {"centroids": figures.centroid_motion(data, ctx, d / "centroids.png"),
-                "psd": figures.psd_figure(data, ctx, d / "psd.png")}
-        t = figures.science_trails(data, ctx, m, d / "trails.png")
-        if t:
-            figs["trails"] = t
-        tri = figures.triangle(data, ctx, d / "triangle.png")
-        if tri:
-            figs["triangle"] = tri
-        if len(bags) == 1 and data.command_t_s.size:
-            figs["closed_loop"] = figures.closed_loop_pair([(Path(b).name, data, ctx)], d / "closed_loop.png")
+        figs = _figures(F, data, ctx, m, d, name=name, label=Path(b).name, single=len(bags) == 1) if F else {}
         m["figures"] = {k: str(p) for k, p in figs.items()}
         atomic_write_text(d / "metrics.json", json.dumps(m, indent=2, default=_json_default) + "\n")
         atomic_write_text(d / "report.md", markdown_report(m, figs, d))
         results[str(b)] = m
     if len(bags) > 1:
-        labels = labels or [_label(m, Path(b).name) for b, (_, m, _) in zip(bags, loaded)]
-        figures.closed_loop_pair([(lab, d, c) for lab, (d, _, c) in zip(labels, loaded)], out / "closed_loop.png")
+        if F:
+            labels = labels or [_label(m, Path(b).name) for b, (_, m, _) in zip(bags, loaded)]
+            F.closed_loop_pair([(lab, d, c) for lab, (d, _, c) in zip(labels, loaded)], out / "closed_loop.png")
         write_compare([m for _, m, _ in loaded], out)
     return results
+
+
+def _figures(F, data, ctx, m: dict, d: Path, *, name: str, label: str, single: bool) -> dict[str, Path]:
+    """One bag's figures in ``d`` (``F``: :mod:`.figures`; ``label`` the closed-loop figure's for a single bag):
+    {figure: path}."""
+    _log(f"figures for {name} -> {d}")
+    figs = {"centroids": F.centroid_motion(data, ctx, d / "centroids.png"),
+            "psd": F.psd_figure(data, ctx, d / "psd.png")}
+    t = F.science_trails(data, ctx, m, d / "trails.png")
+    if t:
+        figs["trails"] = t
+    tri = F.triangle(data, ctx, d / "triangle.png")
+    if tri:
+        figs["triangle"] = tri
+    if single and data.command_t_s.size:
+        figs["closed_loop"] = F.closed_loop_pair([(label, data, ctx)], d / "closed_loop.png")
+    return figs
 
 
 def _label(m: dict, fallback: str) -> str:
