@@ -42,6 +42,9 @@ if HELPERS_DIR not in sys.path:
 
 CORE_TESTS_DIR = os.path.join(TESTS_DIR, 'core')
 
+if os.environ.get('FGS_TEST_CPU_CSV'):    # per-test CPU to a file (tests/helpers/cpu_log.py)
+    pytest_plugins = ['cpu_log']
+
 
 def _in_core(item) -> bool:
     """Whether ``item`` is one of tests/core's (ROS-free) tests."""
