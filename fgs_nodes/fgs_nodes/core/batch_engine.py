@@ -46,6 +46,7 @@ from .batch_camera import CameraBatch
 from .batch_camera import unsupported as camera_unsupported
 from .batch_stats import RunStats
 from .raytrace import CameraStepTrace, FieldTrace, rotation
+from .disturbance import Modes
 from .engine import CameraRecord, Result
 from .estimator import MIN_SPREAD_MM
 from .metrics import RunInfo
@@ -55,6 +56,7 @@ from .scenario import Scenario
 HOLD_MODES = ("single", "multi", "rigid")
 BLOCK_ELEMENTS = 1 << 18   # a block of steps holds about this many (step, point, camera) rays
 FIELD_ELEMENTS = 1 << 15   # the metrics trace this many (step, point, star) at a time
+TINY = 5e-324              # the least positive (subnormal) float
 
 
 def structure_key(sc: Scenario) -> tuple:
@@ -67,8 +69,9 @@ def structure_key(sc: Scenario) -> tuple:
             == "custom" else sc.nodes["optics_plant"]["science_layout"])
 
 
-def unsupported(sc: Scenario) -> str | None:
-    """Why the batch cannot run ``sc`` as the scalar engine does (None: it can)."""
+def unsupported(sc: Scenario, cameras: Sequence | None = None) -> str | None:
+    """Why the batch cannot run ``sc`` as the scalar engine does (None: it can); ``cameras`` its
+    :func:`~fgs_nodes.core.model.camera_params` if made already."""
     mode = sc.nodes["estimator"]["mode"]
     if mode not in HOLD_MODES:
         return f"estimator mode {mode}"
@@ -76,7 +79,7 @@ def unsupported(sc: Scenario) -> str | None:
         return "a recorded attitude series"
     if sc.nodes.get("roll_actuator") is not None:
         return "a roll actuator"
-    for c in camera_params(sc):
+    for c in camera_params(sc) if cameras is None else cameras:
         why = camera_unsupported(c)
         if why:
             return f"{c.name}: {why}"
@@ -89,24 +92,26 @@ LOCAL_POINT_STEPS = 4_000_000   # [point-steps] less work than this is run in on
 SCALAR_POINT_STEP = 30          # a point-step on the scalar engine costs about this many batched ones
 
 
-def pays_no_cluster(scenarios: Sequence[Scenario]) -> bool:
+def pays_no_cluster(scenarios: Sequence[Scenario], why: Sequence | None = None) -> bool:
     """True when ``scenarios`` are so little work that one process runs them sooner than a local cluster starts
     (a few seconds) and shares them out: fewer than :data:`LOCAL_POINT_STEPS` point-steps, a point the batch does
-    not run counting :data:`SCALAR_POINT_STEP` times."""
-    work = sum(sc.n_steps * (SCALAR_POINT_STEP if unsupported(sc) else 1) for sc in scenarios)
+    not run counting :data:`SCALAR_POINT_STEP` times; ``why`` their :func:`unsupported` if found already."""
+    why = [unsupported(sc) for sc in scenarios] if why is None else why
+    work = sum(sc.n_steps * (SCALAR_POINT_STEP if w else 1) for sc, w in zip(scenarios, why))
     return work < LOCAL_POINT_STEPS
 
 
 def plan_batches(scenarios: Sequence[Scenario], workers: int | None = None, *, max_batch: int = MAX_BATCH,
-                 min_batch: int = MIN_BATCH) -> list[tuple[str, list[int]]]:
+                 min_batch: int = MIN_BATCH, why: Sequence | None = None) -> list[tuple[str, list[int]]]:
     """Tasks for a set of points: grouped by :func:`structure_key`, each group split into batches of at most
     ``max_batch`` points and over ``workers`` (worker processes; None: one) down to ``min_batch`` points a batch;
     a point the batch does not run (:func:`unsupported`) alone, on the scalar engine. Returns ``("batch" or
-    "scalar", indices into scenarios)`` per task, ordered by first index."""
+    "scalar", indices into scenarios)`` per task, ordered by first index; ``why`` the points' :func:`unsupported`
+    if found already."""
     groups: dict = {}
     out = []
     for i, sc in enumerate(scenarios):
-        if unsupported(sc):
+        if (unsupported(sc) if why is None else why[i]):
             out.append(("scalar", [i]))
         else:
             groups.setdefault(structure_key(sc), []).append(i)
@@ -141,14 +146,14 @@ class BatchResult:
     wall_s: float
 
 
-def _check(scenarios: Sequence[Scenario]) -> None:
+def _check(scenarios: Sequence[Scenario], cameras: Sequence) -> None:
     if not scenarios:
         raise ValueError("batch: no scenarios")
     keys = {structure_key(s) for s in scenarios}
     if len(keys) > 1:
         raise ValueError(f"batch: the points differ in structure ({len(keys)} kinds); group them by structure_key")
-    for s in scenarios:
-        why = unsupported(s)
+    for s, c in zip(scenarios, cameras):
+        why = unsupported(s, c)
         if why:
             raise ValueError(f"batch: {s.name} (seed {s.seed}): {why} is run by the scalar engine only")
 
@@ -173,16 +178,17 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     """
     wall0 = time.perf_counter()
     xp = np if xp is None else xp
-    _check(scenarios)
     scs = list(scenarios)
+    cparams = [camera_params(s) for s in scs]
+    _check(scs, cparams)
     B, s0 = len(scs), scs[0]
     dt, K = s0.dt_s, s0.n_steps
     closed = bool(s0.settings["loop_closed"])
-    cparams = [camera_params(s) for s in scs]
     plants = _plants(scs, cparams)
     eps_ = [estimator_params(s) for s in scs]
     cps = [controller_params(s) for s in scs]
     modes = [disturbance_modes(s.nodes["disturbance"]) for s in scs]
+    att_src, att_of = _distinct_modes(modes)      # points with the same disturbance share its attitude series
     names = list(s0.cameras)
     C = len(names)
     traced, rolls = plants[0].traced, plants[0].roll_sensors
@@ -281,7 +287,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         k1 = min(K, k0 + chunk)
         T = k1 - k0
         t_blk = np.arange(k0, k1) * dt
-        att = xp.asarray(np.stack([m.attitude_rad(t_blk) for m in modes], axis=1))     # (T, B, 3)
+        att = xp.asarray(np.stack([m.attitude_rad(t_blk) for m in att_src], axis=1)[:, att_of])   # (T, B, 3)
         rot = rotation(xp, att)                                                             # (T, B) each
         if steps is not None:
             rays = steps.rays(att, rot)                                                     # (2, 3, Ct, T, B)
@@ -408,12 +414,13 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                     total2 = total2 + raw2[:, i]
                     sxy = sxy + wh[:, i]
                 use = total2 > 0.0
-                safe2 = where(use, total2, 1.0)
-                e = where(use, sxy / safe2, 0.0)
+                # Σw > 0 is at least the least subnormal: the maximum is Σw to the bit where used; where not, every
+                # weight is 0 and e is ±0, the scalar estimator's 0 (equal as numbers; the controller holds there)
+                e = sxy / xp.maximum(total2, TINY)
                 if trajectories or any_rigid:
                     raw, total, valid = raw2[..., 0], total2[:, 0], use[:, 0]
                 if any_rigid:
-                    safe, ok = safe2[:, 0], valid
+                    safe, ok = xp.where(valid, total, 1.0), valid
                     rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)
                     is_r = ~(is_single | is_multi)
                     e = xp.where(is_r[:, None], rxy, e)
@@ -483,6 +490,21 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             if results is not None:
                 results[b] = r
     return BatchResult(scs, metrics, records, results, time.perf_counter() - wall0)
+
+
+def _distinct_modes(modes) -> tuple[list, np.ndarray]:
+    """The distinct disturbances of a batch's points (mode tables equal in every number; any other attitude source
+    its own) and each point's index into them."""
+    first: dict = {}
+    src, of = [], []
+    for m in modes:
+        fields = ("axis", "amplitude_rad", "frequency_hz", "phase_rad")
+        key = tuple(np.asarray(getattr(m, f)).tobytes() for f in fields) if isinstance(m, Modes) else id(m)
+        if key not in first:
+            first[key] = len(src)
+            src.append(m)
+        of.append(first[key])
+    return src, np.array(of, dtype=np.int64)
 
 
 def _libm_exp(x: np.ndarray) -> np.ndarray:

@@ -144,9 +144,10 @@ def run_batch(*, scenarios: list[Path], n: int, out: Path, seed: int = 0, durati
 
     if engine == "batch":
         import os
-        from ..core.batch_engine import pays_no_cluster, plan_batches
-        here = scheduler is None and workers is None and pays_no_cluster(scs)   # no cluster: one process, sooner
-        plan = plan_batches(scs, 1 if here else (workers or os.cpu_count()) if scheduler is None else None)
+        from ..core.batch_engine import pays_no_cluster, plan_batches, unsupported
+        why = [unsupported(sc) for sc in scs]
+        here = scheduler is None and workers is None and pays_no_cluster(scs, why)   # no cluster: one process, sooner
+        plan = plan_batches(scs, 1 if here else (workers or os.cpu_count()) if scheduler is None else None, why=why)
         here = here or (scheduler is None and len(plan) == 1)
         log(f"batch: {n} exposures in {len(plan)} batch{'es' if len(plan) != 1 else ''}"
             + (", in this process" if here else ""))

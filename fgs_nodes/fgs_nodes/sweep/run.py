@@ -61,13 +61,13 @@ def run_points(task: tuple) -> list[dict]:
     return [point_metrics(m, sc, wall) for m, sc in zip(res.metrics, scs)]
 
 
-def batches(points: list[Point], workers: int | None = None, scenarios: list[Scenario] | None = None
-            ) -> list[tuple[str, list[int]]]:
+def batches(points: list[Point], workers: int | None = None, scenarios: list[Scenario] | None = None,
+            why: list | None = None) -> list[tuple[str, list[int]]]:
     """The points grouped for :func:`run_points` (:func:`fgs_nodes.core.batch_engine.plan_batches`: by structure,
     split over ``workers``; a point the batch does not run alone, on the scalar engine); ``scenarios``: the points'
-    scenarios if already parsed."""
+    scenarios if already parsed, ``why`` their :func:`~fgs_nodes.core.batch_engine.unsupported` if found."""
     from ..core.batch_engine import plan_batches
-    return plan_batches(scenarios or [_scenario(p.scenario_yaml) for p in points], workers)
+    return plan_batches(scenarios or [_scenario(p.scenario_yaml) for p in points], workers, why=why)
 
 
 def point_metrics(metrics: dict, sc: Scenario, wall_s: float) -> dict:
@@ -232,11 +232,12 @@ def run_sweep(points: list[Point], out: str | Path, *, scheduler: str | None = N
                 os.fsync(f.fileno())
 
             if engine == "batch" and not graph and runner is run_point:
-                from ..core.batch_engine import pays_no_cluster
+                from ..core.batch_engine import pays_no_cluster, unsupported
                 local = scheduler is None and jobqueue is None
                 scs = [_scenario(p.scenario_yaml) for p in todo]
-                here = local and workers is None and pays_no_cluster(scs)   # no cluster: one process, sooner
-                tasks = batches(todo, 1 if here else (workers or os.cpu_count()) if local else None, scs)
+                why = [unsupported(sc) for sc in scs]
+                here = local and workers is None and pays_no_cluster(scs, why)   # no cluster: one process, sooner
+                tasks = batches(todo, 1 if here else (workers or os.cpu_count()) if local else None, scs, why)
                 here = here or (local and len(tasks) == 1)
                 if log:
                     log(f"sweep: {len(todo)} points in {len(tasks)} batch{'es' if len(tasks) != 1 else ''} "
