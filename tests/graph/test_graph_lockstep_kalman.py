@@ -13,8 +13,8 @@ from fgs_nodes import bag as B
 from fgs_nodes import topics as T
 from fgs_nodes.core.gyro import GyroParams, run_samples, sample_ns
 
-DURATION_S = 10.0
-STEPS = 1000
+DURATION_S = 6.0    # [s] ~50 FSC1 and ~120 FSC2 frames, 600-900 gyro samples a run: every path of the filter
+STEPS = 600
 NAMES = ('superbit_kalman', 'gigabit_asym_kalman', 'superbit_kalman_past_frames')
 
 PAST_FRAMES = f"""scenario:

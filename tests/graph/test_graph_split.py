@@ -40,7 +40,7 @@ SCENARIO = f'{REPO_ROOT}/scenarios/superbit_multi.yaml'
 FLIGHT = 'estimator,fsm_controller'
 SIM = 'recorder,disturbance,optics_plant,fsc1,fsc2,lockstep_clock'
 LOCKSTEP_S = 10.0
-REALTIME_S = 8.0
+REALTIME_S = 6.0   # [s] 600 steps across the link: the 97 % and 3 % rate bounds, ~2000 data messages for the 1 % loss
 
 def _split(link):
     return [f"{SIM}@{' '.join(link.prefix('a'))}", f"{FLIGHT}@{' '.join(link.prefix('b'))}"]
