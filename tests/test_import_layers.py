@@ -18,6 +18,8 @@ import pytest
 
 from conftest import HELPERS_DIR, REPO_ROOT
 
+pytestmark = pytest.mark.background   # CPU only (import-linter, fresh interpreters, collections): at idle priority
+
 CHECK = os.path.join(HELPERS_DIR, 'check_core_imports.py')
 FORBIDDEN = ['rclpy', 'fgs_msgs']
 
@@ -28,7 +30,7 @@ def _lint_imports():
     return exe
 
 
-def _run(args, cwd, env=None, timeout_s=120):
+def _run(args, cwd, env=None, timeout_s=1700):   # a hang guard: make test runs this file at idle CPU priority
     return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout_s)
 
 
@@ -219,7 +221,6 @@ def test_the_runtime_check_catches_an_indirect_ros_import(fake_package):
 
 
 @pytest.mark.timeout(1800)   # a hang guard: make test runs it at idle CPU priority
-@pytest.mark.background
 def test_core_tests_run_without_ros():
     """tests/core needs no ROS at all: with rclpy and fgs_msgs made unimportable, it still passes. This is where a
     session that selects this test runs tests/core (tests/conftest.py deselects its items from the session: the
@@ -239,7 +240,8 @@ COLLECTIONS = {
     'with-the-ros-free-run': (['tests/core', 'tests/test_import_layers.py'], False),  # the ROS-free run runs tests/core
     'k-gate': (['tests/core', 'tests/test_import_layers.py', '-k', 'gate'], True),  # -k leaves it out: the gate tests
     'core-file': (['tests/core/test_core_gate.py'], True),
-    'not-background': (['tests/core', 'tests/test_import_layers.py', '-m', 'not realtime and not background'], None),
+    'not-background': (['tests/core', 'tests/test_import_layers.py', 'tests/test_cdr.py', '-m', 'not realtime and not background'],
+                       None),   # make test's parallel part: test_cdr's items only
     'background': (['tests/core', 'tests/test_import_layers.py', '-m', 'background'], False),   # make test's idle part
 }
 #: one interpreter collects each in turn (pytest.main once per collection; the imports are paid once)
@@ -259,7 +261,7 @@ print(json.dumps(out))
 @pytest.fixture(scope='module')
 def collections():
     p = _run([sys.executable, '-c', COLLECT, json.dumps({k: a for k, (a, _) in COLLECTIONS.items()})], cwd=REPO_ROOT,
-             timeout_s=300)
+             timeout_s=1700)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     return json.loads(p.stdout.strip().splitlines()[-1])
 

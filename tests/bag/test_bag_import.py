@@ -27,6 +27,8 @@ from fgs_nodes.core.attitude_series import ANGLE_UNITS, load_attitude_csv
 from fgs_nodes.core.scenario import from_document, load_scenario, parse_yaml
 from fgs_nodes.core.timebase import ns_from_s, stamp_ns
 
+pytestmark = pytest.mark.background   # CPU only (no graph, no clock): make test runs it at idle CPU priority
+
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 EXAMPLE = os.path.join(REPO, 'tests', 'data', 'import_example')
 FLOAT_RTOL = 1e-15
