@@ -24,6 +24,7 @@ def tuned_3axis():
     return {gm: tune(sc, min_gm_db=gm, **SMALL) for gm in (6.0, 12.0)}
 
 
+@pytest.mark.background   # the engine only: make test runs it at idle CPU priority
 def test_the_gain_margin_constraint_binds(tuned_3axis):
     r6, r12 = tuned_3axis[6.0]['best'], tuned_3axis[12.0]['best']
     assert r12['margins']['gain_margin_db'] >= 12.0 - 1e-6 and r6['margins']['gain_margin_db'] >= 6.0 - 1e-6
@@ -34,6 +35,7 @@ def test_the_gain_margin_constraint_binds(tuned_3axis):
         assert r['margins']['phase_margin_deg'] >= 30.0 and all(r['margins'][ax]['stable'] for ax in 'xy')
 
 
+@pytest.mark.background   # the engine only: make test runs it at idle CPU priority
 def test_a_tuned_scenario_never_scores_worse_than_its_start(tuned_3axis):
     res = tuned_3axis[6.0]
     assert res['start_meets_margins'] and res['best']['sigma_sci_arcsec'] <= res['start']['sigma_sci_arcsec']
@@ -44,6 +46,7 @@ def test_a_tuned_scenario_never_scores_worse_than_its_start(tuned_3axis):
         assert all(p['gain_margin_db'] >= res['min_gain_margin_db'] - 1e-6 for p in res['points'][1:])
 
 
+@pytest.mark.background   # the engine only: make test runs it at idle CPU priority
 def test_when_no_point_beats_the_start_the_start_is_kept():
     """Only lower gains on a grid that cannot reach the start: all worse than it on a translation disturbance."""
     sc = load_scenario(f'{SC}/superbit_3axis_multi.yaml')
@@ -52,6 +55,7 @@ def test_when_no_point_beats_the_start_the_start_is_kept():
     assert res['tuned_scenario'] is sc
 
 
+@pytest.mark.background   # the engine only: make test runs it at idle CPU priority
 def test_estimator_needs_multi_star():
     with pytest.raises(LoopError, match='must be multi'):
         tune(load_scenario(f'{SC}/superbit_single.yaml'), estimator=True, **SMALL)
