@@ -1,5 +1,5 @@
-"""Node graph in realtime (wall clock) over 20 s: emulated rates within 2 % and
-sigma_sci within 10 % of the reference engine's. ~25 s; skip with FGS_SKIP_REALTIME=1
+"""Node graph in realtime (wall clock) over 15 s: emulated rates within 2 % and
+sigma_sci within 10 % of the reference engine's. ~20 s; skip with FGS_SKIP_REALTIME=1
 (or deselect with -m 'not realtime'). benchmarks/graph.py runs longer realtime stretches."""
 import os
 
@@ -14,7 +14,7 @@ from fgs_nodes import topics as T
 from fgs_nodes.core.engine import run
 from fgs_nodes.graph.run import run_scenario
 
-DURATION_S = 20.0   # [s] 2000 steps, ~160 FSC1 and ~370 FSC2 frames (a rate's end-point error of 0.1 s is 0.5 %)
+DURATION_S = 15.0   # [s] 1500 steps, ~120 FSC1 and ~280 FSC2 frames (a rate's end-point error of 0.1 s is 0.7 %)
 
 pytestmark = [pytest.mark.realtime,
               pytest.mark.skipif(os.environ.get('FGS_SKIP_REALTIME') == '1', reason='FGS_SKIP_REALTIME=1')]

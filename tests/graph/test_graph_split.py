@@ -8,8 +8,8 @@ controller, the "simulator" the rest (disturbance, plant, cameras, recorder, coo
 * This kernel has no ``tc netem``, so delay and loss are added by a bridge between two ROS domains
   (tests/helpers/link_bridge.py, a test fixture): the simulator on domain A, the flight computer on
   domain B (``--split 'estimator,fsm_controller@env ROS_DOMAIN_ID=B'``), the bridge relaying the
-  link's topics with a one-way delay and a drop rate. Realtime at 2 and 10 ms added one-way delay,
-  and 10 ms with 1 % loss on the data topics (0 ms: the two network namespaces above).
+  link's topics with a one-way delay and a drop rate. Realtime at 2 ms added one-way delay, and at
+  10 ms with 1 % loss on the data topics (0 ms: the two network namespaces above).
 
 Figures are printed (``-s`` shows them) and bounded generously: the centroid-to-command latency
 seen by the recorder (simulator side) includes the link twice (centroid out, command back).
@@ -119,7 +119,8 @@ def flight_domain():
 
 
 @pytest.mark.realtime
-@pytest.mark.parametrize('delay_s,drop', [(0.002, 0.0), (0.010, 0.0), (0.010, 0.01)])
+# 2 ms without loss and 10 ms with 1 % loss (a lossless bridge at 10 ms drops nothing either: test_link_fixtures)
+@pytest.mark.parametrize('delay_s,drop', [(0.002, 0.0), (0.010, 0.01)])
 def test_realtime_split_over_a_delaying_lossy_link(tmp_path, procs, ros_domain, flight_domain, delay_s, drop):
     routes = _routes(['fsc1', 'fsc2'], drop)
     env = {**ros_env(ros_domain), **UDP_ONLY_ENV}
