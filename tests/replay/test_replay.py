@@ -208,8 +208,10 @@ def test_sqlite3_bag_from_plain_rosbags_replays(tmp_path, procs, ros_domain, lis
     write_bag(tmp_path / 'bag', storage='sqlite3', n=40, mean_dt=0.005)
     assert open_bag(tmp_path / 'bag').storage == 'sqlite3'
     lst = listener_factory([TOPIC])
-    p = start_replay(procs, ros_domain, tmp_path / 'bag')
-    wait_for(lambda: lst.count(TOPIC) >= 40, 30, '40 messages from the sqlite3 bag')
+    # at a tenth of the recorded rate, 50 ms apart: the default QoS (reliable, depth 10) then holds half a second
+    # of messages for a listener slow to acknowledge under load (the 5 ms burst held 50 ms of them)
+    p = start_replay(procs, ros_domain, tmp_path / 'bag', '--rate', '0.1')
+    wait_for(lambda: lst.count(TOPIC) >= 40, 30, '40 messages from the sqlite3 bag\n' + procs.describe())
     wait_for(lambda: p.popen.poll() is not None, 10, 'replay to exit')
     assert p.popen.returncode == 0, procs.describe()
     assert [m.data for _, m in lst.got[TOPIC]] == [str(i) for i in range(40)]
