@@ -215,6 +215,10 @@ def _doc(**fsc2):
     (dict(full_well_e=0.0), "full_well_e", "needs a value > 0"),
     (dict(psf_model="gaussian"), "psf_sigma_arcsec", "psf_model gaussian needs a sigma > 0"),
     (dict(roi_width_px=4000), "roi_width_px", "larger than the detector's detector_width_px = 1940"),
+    # a pixel scale so fine that the SNR aperture spans more than the detector (at 1.9e-267 its area overflowed
+    # and the budget was NaN at the run's start instead of an error at load)
+    (dict(pixel_scale_arcsec_per_px=1e-4), "pixel_scale_arcsec_per_px", "is larger than the 1940 px detector"),
+    (dict(pixel_scale_arcsec_per_px=1.9e-267), "pixel_scale_arcsec_per_px", "is larger than the 1940 px detector"),
 ])
 def test_the_loader_refuses_what_the_model_cannot_run(change, key, fragment):
     with pytest.raises(ScenarioError, match=rf"fsc2\.ros__parameters\.{key}: .*{fragment}"):

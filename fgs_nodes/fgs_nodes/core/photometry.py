@@ -377,6 +377,18 @@ def problems(p: Mapping[str, Any], *, rate: bool = True) -> list[tuple[str, str]
             out.append((key, f"a region of interest of {p[key]} px is larger than the detector's {det} = {p[det]}"))
     if out:
         return out
+    # the SNR aperture on the detector: a pixel scale so fine (or a PSF so wide) that it spans more than the
+    # detector is not a camera (and at the extreme its area overflows to inf, the budget to NaN)
+    k = p["snr_aperture_radius_fwhm"]
+    if k > 0:
+        r_px = k * FWHM_PER_SIGMA * psf_sigma_arcsec_of(p) / p["pixel_scale_arcsec_per_px"]
+        size = max(p["detector_width_px"], p["detector_height_px"])
+        if not 2.0 * r_px <= size:
+            out.append(("pixel_scale_arcsec_per_px",
+                        f"the SNR aperture's diameter of {2.0 * r_px:.6g} px (snr_aperture_radius_fwhm x the PSF's FWHM "
+                        f"of {FWHM_PER_SIGMA * psf_sigma_arcsec_of(p):.6g} arcsec / {p['pixel_scale_arcsec_per_px']!r} "
+                        f"arcsec/px) is larger than the {size} px detector: expected a coarser pixel scale"))
+            return out
     if rate:
         t_read = readout_time_s(p["roi_width_px"], p["roi_height_px"], p["pixel_rate_px_per_s"],
                                 p["readout_overhead_s"])
