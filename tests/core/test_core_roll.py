@@ -156,3 +156,24 @@ def test_a_scenario_without_a_block():
         sc.without("gyro")
     with pytest.raises(ScenarioError, match="fsc1"):
         sc.without("fsc1")
+
+
+def test_no_valid_roll_estimate_gives_none_not_nan():
+    """A camera whose first frame comes after the run (start_offset_s): the roll estimate is never valid, so its rms
+    is None (undefined), and every number in the metrics is finite."""
+    from fgs_nodes.core.scenario import load_scenario
+    sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "gigabit_derotator.yaml",
+                       {"fsc1.start_offset_s": 290.0}, duration_s=3.0)
+    m = engine.run(sc).metrics()
+    assert m["roll_actuator"]["estimate_rms_rad"] is None
+
+    def numbers(x):
+        if isinstance(x, dict):
+            for v in x.values():
+                yield from numbers(v)
+        elif isinstance(x, (list, tuple)):
+            for v in x:
+                yield from numbers(v)
+        elif isinstance(x, float):
+            yield x
+    assert all(math.isfinite(v) for v in numbers(m))

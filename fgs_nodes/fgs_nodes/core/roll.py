@@ -187,7 +187,8 @@ def roll_metrics(t_s, applied_rad, roll_estimate_rad, roll_valid, science_truth_
     the boresight roll that remains), and as image roll ``ω − r``. ``residual_rms_rad`` [rad] (image roll, the
     unit of the angles above) and ``residual_boresight_rms_arcsec`` [arcsec] (gondola roll, the unit of the
     disturbance's ``roll_amplitudes_arcsec``) are their rms about the mean, as the metrics' (spec §8), over the
-    evaluated steps whose disturbance roll is known (finite; NaN when none is).
+    evaluated steps whose disturbance roll is known (finite; None when none is, and ``estimate_rms_rad`` None when
+    no evaluated step has a valid roll estimate).
     """
     from .metrics import sigma_sci
     dt = scenario.dt_s
@@ -199,7 +200,7 @@ def roll_metrics(t_s, applied_rad, roll_estimate_rad, roll_valid, science_truth_
     resid = resid[np.isfinite(resid)]
     return {"architecture": scenario.nodes["roll_actuator"]["architecture"],
             "travel_rad": float(np.max(np.abs(r))), "rate_max_rad_per_s": float(np.max(np.abs(np.diff(r))) / dt),
-            "estimate_rms_rad": float(np.sqrt(np.mean(est ** 2))) if len(est) else float("nan"),
+            "estimate_rms_rad": float(np.sqrt(np.mean(est ** 2))) if len(est) else None,
             "sigma_sci_translation_only_arcsec": sigma_sci(sci.mean(axis=1, keepdims=True), plate_scale_arcsec_per_mm),
-            "residual_rms_rad": float(np.std(resid / boresight_per_image)) if len(resid) else float("nan"),
-            "residual_boresight_rms_arcsec": float(np.std(resid) / ARCSEC_TO_RAD) if len(resid) else float("nan")}
+            "residual_rms_rad": float(np.std(resid / boresight_per_image)) if len(resid) else None,
+            "residual_boresight_rms_arcsec": float(np.std(resid) / ARCSEC_TO_RAD) if len(resid) else None}

@@ -51,6 +51,11 @@ def load(bag: Path, *, plate_scale: float = bagmetrics.DEFAULT_PLATE_SCALE_ARCSE
     return data, m, ctx
 
 
+def _urad(v_rad) -> str:
+    """An angle [rad] in µrad to 3 decimals; "—" for None."""
+    return _fmt(None if v_rad is None else v_rad * 1e6, "{:.3f}")
+
+
 def _fmt(v, f="{:.4f}"):
     """A number in format ``f``; "—" for None (undefined: e.g. intervals of a camera with one frame)."""
     if v is None:
@@ -91,12 +96,12 @@ def markdown_report(m: dict, figs: dict[str, Path], out: Path) -> str:
         if ra:
             L += ["", f"Roll actuator ({ra['architecture']}): travel {ra['travel_rad'] * 1e6:.2f} µrad, largest "
                   f"rate {ra['rate_max_rad_per_s'] * 1e6:.2f} µrad/s, roll estimate rms "
-                  f"{ra['estimate_rms_rad'] * 1e6:.3f} µrad (the residual roll for the roll stage; the disturbance's "
+                  f"{_urad(ra['estimate_rms_rad'])} µrad (the residual roll for the roll stage; the disturbance's "
                   "image roll for the derotator, which the guide stars do not see); σ̄_sci of the science stars' "
                   f"mean motion alone {ra['sigma_sci_translation_only_arcsec']:.4f}″.",
                   "", f"Roll residual of the science field (its true roll after the actuator, from the recorded "
-                  f"disturbance): {ra['residual_rms_rad'] * 1e6:.3f} µrad rms of image roll, "
-                  f"{ra['residual_boresight_rms_arcsec']:.4f}″ of gondola roll."]
+                  f"disturbance): {_urad(ra['residual_rms_rad'])} µrad rms of image roll, "
+                  f"{_fmt(ra['residual_boresight_rms_arcsec'])}″ of gondola roll."]
             wo = m.get("sigma_sci_without_roll_loop_arcsec")
             if wo is not None:
                 L += ["", f"σ̄_sci with the roll loop {m['sigma_sci_arcsec']:.4f}″, without the roll loop {wo:.4f}″ "
