@@ -1,8 +1,10 @@
 """``fgs run`` and the ROS domain: an exported ROS_DOMAIN_ID is used (and said), the run prints the
-domain and the command to watch it, and a bad exported value is a clear error before anything starts."""
+domain and the command to watch it, and a bad exported value is a clear error before anything starts; so is a bad ``--max-speed``."""
 import json
 import subprocess
 import sys
+
+import pytest
 
 from conftest import REPO_ROOT
 
@@ -27,4 +29,16 @@ def test_an_exported_ros_domain_id_is_the_run_s_domain(tmp_path, ros_env):
 def test_a_bad_exported_ros_domain_id_is_refused_before_anything_starts(tmp_path, ros_env):
     r = _fgs('run', SCENARIO, '--out', tmp_path / 'run', '--duration-s', '1', env={**ros_env, 'ROS_DOMAIN_ID': 'x7'})
     assert r.returncode == 2 and "ROS_DOMAIN_ID='x7' in the environment" in r.stderr, r.stderr
+    assert 'Traceback' not in r.stderr and not (tmp_path / 'run').exists()
+
+
+@pytest.mark.parametrize('args,message', [
+    (['--max-speed', '0'], 'argument --max-speed: expected a number > 0'),
+    (['--max-speed', '-1'], 'argument --max-speed: expected a number > 0'),
+    (['--max-speed', 'nan'], 'argument --max-speed: expected a finite number'),
+    (['--max-speed', '2', '--time-mode', 'realtime'], 'only in lockstep; this run is realtime'),
+])
+def test_a_bad_max_speed_is_refused_before_anything_starts(tmp_path, ros_env, args, message):
+    r = _fgs('run', SCENARIO, '--out', tmp_path / 'run', '--duration-s', '1', *args, env=ros_env)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
     assert 'Traceback' not in r.stderr and not (tmp_path / 'run').exists()
