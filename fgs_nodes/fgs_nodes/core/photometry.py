@@ -311,6 +311,13 @@ def psf_sigma_arcsec_of(p: Mapping[str, Any]) -> float:
     return _check("psf_sigma_arcsec", p["psf_sigma_arcsec"], low_open=True)
 
 
+def psf_and_aperture_px(p: Mapping[str, Any]) -> tuple[float, float]:
+    """The PSF's Gaussian sigma and the SNR aperture's radius on the detector [px] of a camera block."""
+    s_px = psf_sigma_arcsec_of(p) / p["pixel_scale_arcsec_per_px"]
+    k = _check("snr_aperture_radius_fwhm", p["snr_aperture_radius_fwhm"], low_open=True)
+    return s_px, k * FWHM_PER_SIGMA * s_px
+
+
 def frame_budget(p: Mapping[str, Any], *, flux_scale: float = 1.0) -> FrameBudget:
     """The photometric budget of one frame of a camera block (``fsc_camera`` keys, see :data:`PHOTOMETRIC_KEYS`).
 
@@ -341,9 +348,7 @@ def frame_budget(p: Mapping[str, Any], *, flux_scale: float = 1.0) -> FrameBudge
     sky = sky_electrons_per_px(p["sky_mag_per_arcsec2"], zp, area, tau, qe, scale, t)
     dark = _check("dark_current_e_per_s", p["dark_current_e_per_s"]) * t
     rn = _check("read_noise_e", p["read_noise_e"])
-    s_px = psf_sigma_arcsec_of(p) / scale
-    k = _check("snr_aperture_radius_fwhm", p["snr_aperture_radius_fwhm"], low_open=True)
-    r_px = k * FWHM_PER_SIGMA * s_px
+    s_px, r_px = psf_and_aperture_px(p)
     n_ap = n * (1.0 - math.exp(-r_px * r_px / (2.0 * s_px * s_px)))
     snr = snr_ccd(n_ap, math.pi * r_px * r_px, sky, dark, rn)
     b2 = sky + dark + rn * rn
@@ -379,16 +384,14 @@ def problems(p: Mapping[str, Any], *, rate: bool = True) -> list[tuple[str, str]
         return out
     # the SNR aperture on the detector: a pixel scale so fine (or a PSF so wide) that it spans more than the
     # detector is not a camera (and at the extreme its area overflows to inf, the budget to NaN)
-    k = p["snr_aperture_radius_fwhm"]
-    if k > 0:
-        r_px = k * FWHM_PER_SIGMA * psf_sigma_arcsec_of(p) / p["pixel_scale_arcsec_per_px"]
-        size = max(p["detector_width_px"], p["detector_height_px"])
-        if not 2.0 * r_px <= size:
-            out.append(("pixel_scale_arcsec_per_px",
-                        f"the SNR aperture's diameter of {2.0 * r_px:.6g} px (snr_aperture_radius_fwhm x the PSF's FWHM "
-                        f"of {FWHM_PER_SIGMA * psf_sigma_arcsec_of(p):.6g} arcsec / {p['pixel_scale_arcsec_per_px']!r} "
-                        f"arcsec/px) is larger than the {size} px detector: expected a coarser pixel scale"))
-            return out
+    _s_px, r_px = psf_and_aperture_px(p)
+    size = max(p["detector_width_px"], p["detector_height_px"])
+    if not 2.0 * r_px <= size:
+        out.append(("pixel_scale_arcsec_per_px",
+                    f"the SNR aperture's diameter of {2.0 * r_px:.6g} px (snr_aperture_radius_fwhm x the PSF's FWHM "
+                    f"of {FWHM_PER_SIGMA * psf_sigma_arcsec_of(p):.6g} arcsec / {p['pixel_scale_arcsec_per_px']!r} "
+                    f"arcsec/px) is larger than the {size} px detector: expected a coarser pixel scale"))
+        return out
     if rate:
         t_read = readout_time_s(p["roi_width_px"], p["roi_height_px"], p["pixel_rate_px_per_s"],
                                 p["readout_overhead_s"])
