@@ -162,9 +162,7 @@ def test_the_bridge_adds_the_requested_one_way_delay(ros_domain, other_domain, p
     # nothing lost, nothing duplicated on the reliable routes
     ping_route, pong_route = stats['routes'][0], stats['routes'][1]
     assert ping_route['dropped'] == pong_route['dropped'] == 0
-    # every ping received is forwarded, or at the stop still waits out its delay (once 1 of 324 at 2 ms)
-    assert ping_route['forwarded'] + ping_route['pending'] == ping_route['received'] >= n
-    assert ping_route['forwarded'] >= n and ping_route['pending'] <= 2, ping_route
+    assert ping_route['forwarded'] == ping_route['received'] >= n, ping_route
     if delay == 0.0:
         assert added < 2.0, f'bridge floor {added:.3f} ms'
     else:
