@@ -218,6 +218,32 @@ def test_a_route_both_ways_relays_each_message_once_and_never_loops(ros_domain, 
     assert b2a['received'] == b2a['forwarded'] == 0 and b2a['echoes'] == n
 
 
+def test_a_stopped_bridge_first_forwards_what_still_waits_out_its_delay(ros_domain, other_domain, procs):
+    from fgs_nodes.graph import ros_env
+    n, delay = 20, 3.0
+    br = procs.start([sys.executable, BRIDGE, '--domain-a', ros_domain, '--domain-b', other_domain,
+                      '--routes', json.dumps(ROUTES), '--delay', delay, '--stats-every', 0.05, '--timeout', 60],
+                     env=ros_env(ros_domain), name='link_bridge')
+    await_key(br, 'BRIDGE_READY', 15.0, fail_keys=())
+    listener = procs.start([sys.executable, PINGPONG, 'listen', '--prefix', PREFIX, '--expect', n, '--total', n,
+                            '--idle', 1.0, '--timeout', 25], env=ros_env(other_domain), name='listen')
+    await_key(listener, 'MATCHED', 15.0, fail_keys=())
+    burst = procs.start([sys.executable, PINGPONG, 'burst', '--prefix', PREFIX, '--n', n, '--gap', 0.001,
+                         '--match-timeout', 15, '--timeout', 25], env=ros_env(ros_domain), name='burst')
+    await_key(burst, 'BURST_DONE', 25.0, fail_keys=('MATCH_TIMEOUT',))
+
+    def all_queued():   # the latest counts: every message received, none forwarded yet (each waits 3 s)
+        lines = [x for x in br.stdout_lines() if x.startswith('BRIDGE_STATS ')]
+        r = json.loads(lines[-1].split(' ', 1)[1])['routes'][BURST_ROUTE] if lines else None
+        return r if r is not None and r['received'] == n else None
+    queued = wait_for(all_queued, 2.0, 'the bridge holding the whole burst')
+    assert queued['forwarded'] == 0 and queued['pending'] == n, queued
+    done = bridge_done(br)['routes'][BURST_ROUTE]   # SIGINT while every message still waits out its delay
+    got = await_key(listener, 'LISTEN_DONE', 10.0, fail_keys=())
+    assert done['received'] == done['forwarded'] == n and done['pending'] == 0, done
+    assert got['received'] == n and got['missing'] == [], got
+
+
 # ---------------------------------------------------------------- the namespace fixture itself
 
 UDP_RECV = ('import socket, sys; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind((sys.argv[1], 45999)); '

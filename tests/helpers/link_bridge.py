@@ -49,6 +49,10 @@ Output (stdout, flushed, ``KEYWORD {json}``)::
                   "echoes", "pending", "late_ms": {p50, p99, max, min}}]}   every --stats-every s
     BRIDGE_DONE  {...same...}                                 on SIGINT / SIGTERM / --timeout (before its teardown)
 
+On a signal or the timeout the bridge first drains: it waits (up to its longest delay + DRAIN_SLACK_S) until
+every message it accepted (received, not dropped) is forwarded, so the counts of BRIDGE_DONE are final
+(``forwarded == received - dropped`` on every route unless a message was lost inside the bridge).
+
 ``late_ms``: publish time minus due time (the scheduling error; negative = early, by at most the
 lead; at delay 0 it is the bridge's receive hop). ``lead_ms``: the scheduler's current lead.
 Loss other than ``drop``: none on reliable routes as long as the route's KEEP_LAST depth exceeds
@@ -83,6 +87,7 @@ DIRECTIONS = ('a2b', 'b2a', 'both')
 LEAD_STEP_NS = 20_000    # [ns] step of the scheduler's lead (median tracker of its wake-up lateness)
 LEAD_MAX_NS = 2_000_000  # [ns] the lead never exceeds 2 ms
 ECHO_TTL_S = 5.0  # [s] how long a published message is remembered for echo suppression ('both')
+DRAIN_SLACK_S = 1.0  # [s] how long past its longest delay the bridge waits, at its stop, for its queue to empty
 QOS_PRESETS = {
     'reliable': {'reliability': 'reliable', 'durability': 'volatile', 'history': 'keep_last', 'depth': 100},
     'best_effort': {'reliability': 'best_effort', 'durability': 'volatile', 'history': 'keep_last', 'depth': 50},
@@ -341,6 +346,17 @@ class LinkBridge:
         with self.lock:
             return {'lead_ms': self.lead_ns / 1e6, 'routes': [r.stats(r.queued) for r in self.routes]}
 
+    def drain(self, timeout_s: float) -> bool:
+        """Wait (polling, up to ``timeout_s``) until every accepted message is forwarded: none waits out its delay
+        in the queue, none is between a callback's count and its publish. True if drained."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self.lock:
+                done = all(r.forwarded + r.dropped >= r.received for r in self.routes)
+            if done or time.monotonic() >= deadline:
+                return done
+            time.sleep(0.001)
+
     def stop(self):
         with self.cond:
             self.stopping = True
@@ -411,6 +427,7 @@ def main(argv=None):
         if next_stats is not None and time.monotonic() >= next_stats:
             print('BRIDGE_STATS ' + json.dumps(bridge.stats()), flush=True)
             next_stats += a.stats_every
+    bridge.drain(max((r['delay'] for r in routes), default=0.0) + DRAIN_SLACK_S)
     # the final counts first, then the teardown (up to seconds when a context's shutdown waits on a spinning
     # executor): a reader of BRIDGE_DONE waits for the counts, not for rclpy to stop
     print('BRIDGE_DONE ' + json.dumps(bridge.stats()), flush=True)
