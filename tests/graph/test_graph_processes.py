@@ -54,12 +54,14 @@ def _start(tmp_path, bodies, events=None, lines=None, echo=False):
 def test_ros_env_defaults(monkeypatch):
     monkeypatch.delenv('RMW_IMPLEMENTATION', raising=False)
     monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    monkeypatch.delenv('OPENBLAS_NUM_THREADS', raising=False)
     monkeypatch.setenv('FGS_TEST_MARKER', 'kept')
     env = ros_env(17)
     assert env['ROS_DOMAIN_ID'] == '17'
     assert env['PYTHONUNBUFFERED'] == '1'
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert env['RMW_IMPLEMENTATION'] == 'rmw_fastrtps_cpp'
+    assert env['OPENBLAS_NUM_THREADS'] == '1'        # no BLAS thread pool per node process
     assert env['FGS_TEST_MARKER'] == 'kept'          # os.environ is the base
     assert 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ  # ... and is not changed
 
@@ -68,7 +70,9 @@ def test_ros_env_keeps_users_choice_and_extra_wins(monkeypatch):
     monkeypatch.setenv('RMW_IMPLEMENTATION', 'rmw_cyclonedds_cpp')
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
     monkeypatch.setenv('ROS_DOMAIN_ID', '99')
+    monkeypatch.setenv('OPENBLAS_NUM_THREADS', '2')
     env = ros_env(3, extra={'FGS_X': 5, 'PYTHONUNBUFFERED': '0'})
+    assert env['OPENBLAS_NUM_THREADS'] == '2'
     assert env['RMW_IMPLEMENTATION'] == 'rmw_cyclonedds_cpp'
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     assert env['ROS_DOMAIN_ID'] == '3'               # the run's id, not the shell's

@@ -47,8 +47,10 @@ def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
     dict
         A new dict (``os.environ`` is not changed): ``ROS_DOMAIN_ID``,
         ``PYTHONUNBUFFERED=1`` (output is line by line), and, unless already
-        set, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
-        ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``; with Fast DDS (and no
+        set, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
+        ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp`` and ``OPENBLAS_NUM_THREADS=1``
+        (a node's arrays are a few elements: a BLAS thread pool per process
+        only costs CPU at its start and around each fork); with Fast DDS (and no
         ``FASTRTPS_DEFAULT_PROFILES_FILE`` of the user's), the profile of
         :func:`fastdds_profile`.
     """
@@ -56,6 +58,7 @@ def ros_env(domain_id: int, *, extra: Optional[dict] = None) -> dict:
     env.update({'ROS_DOMAIN_ID': str(int(domain_id)), 'PYTHONUNBUFFERED': '1'})
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env.setdefault('OPENBLAS_NUM_THREADS', '1')
     env.update({k: str(v) for k, v in (extra or {}).items()})
     if env['RMW_IMPLEMENTATION'] == 'rmw_fastrtps_cpp' and not env.get(PROFILES_ENV):
         env[PROFILES_ENV] = str(fastdds_profile())
