@@ -27,6 +27,9 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted(p for p in (REPO_ROOT / "scenarios").glob("*.yaml") if p.name != "study_reference.yaml")
 DOCS = {p.stem: load_scenario(p).to_document() for p in SHIPPED}
 EXAMPLES = int(os.environ.get("FGS_FUZZ_EXAMPLES", "250"))  # more for a longer local search
+# the suite draws the same mutants every run (derandomized: a run's verdict does not depend on luck);
+# FGS_FUZZ_RANDOM=1 draws new ones each run, for a local search (with FGS_FUZZ_EXAMPLES=2000 or so)
+RANDOM = os.environ.get("FGS_FUZZ_RANDOM", "") not in ("", "0")
 MAX_STEPS = 2000  # valid mutants run this many steps at most (duration capped), to keep the test short
 
 ODD = st.one_of(
@@ -115,7 +118,8 @@ def _numbers(x, path="metrics"):
 
 
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                       HealthCheck.function_scoped_fixture])
+                                                                       HealthCheck.function_scoped_fixture],
+          **({} if RANDOM else {"derandomize": True, "database": None}))
 @given(mutant=mutants())
 def test_a_mutated_scenario_is_refused_clearly_or_runs_finite(tmp_path, mutant):
     text, (kind, block, key) = mutant
