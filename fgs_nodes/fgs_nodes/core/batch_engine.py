@@ -227,6 +227,9 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     in_cols = None if identity else (slice(cam_of[0], cam_of[0] + I) if cam_of == list(range(cam_of[0], cam_of[0] + I))
                                      else cam_of)    # the inputs' columns of the cameras' arrays
     mixed = any_multi or any_rigid
+    hv_all = False                                   # every hold valid (the masks' fast path)
+    all_b, all_bc = xp.ones(B, dtype=bool), xp.ones((B, C), dtype=bool)
+    is_r2 = (~(is_single | is_multi))[:, None]
 
     # the controller (core.control) on (B, 2) arrays, columns (tip, tilt) driven by (y, x): tilt =
     # -kp_x x - ki_x ix is (-kp_x) x + (-ki_x) ix to the bit, and (tilt > 0) == (x < 0) is (tilt > 0) == (-x > 0)
@@ -240,6 +243,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     neg_lim = -lim
     a_fsm = full2(c_arr(lambda c: 1.0 - math.exp(-dt / c.tau_s)))
     integ = cmd = u = xp.zeros((B, 2))              # integrators (y, x) [mm s], command and FSM (tip, tilt) [rad]
+    dt2 = xp.full((B, 2), dt)                        # the step at the state's shape (the same products)
 
     stats = RunStats([RunInfo.from_scenario(s) for s in scs], np.stack([p.science_mm for p in plants]), xp)
     n_traced = len(traced)
@@ -304,10 +308,13 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         due_blk = xp.asarray(grid(np.ones(hi - lo, bool), False, bool))
         noise_blk = xp.asarray(grid(ft.noise_px[lo:hi], 0.0, float))
         dup = lambda a: xp.asarray(np.repeat(a[..., None], 2, axis=-1))   # noqa: E731  (..., 2): once per coordinate
-        ok2_blk = dup(grid(ft.ok[lo:hi], False, bool))                                    # (T, B, C, 2)
+        # True where no frame is due (those entries are never held nor recorded): a step's validity all true then
+        # says every frame read out is valid
+        ok2_blk = dup(grid(ft.ok[lo:hi], True, bool))                                     # (T, B, C, 2)
         now_blk = grid(now_h[lo:hi], False, bool)
         now_blk = now_blk if identity else now_blk[:, :, cam_of]
         now2_blk = dup(now_blk)                                                           # (T, B, I, 2)
+        hold_blk = grid(to_hold[lo:hi], False, bool)                                      # (T, B, C): frames held
         if late_at:
             late_blk = xp.asarray(grid(late_h[lo:hi], False, bool))
             kpub_blk = xp.asarray(grid(ft.k_pub[lo:hi], 0, np.int64))
@@ -336,124 +343,192 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         if mixed:   # an input's weight where its hold is fresh (0 where stale), once per coordinate
             arg = -np.maximum(age_h[:, exp_cols], 0.0) / decay_h[exp_cols]
             w_h = np.where(is_single_h[None, :, None], onehot_h[None], wt_h * _libm_exp(arg)[:, exp_of])
-            wf2_blk = dup(np.where(fresh_h, w_h, 0.0))                                  # (T, B, I, 2)
+            wf_h = np.where(fresh_h, w_h, 0.0)
+            wf2_blk = dup(wf_h)                                                           # (T, B, I, 2)
+            # the steps at which every point has an input of weight > 0: with every hold valid, each point's
+            # Σw > 0 (a sum of non-negative numbers), so the estimate is used everywhere (no masks)
+            used_at = (wf_h > 0.0).any(axis=2).all(axis=1).tolist()
+            tot = wf_h[:, :, 0]
+            for i in range(1, I):   # Σw in the loop's order (with every hold valid, the loop's Σw)
+                tot = tot + wf_h[:, :, i]
+            tot2_blk = dup(tot)                                                           # (T, B, 2)
+        else:   # the active input fresh at every point: with every hold valid, the estimate is used everywhere
+            used_at = np.take_along_axis(fresh_h, act_h[None, :, None], axis=2).all(axis=(1, 2)).tolist()
         if trajectories:
             age_blk = xp.asarray(age_h)
-        fsm_blk, cmd_blk, rec = [], [], []
-        where, half = xp.where, cams.half    # looked up once (the loop's names)
+        where, minimum, maximum, half = xp.where, xp.minimum, xp.maximum, cams.half   # looked up once (the loop's)
         step_now = steps.step_now if steps is not None else None
-        for kk in range(T):
-            k = k0 + kk
-            # 3. cameras: the truth with the applied FSM state u_k where a shutter is open; read out where due
-            if open_at[k]:
-                if step_now is not None:
-                    xy = step_now(rays_k, kk, u)
-                    if rolls:
-                        xy = xp.concatenate([xy, roll_blk[kk]], axis=1)
-                else:
-                    xy = roll_blk[kk]
-                if perm is not None:
-                    xy = xy[:, perm]
-                if not cams.instantaneous:
-                    on = expo_blk[kk]
-                    sum_xy = xp.where(on[..., None], sum_xy + xy, sum_xy)
-                    n_samp = xp.where(on, n_samp + 1.0, n_samp)
-                if read_at[k]:
-                    if cams.instantaneous:
-                        mean = xy
+        # A block is first run optimistically where every hold is valid and the camera has no guider: every frame
+        # taken as valid and no command as clipped (the anti-wind-up's test left out), which the block's end checks
+        # for all its frames and commands at once; where a held frame is not valid or a command reaches its limit,
+        # the block is run again from its start with every test step by step (the state is arrays, never updated
+        # in place: the start's are kept by reference)
+        start = (held, hvalid2, hv_all, integ, cmd, u, sum_xy, n_samp, {q: list(v) for q, v in pending.items()},
+                 {q: len(v) for q, v in traj.items()})
+        for optimistic in ((True, False) if hv_all and not cams.guiding else (False,)):
+            if not optimistic:   # the block again from its start, with every test
+                held, hvalid2, hv_all, integ, cmd, u, sum_xy, n_samp, pend0, n_traj = start
+                pending = {q: list(v) for q, v in pend0.items()}
+                for q, n_ in n_traj.items():
+                    del traj[q][n_:]
+            fsm_blk, cmd_blk, rec = [], [], []
+            for kk in range(T):
+                k = k0 + kk
+                # 3. cameras: the truth with the applied FSM state u_k where a shutter is open; read out where due
+                if open_at[k]:
+                    if step_now is not None:
+                        xy = step_now(rays_k, kk, u)
+                        if rolls:
+                            xy = xp.concatenate([xy, roll_blk[kk]], axis=1)
                     else:
-                        due = due_blk[kk]
-                        mean = sum_xy / xp.where(due, n_samp, 1.0)[..., None]
-                        sum_xy = xp.where(due[..., None], 0.0, sum_xy)
-                        n_samp = xp.where(due, 0.0, n_samp)
-                    xy_px = mean / pix2 + noise_blk[kk]
-                    a_ = xp.abs(xy_px) <= half
-                    valid2 = (ok2_blk[kk] & a_) & a_[..., ::-1]      # (B, C, 2): ok, |x| and |y| within, per coordinate
-                    valid_f = valid2[..., 0]
-                    mode_f = None
-                    if cams.guiding:
-                        mode_f, valid_f = cams._guide(pub_blk[kk], valid_f, snr_blk[kk], flux_blk[kk], xy_px)
-                        valid2 = xp.stack([valid_f, valid_f], axis=-1)
-                    xy_mm = xy_px * pix2
-                    rec.append((kk, xy_px, valid_f, mode_f))
-                    # 3b. published at once (no latency): the zero-order hold of every input
-                    mm_in, v_in = (xy_mm, valid2) if in_cols is None else (xy_mm[:, in_cols], valid2[:, in_cols])
-                    now2 = now2_blk[kk]
-                    held = where(now2, mm_in, held)
-                    hvalid2 = where(now2, v_in, hvalid2)
-                    if k in late_at:   # read out now, published at a later step
-                        lb, lc = xp.nonzero(late_blk[kk])
-                        kp_ = np.asarray(kpub_blk[kk][lb, lc])
-                        for kpv in np.unique(kp_).tolist():
-                            j = kp_ == kpv
-                            pending.setdefault(kpv, []).append((lb[j], lc[j], xy_mm[lb[j], lc[j]],
-                                                                valid_f[lb[j], lc[j]]))
-            # 3b. (with a latency) the frames whose readout and processing are over by t_k, in readout order
-            if pending and k in pending:
-                got = pending.pop(k)
-                held, hvalid = _hold_latest(xp, held, hvalid2[..., 0], xp.concatenate([g[0] for g in got]),
-                                            xp.concatenate([g[1] for g in got]),
-                                            xp.concatenate([g[3] for g in got]),
-                                            xp.concatenate([g[2] for g in got]), slot_of, I)
-                hvalid2 = xp.stack([hvalid, hvalid], axis=-1)
-            # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
-            raw = total = None
-            if not mixed:   # the active input's hold (a where per input: cheaper than a gather)
-                usable = hvalid2[..., 0] & fresh_blk[kk]      # hvalid: false before an input's first frame
-                e, valid = held[:, 0], usable[:, 0]
-                for i in range(1, I):
-                    e, valid = where(act_is2[i], held[:, i], e), where(act_is[i], usable[:, i], valid)
-                e = where(valid[:, None], e, 0.0)                                           # (B, 2)
-                use = valid[:, None]         # e is finite: a point with a non-finite frame is run on the scalar engine
-            else:   # single as multi with the active input's weight 1 and the others' 0 (adds exact zeros); the
-                # weights, their sum and the test on it once per coordinate (B, I, 2), (B, 2): no broadcasting
-                raw2 = where(hvalid2, wf2_blk[kk], 0.0)     # hvalid: false before an input's first frame
-                wh = raw2 * held
-                total2, sxy = raw2[:, 0], wh[:, 0]
-                for i in range(1, I):
-                    total2 = total2 + raw2[:, i]
-                    sxy = sxy + wh[:, i]
-                use = total2 > 0.0
-                # Σw > 0 is at least the least subnormal: the maximum is Σw to the bit where used; where not, every
-                # weight is 0 and e is ±0, the scalar estimator's 0 (equal as numbers; the controller holds there)
-                e = sxy / xp.maximum(total2, TINY)
-                if trajectories or any_rigid:
-                    raw, total, valid = raw2[..., 0], total2[:, 0], use[:, 0]
-                if any_rigid:
-                    safe, ok = xp.where(valid, total, 1.0), valid
-                    rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)
-                    is_r = ~(is_single | is_multi)
-                    e = xp.where(is_r[:, None], rxy, e)
-            if trajectories:
-                _record_estimate(xp, traj, e, valid, age_blk[kk], act, is_single, raw, total,
-                                 (roll, roll_ok, ~(is_single | is_multi)) if any_rigid else None, B, I)
-            # 5. controller and FSM (core.control.pi_update, fsm_update)
-            fsm_blk.append(u)
-            if closed:
-                ey = e[:, ::-1]                                          # (y, x)
-                i_new = integ + ey * dt
-                c_new = kp * ey + ki * i_new
-                clip = xp.minimum(xp.maximum(c_new, neg_lim), lim)
-                if int(xp.count_nonzero(clip != c_new)):   # anti-wind-up: an axis clipped keeps its integrator
-                    wind = (xp.abs(c_new) > lim) & ((c_new > 0) == (ey * sgn > 0)) & (ey != 0.0)
-                    i_new = xp.where(wind, integ, i_new)
-                    c_new = xp.where(wind, kp * ey + ki * i_new, c_new)
-                    clip = xp.minimum(xp.maximum(c_new, neg_lim), lim)
-                integ = where(use, i_new, integ)
-                cmd = where(use, clip, cmd)
-                u = u + a_fsm * (cmd - u)
-            cmd_blk.append(cmd)
-            if trajectories:
-                traj["int"].append(integ[:, ::-1])
-            if progress is not None and (k + 1) >= next_report * K:
-                progress((k + 1) / K)
+                        xy = roll_blk[kk]
+                    if perm is not None:
+                        xy = xy[:, perm]
+                    if not cams.instantaneous:
+                        on = expo_blk[kk]
+                        sum_xy = xp.where(on[..., None], sum_xy + xy, sum_xy)
+                        n_samp = xp.where(on, n_samp + 1.0, n_samp)
+                    if read_at[k]:
+                        if cams.instantaneous:
+                            mean = xy
+                        else:
+                            due = due_blk[kk]
+                            mean = sum_xy / xp.where(due, n_samp, 1.0)[..., None]
+                            sum_xy = xp.where(due[..., None], 0.0, sum_xy)
+                            n_samp = xp.where(due, 0.0, n_samp)
+                        xy_px = mean / pix2 + noise_blk[kk]
+                        xy_mm = xy_px * pix2
+                        mode_f = None
+                        if optimistic:   # every frame valid (the block's end checks)
+                            valid_f = all_bc
+                            rec.append((kk, xy_px, None, None))
+                            held = where(now2_blk[kk], xy_mm if in_cols is None else xy_mm[:, in_cols], held)
+                        else:
+                            a_ = xp.abs(xy_px) <= half
+                            valid2 = (ok2_blk[kk] & a_) & a_[..., ::-1]   # (B, C, 2): ok, |x|, |y| within, per coordinate
+                            valid_f = valid2[..., 0]
+                            if cams.guiding:
+                                mode_f, valid_f = cams._guide(pub_blk[kk], valid_f, snr_blk[kk], flux_blk[kk], xy_px)
+                                valid2 = xp.stack([valid_f, valid_f], axis=-1)
+                            rec.append((kk, xy_px, valid_f, mode_f))
+                            # 3b. published at once (no latency): the zero-order hold of every input
+                            mm_in, v_in = (xy_mm, valid2) if in_cols is None else (xy_mm[:, in_cols], valid2[:, in_cols])
+                            now2 = now2_blk[kk]
+                            held = where(now2, mm_in, held)
+                            if not (hv_all and bool(v_in.all())):   # every hold valid, every frame too: all stay valid
+                                hvalid2 = where(now2, v_in, hvalid2)
+                                hv_all = bool(hvalid2.all())
+                        if k in late_at:   # read out now, published at a later step
+                            lb, lc = xp.nonzero(late_blk[kk])
+                            kp_ = np.asarray(kpub_blk[kk][lb, lc])
+                            for kpv in np.unique(kp_).tolist():
+                                j = kp_ == kpv
+                                pending.setdefault(kpv, []).append((lb[j], lc[j], xy_mm[lb[j], lc[j]],
+                                                                    valid_f[lb[j], lc[j]]))
+                # 3b. (with a latency) the frames whose readout and processing are over by t_k, in readout order
+                if pending and k in pending:
+                    got = pending.pop(k)
+                    held, hvalid = _hold_latest(xp, held, hvalid2[..., 0], xp.concatenate([g[0] for g in got]),
+                                                xp.concatenate([g[1] for g in got]),
+                                                xp.concatenate([g[3] for g in got]),
+                                                xp.concatenate([g[2] for g in got]), slot_of, I)
+                    hvalid2 = xp.stack([hvalid, hvalid], axis=-1)
+                    hv_all = bool(hvalid2.all())
+                # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
+                raw = total = None
+                every = hv_all and used_at[kk]   # the estimate used at every point: no masks (the same values)
+                if not mixed:   # the active input's hold (a where per input: cheaper than a gather)
+                    if every:
+                        e = held[:, 0]
+                        for i in range(1, I):
+                            e = where(act_is2[i], held[:, i], e)
+                        valid = use = all_b
+                    else:
+                        usable = hvalid2[..., 0] & fresh_blk[kk]      # hvalid: false before an input's first frame
+                        e, valid = held[:, 0], usable[:, 0]
+                        for i in range(1, I):
+                            e, valid = where(act_is2[i], held[:, i], e), where(act_is[i], usable[:, i], valid)
+                        e = where(valid[:, None], e, 0.0)                                           # (B, 2)
+                        use = valid[:, None]     # e is finite: a point with a non-finite frame is run on the scalar engine
+                elif every:   # every weight as made ahead, every Σw > 0 (so at least the least subnormal: no maximum)
+                    raw2 = wf2_blk[kk]
+                    wh = raw2 * held
+                    sxy = wh[:, 0]
+                    for i in range(1, I):
+                        sxy = sxy + wh[:, i]
+                    total2 = tot2_blk[kk]
+                    e = sxy / total2
+                    if trajectories or any_rigid:
+                        raw, total, valid = raw2[..., 0], total2[:, 0], all_b
+                    if any_rigid:
+                        rxy, roll, roll_ok = _rigid(xp, raw, total, total, valid, pos, held, corr, I)
+                        e = xp.where(is_r2, rxy, e)
+                else:   # single as multi with the active input's weight 1 and the others' 0 (adds exact zeros); the
+                    # weights, their sum and the test on it once per coordinate (B, I, 2), (B, 2): no broadcasting
+                    raw2 = where(hvalid2, wf2_blk[kk], 0.0)     # hvalid: false before an input's first frame
+                    wh = raw2 * held
+                    total2, sxy = raw2[:, 0], wh[:, 0]
+                    for i in range(1, I):
+                        total2 = total2 + raw2[:, i]
+                        sxy = sxy + wh[:, i]
+                    use = total2 > 0.0
+                    # Σw > 0 is at least the least subnormal: the maximum is Σw to the bit where used; where not, every
+                    # weight is 0 and e is ±0, the scalar estimator's 0 (equal as numbers; the controller holds there)
+                    e = sxy / xp.maximum(total2, TINY)
+                    if trajectories or any_rigid:
+                        raw, total, valid = raw2[..., 0], total2[:, 0], use[:, 0]
+                    if any_rigid:
+                        safe, ok = xp.where(valid, total, 1.0), valid
+                        rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)
+                        e = xp.where(is_r2, rxy, e)
+                if trajectories:
+                    _record_estimate(xp, traj, e, valid, age_blk[kk], act, is_single, raw, total,
+                                     (roll, roll_ok, ~(is_single | is_multi)) if any_rigid else None, B, I)
+                # 5. controller and FSM (core.control.pi_update, fsm_update)
+                fsm_blk.append(u)
+                if closed:
+                    ey = e[:, ::-1]                                          # (y, x)
+                    i_new = integ + ey * dt2
+                    c_new = kp * ey + ki * i_new
+                    clip = minimum(maximum(c_new, neg_lim), lim)
+                    if not optimistic and int(xp.count_nonzero(clip != c_new)):   # anti-wind-up: an axis clipped keeps its integrator
+                        wind = (xp.abs(c_new) > lim) & ((c_new > 0) == (ey * sgn > 0)) & (ey != 0.0)
+                        i_new = xp.where(wind, integ, i_new)
+                        c_new = xp.where(wind, kp * ey + ki * i_new, c_new)
+                        clip = xp.minimum(xp.maximum(c_new, neg_lim), lim)
+                    if every:
+                        integ, cmd = i_new, clip
+                    else:
+                        integ = where(use, i_new, integ)
+                        cmd = where(use, clip, cmd)
+                    u = u + a_fsm * (cmd - u)
+                cmd_blk.append(cmd)
+                if trajectories:
+                    traj["int"].append(integ[:, ::-1])
+
+            valid_blk = None
+            if optimistic:   # every held frame valid and no command at its limit: the block stands
+                rk = [r[0] for r in rec]
+                xyp = _stack_steps(np, [np.asarray(r[1]) for r in rec]) if rec else np.zeros((0, B, C, 2))
+                a_h = np.abs(xyp) <= np.asarray(half)
+                valid_blk = ((np.asarray(ok2_blk)[rk] & a_h) & a_h[..., ::-1])[..., 0]            # (R, B, C)
+                if np.any(hold_blk[rk] & ~valid_blk):
+                    continue
+                if closed and cmd_blk and np.any(np.abs(_stack_steps(np, [np.asarray(c_) for c_ in cmd_blk]))
+                                                 >= np.asarray(lim)):
+                    continue
+            break
+        if progress is not None and k1 >= next_report * K:
+            progress(k1 / K)
+            while next_report * K <= k1:
                 next_report += 0.1
         # the block's frames: the centroids the loop made, in the table's order (step, point, camera)
         if rec:
             rk = np.array([r[0] for r in rec])
             sel = np.asarray(due_blk)[rk]
             fr_xy[lo:hi] = _stack_steps(np, [np.asarray(r[1]) for r in rec])[sel]
-            fr_valid[lo:hi] = _stack_steps(np, [np.asarray(r[2]) for r in rec])[sel]
+            fr_valid[lo:hi] = (valid_blk if valid_blk is not None else
+                               _stack_steps(np, [np.asarray(r[2]) for r in rec]))[sel]
             if cams.guiding:
                 fr_mode[lo:hi] = _stack_steps(np, [np.asarray(r[3]) for r in rec])[sel]
         # the block's metrics: the cameras' truth and every focal-plane point traced with the applied FSM angles

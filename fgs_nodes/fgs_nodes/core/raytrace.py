@@ -138,7 +138,7 @@ class CameraStepTrace:
         rnp = (a3[0] + a3[1]) + a3[2]                                                      # r·n, p·n (2, N)
         r, rn = rays[1][k], rnp[0]
         sp_ = rays[2][k] - (rnp[1] / rn) * r     # p + s r, s = -(p·n) / (r·n): p - ((p·n) / (r·n)) r, the same bits
-        q = r - (2.0 * rn) * n
+        q = r - (rn + rn) * n                    # 2 (r·n) n: doubling is exact
         nfp = self.nfp_n
         num, den = (self.pfp_n - sp_) * nfp, q * nfp
         t = ((num[0] + num[1]) + num[2]) / ((den[0] + den[1]) + den[2])
