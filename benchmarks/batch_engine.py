@@ -8,7 +8,11 @@
    the work is small, the table and figure), wall time.
 3. ``fgs batch -n 100 --seed 1 --no-bags`` end to end, wall time; with ``--batch-scalar`` also the same command
    with ``--engine scalar`` and the two tables compared.
-4. A ``fgs batch`` Monte Carlo of ``--exposures`` (default 1000) SuperBIT exposures (random roll phases and
+4. ``kalman``: ``--kalman-points`` (default 48) points of ``scenarios/superbit_kalman.yaml`` (the gyro-aided
+   Kalman filter; seeds 1.., controller gain scales 0.8 to 1.2), in this process: the scalar engine on
+   ``--kalman-scalar-points`` of them, the batched engine on all in one batch; the ratio of points/s (CPU) and
+   every batched point's metrics against the scalar ones run.
+5. A ``fgs batch`` Monte Carlo of ``--exposures`` (default 1000) SuperBIT exposures (random roll phases and
    amplitudes, the study's histograms), in this process: the batched engine on all, the scalar path (run,
    record, read back, analyse: ``fgs batch --engine scalar``'s task) on the first ``--scalar-exposures``; the
    ratio of exposures/s per core, the rows of the exposures both ran compared (equal but for σ̄_sci's last
@@ -16,6 +20,7 @@
 
 Run:  . ros2_ws/env.sh && python benchmarks/batch_engine.py [--duration-s 300] [--scalar-points 4]
           [--exposures 1000] [--scalar-exposures 8] [--batch-scalar] [--skip-cli]
+          [--kalman-points 48] [--kalman-scalar-points 2]
 """
 from __future__ import annotations
 
@@ -71,6 +76,22 @@ def focal_plane(duration_s: float, n_scalar: int) -> None:
     worst = max(worst_rel(res.metrics[i], m) for i, m in zip(pick, scalar))
     s_rate, b_rate = n_scalar / sc_cpu, len(scs) / b_cpu
     print(f'focal-plane-size, {len(scs)} points of {duration_s:g} s, exact projection, one core:')
+    print(f'  scalar  {n_scalar} points: {sc_cpu:.2f} s CPU ({sw:.2f} s wall)  {s_rate:.3f} points/s')
+    print(f'  batched {len(scs)} points: {b_cpu:.2f} s CPU ({bw:.2f} s wall)  {b_rate:.3f} points/s')
+    print(f'  ratio {b_rate / s_rate:.1f}x (CPU); {(len(scs) / bw) / (n_scalar / sw):.1f}x (wall); '
+          f'metrics worst relative difference {worst:.1e}')
+
+
+def kalman(n_points: int, n_scalar: int, duration_s: float) -> None:
+    scs = [load_scenario(REPO / 'scenarios' / 'superbit_kalman.yaml',
+                         {'fsm_controller.gain_scale': 0.8 + 0.4 * i / max(n_points - 1, 1)}, duration_s=duration_s,
+                         seed=i + 1) for i in range(n_points)]
+    pick = np.linspace(0, len(scs) - 1, n_scalar).round().astype(int)
+    scalar, sw, sc_cpu = timed(lambda: [run(scs[i]).metrics() for i in pick])
+    res, bw, b_cpu = timed(lambda: run_batch(scs))
+    worst = max(worst_rel(res.metrics[i], m) for i, m in zip(pick, scalar))
+    s_rate, b_rate = n_scalar / sc_cpu, len(scs) / b_cpu
+    print(f'superbit_kalman, {len(scs)} points of {duration_s:g} s, one core:')
     print(f'  scalar  {n_scalar} points: {sc_cpu:.2f} s CPU ({sw:.2f} s wall)  {s_rate:.3f} points/s')
     print(f'  batched {len(scs)} points: {b_cpu:.2f} s CPU ({bw:.2f} s wall)  {b_rate:.3f} points/s')
     print(f'  ratio {b_rate / s_rate:.1f}x (CPU); {(len(scs) / bw) / (n_scalar / sw):.1f}x (wall); '
@@ -143,10 +164,14 @@ def main() -> None:
     ap.add_argument('--scalar-exposures', type=int, default=8, help='of them run on the scalar path too')
     ap.add_argument('--batch-scalar', action='store_true', help='also fgs batch -n 100 --engine scalar (about 100 s)')
     ap.add_argument('--skip-cli', action='store_true', help='skip the fgs sweep and fgs batch command lines')
+    ap.add_argument('--kalman-points', type=int, default=48, help='superbit_kalman points in the batch (0: skip)')
+    ap.add_argument('--kalman-scalar-points', type=int, default=2, help='of them run on the scalar engine')
     a = ap.parse_args()
     focal_plane(a.duration_s, a.scalar_points)
     if not a.skip_cli:
         cli_runs(a.batch_scalar)
+    if a.kalman_points:
+        kalman(a.kalman_points, a.kalman_scalar_points, a.duration_s)
     monte_carlo(a.exposures, a.scalar_exposures)
 
 

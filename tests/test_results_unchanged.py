@@ -4,7 +4,7 @@ floats that may round differently on another CPU, which agree to a stated tolera
 The file was written by ``python tools/golden_results.py --write``; its docstring says what it holds and
 which values may be asserted exactly across machines (integers, flags, strings, counts, the recorded
 messages' bytes but their floats, the cameras' time schedule) and which only to ``RTOL``/``ATOL`` (the
-floats that pass through BLAS/LAPACK: the ray trace, the rigid fit, the Kalman filter). A refactor must
+floats that pass through BLAS/LAPACK: the ray trace, the rigid fit, the Kalman filter's model). A refactor must
 leave it unchanged; a change meant to change results regenerates it and says so in its commit.
 """
 import importlib.util

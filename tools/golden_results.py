@@ -20,7 +20,7 @@ It holds (JSON floats round-trip exactly):
 What may be asserted exactly across machines (:func:`compare`)
 ---------------------------------------------------------------
 The closed loop's floating-point results go through BLAS/LAPACK (the ray trace's
-matrix products, the rigid fit, the Kalman filter's gains and covariances) and
+matrix products, the rigid fit, the Kalman filter's model) and
 through numpy's CPU-dispatched transcendental loops; OpenBLAS picks its kernels
 by CPU (DYNAMIC_ARCH), so those results round differently on another CPU. Every
 such float is compared to ``|now - golden| <= RTOL * |golden| + ATOL``:

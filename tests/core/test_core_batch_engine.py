@@ -142,7 +142,15 @@ def test_structure_and_what_the_batch_leaves_to_the_scalar_engine():
     assert structure_key(a) == structure_key(load_scenario(SCEN / "superbit_rigid.yaml", duration_s=1.0, seed=9))
     assert structure_key(a) != structure_key(load_scenario(SCEN / "superbit_single.yaml", duration_s=2.0))
     assert unsupported(a) is None
-    assert "kalman" in unsupported(load_scenario(SCEN / "superbit_kalman.yaml", duration_s=1.0))
+    kal = load_scenario(SCEN / "superbit_kalman.yaml", duration_s=1.0)
+    assert unsupported(kal) is None
+    assert structure_key(kal) != structure_key(load_scenario(SCEN / "superbit_multi.yaml", duration_s=1.0))
+    assert structure_key(kal) != structure_key(load_scenario(SCEN / "superbit_kalman.yaml", {"gyro.rate_hz": 150.0},
+                                                             duration_s=1.0))
+    assert structure_key(kal) != structure_key(load_scenario(SCEN / "superbit_kalman.yaml",
+                                                             {"estimator.gyro_aided": False}, duration_s=1.0))
+    assert structure_key(kal) == structure_key(load_scenario(SCEN / "superbit_kalman.yaml", {"fsc1.noise_px": 0.1},
+                                                             duration_s=1.0, seed=4))
     assert "dropout" in unsupported(load_scenario(SCEN / "superbit_single.yaml", {"fsc1.dropout_probability": 0.1},
                                                   duration_s=1.0))
     with pytest.raises(ValueError, match="structure"):
@@ -183,3 +191,59 @@ def test_blocks_checked_at_their_end_are_run_again_where_a_frame_is_not_valid_or
         else:
             c = scalar[0].cameras["fsc2"]
             assert not np.all(c.valid[(c.stamp_s > 12.0) & (c.stamp_s < 13.0)])
+
+
+def _same_as_scalar(scs):
+    batch = run_batch(scs, trajectories=True)
+    for sc, got, m in zip(scs, batch.results, batch.metrics):
+        want = run(sc)
+        assert_same_run(got, want)
+        assert_metrics_close(m, want.metrics())
+    return batch
+
+
+def test_kalman_gyro_aided_with_exposures_a_latency_and_a_lost_star():
+    """The gyro-aided Kalman filter per point (core.batch_kalman): frames whose exposure mid times lie steps in the
+    past (re-filtering), a camera with a latency, a lost star; each point's run is the scalar engine's to the bit."""
+    scs = [load_scenario(SCEN / "superbit_kalman.yaml", duration_s=3.0, seed=3),
+           load_scenario(SCEN / "superbit_kalman.yaml", {"fsc1.rate_hz": 11.0, "fsm_controller.gain_scale": 1.3,
+                                                         "gyro.noise_density_rad_per_s_per_sqrt_hz": 1e-5},
+                         duration_s=3.0, seed=4),
+           load_scenario(SCEN / "superbit_kalman.yaml", {"fsc2.processing_latency_s": 0.03, "fsc1.exposure_s": 0.05,
+                                                         "fsc2.exposure_s": 0.02}, duration_s=3.0, seed=5),
+           load_scenario(SCEN / "superbit_kalman.yaml", {
+               "fsc1.star_lost_intervals_s": [1.0, 2.0],
+               "estimator.kalman_translation_accel_mm_per_s2_per_sqrt_hz": 0.5}, duration_s=3.0, seed=6)]
+    batch = _same_as_scalar(scs)
+    c = batch.results[2].cameras["fsc2"]
+    assert np.all(c.step > np.round(c.stamp_s / scs[2].dt_s))    # published after the readout step
+    assert batch.results[0].estimate_valid[1:].all() and batch.results[0].roll_valid[1:].all()
+    assert len({m["sigma_sci_arcsec"] for m in batch.metrics}) == 4
+
+
+def test_kalman_between_gyro_samples_and_without_a_gyro():
+    """A 150 Hz gyro against the 0.01 s step (sample times between steps: a frame inside a sample's interval is
+    re-filtered when the sample arrives), and the constant-velocity filter (no gyro) with a star lost in no-frames
+    mode (a point's checkpoint stays behind while it has no frame); GigaBIT's three inputs on one side."""
+    _same_as_scalar([load_scenario(SCEN / "superbit_kalman.yaml", {"gyro.rate_hz": 150.0, "fsc2.exposure_s": 0.04,
+                                                                   "fsc1.processing_latency_s": 0.021},
+                                   duration_s=3.0, seed=s) for s in (1, 2)])
+    _same_as_scalar([load_scenario(SCEN / "superbit_kalman.yaml", {"estimator.gyro_aided": False,
+                                                                   "fsc2.exposure_s": 0.03}, duration_s=3.0, seed=1),
+                     load_scenario(SCEN / "superbit_kalman.yaml", {
+                         "estimator.gyro_aided": False, "fsc1.processing_latency_s": 0.05,
+                         "fsc2.star_lost_intervals_s": [1.0, 2.5], "fsc2.star_lost_mode": "no_frames"},
+                         duration_s=3.0, seed=3)])
+    _same_as_scalar([load_scenario(SCEN / "gigabit_asym_kalman.yaml", duration_s=2.0, seed=s) for s in (1, 2)])
+
+
+def test_kalman_with_guiding_modes():
+    """The guider's modes (frames invalid while acquiring or lost) feeding the filter."""
+    scs = [load_scenario(SCEN / "superbit_multi_guiding.yaml", {"estimator.mode": "kalman",
+                                                                "estimator.gyro_aided": False}, duration_s=8.0, seed=3),
+           load_scenario(SCEN / "superbit_multi_guiding.yaml", {
+               "estimator.mode": "kalman", "estimator.gyro_aided": False, "fsc2.guide_star_mag": 13.5,
+               "fsc1.jump_gate_px": 0.2}, duration_s=8.0, seed=4)]
+    batch = _same_as_scalar(scs)
+    modes = np.concatenate([c.mode for r in batch.results for c in r.cameras.values()])
+    assert set(modes.tolist()) == {0, 1, 2}    # every mode seen

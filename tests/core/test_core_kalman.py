@@ -189,3 +189,31 @@ def test_image_jacobians_are_the_fold_geometry(projection):
 def test_one_point_still_fixes_the_roll_column():
     sky, _, _ = KF.image_jacobians(OpticsParams(**SUPERBIT_OPTICS), [(0.0, 0.0)])
     assert sky[2, 2] == pytest.approx(-58.39, rel=1e-6)
+
+
+def test_the_batch_kernels_round_as_the_scalar_filter():
+    """predict_state, predict_covariance and update_xp on a batch (its axis last) give each point the bits of the
+    scalar filter's float arithmetic (_predict_py, _update_py), and so do the one-point wrappers predict and update."""
+    rng = np.random.default_rng(5)
+    B = 7
+    a = rng.standard_normal((B, 6, 6))
+    p = a @ np.swapaxes(a, 1, 2) * 1e-3
+    p = 0.5 * (p + np.swapaxes(p, 1, 2))
+    x, z, h = rng.standard_normal((B, 6)) * 1e-3, rng.standard_normal((B, 2)) * 1e-3, rng.standard_normal((B, 2, 3))
+    r, tau = 1e-8 * rng.random(B), 0.005 * rng.random(B)
+    q_c, q_g = rng.standard_normal((B, 3, 3)) * 1e-6, rng.standard_normal((B, 3, 3)) * 1e-7
+    m_g = rng.standard_normal((B, 3, 3))
+    rate = rng.standard_normal((B, 3)) * 1e-5
+    last = lambda v: np.moveaxis(v, 0, -1)   # noqa: E731
+    drift = KF.gyro_drift(last(m_g), last(rate))
+    xs, ps = KF.predict_state(np, last(x), tau, drift), KF.predict_covariance(np, last(q_c), last(q_g), last(p), tau)
+    xu, pu = KF.update_xp(np, last(x), last(p), last(z), last(h), r)
+    for b in range(B):
+        d = [(m[0] * rate[b, 0] + m[1] * rate[b, 1]) + m[2] * rate[b, 2] for m in m_g[b].tolist()]
+        assert drift[:, b].tolist() == d
+        xb, pb = KF._predict_py(q_c[b].tolist(), q_g[b].tolist(), x[b].tolist(), p[b].tolist(), float(tau[b]), d)
+        assert xs[:, b].tolist() == xb and ps[:, :, b].tolist() == pb
+        xb, pb = KF._update_py(x[b].tolist(), p[b].tolist(), z[b].tolist(), h[b].tolist(), float(r[b]))
+        assert xu[:, b].tolist() == xb and pu[:, :, b].tolist() == pb
+        x1, p1 = KF.update(x[b], p[b], z[b], h[b], float(r[b]))
+        assert x1.tolist() == xb and p1.tolist() == pb

@@ -2,7 +2,9 @@
 
 Every per-point state is an array with a leading batch axis: the attitude, the plant, the cameras'
 integration and readout, the guider's modes as a masked state machine, the estimator's holds and weights
-(single, multi and rigid in one batch, each point its own mode), the PI controller and the FSM. What does
+(single, multi and rigid in one batch, each point its own mode), the Kalman filter
+(:class:`.batch_kalman.KalmanBatch`: each point's filter, its events on slots shared by the batch), the PI
+controller and the FSM. What does
 not depend on the loop is made ahead for the whole run: every frame's schedule, draws and budget
 (:meth:`.batch_camera.CameraBatch.frames`), hence the held stamps, every input's age and weight, the steps
 at which a shutter is open or a frame is read out; a step then costs a few dozen array operations, the
@@ -16,7 +18,10 @@ numpy dispatches where the CPU has it, is an ulp off for about 5 % of arguments)
 with the same held stamps and decay.
 
 Points of one batch share their structure (:func:`structure_key`: step, steps, cameras and roles,
-estimator inputs, projection, whether the loop is closed); parameters, seeds and disturbances differ.
+estimator inputs, projection, whether the loop is closed, whether the estimator is ``kalman`` and then whether
+gyro-aided and the gyro's rate); parameters, seeds and disturbances differ. The Kalman filter's arithmetic is
+written out elementwise, in the scalar filter's order, with no BLAS or LAPACK in either
+(:mod:`fgs_nodes.core.kalman`), so a kalman point's loop is the scalar engine's to the bit too.
 
 The metrics are taken on the fly (:mod:`.batch_stats`): blocks of steps are traced for every focal-plane
 point (:class:`.raytrace.FieldTrace`) and folded into running sums, so memory does not grow with the
@@ -26,8 +31,8 @@ displacement) and the sums run block by block, not over the whole run as ``numpy
 ``trajectories=True`` the batch also returns each point's full :class:`~fgs_nodes.core.engine.Result`,
 whose metrics are the scalar engine's to the bit (small batches).
 
-What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): the
-``kalman`` estimator, cameras with dropouts, a recorded attitude series and a roll actuator.
+What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): cameras
+with dropouts, a recorded attitude series and a roll actuator.
 Frames of cameras with a latency wait until their publication step. A point whose input camera makes a
 non-finite centroid (which the hold skips, so its age is not the schedule's) is run on the scalar engine.
 The array module is looked up once (``xp``, default numpy) and the loop uses only the numpy API, no
@@ -53,7 +58,7 @@ from .metrics import RunInfo
 from .model import camera_params, controller_params, disturbance_modes, estimator_params, plant_model
 from .scenario import Scenario
 
-HOLD_MODES = ("single", "multi", "rigid")
+MODES = ("single", "multi", "rigid", "kalman")
 BLOCK_ELEMENTS = 1 << 18   # a block of steps holds about this many (step, point, camera) rays
 FIELD_ELEMENTS = 1 << 15   # the metrics trace this many (step, point, star) at a time
 TINY = 5e-324              # the least positive (subnormal) float
@@ -61,19 +66,34 @@ TINY = 5e-324              # the least positive (subnormal) float
 
 def structure_key(sc: Scenario) -> tuple:
     """What the points of one batch share: step, steps, cameras and which are roll sensors, estimator inputs,
-    projection, science layout, loop closed (the estimator mode may differ between single, multi and rigid)."""
+    projection, science layout, loop closed, whether the estimator is ``kalman`` and then whether gyro-aided and
+    the gyro's rate (the estimator mode may differ between single, multi and rigid)."""
     est = sc.nodes["estimator"]
-    return (sc.dt_s, sc.n_steps, tuple(sc.cameras), tuple(sc.nodes[c]["role"] == "roll_sensor" for c in sc.cameras),
+    return (sc.dt_s, sc.n_steps, _kalman_key(sc), tuple(sc.cameras),
+            tuple(sc.nodes[c]["role"] == "roll_sensor" for c in sc.cameras),
             tuple(est["inputs"]), sc.nodes["optics_plant"]["projection"], bool(sc.settings["loop_closed"]),
             len(sc.nodes["optics_plant"].get("science_x_mm") or ()) if sc.nodes["optics_plant"]["science_layout"]
             == "custom" else sc.nodes["optics_plant"]["science_layout"])
+
+
+def _kalman_key(sc: Scenario) -> tuple:
+    est = sc.nodes["estimator"]
+    if est["mode"] != "kalman":
+        return ()
+    from .kalman import KalmanParams
+    aided = KalmanParams.from_params(dict(est)).gyro_aided
+    gyro = sc.nodes.get("gyro")
+    if not aided or gyro is None:
+        return ("kalman", aided, None)
+    from .gyro import GyroParams
+    return ("kalman", aided, GyroParams.from_params(dict(gyro)).rate_hz)
 
 
 def unsupported(sc: Scenario, cameras: Sequence | None = None) -> str | None:
     """Why the batch cannot run ``sc`` as the scalar engine does (None: it can); ``cameras`` its
     :func:`~fgs_nodes.core.model.camera_params` if made already."""
     mode = sc.nodes["estimator"]["mode"]
-    if mode not in HOLD_MODES:
+    if mode not in MODES:
         return f"estimator mode {mode}"
     if sc.nodes["disturbance"].get("attitude_csv"):
         return "a recorded attitude series"
@@ -230,6 +250,10 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     hv_all = False                                   # every hold valid (the masks' fast path)
     all_b, all_bc = xp.ones(B, dtype=bool), xp.ones((B, C), dtype=bool)
     is_r2 = (~(is_single | is_multi))[:, None]
+    kal = _kalman_batch(scs, B, K, dt, xp) if eps_[0].mode == "kalman" else None
+    if kal is not None:   # the filters' fixed inputs: 1 / r per input, whether the usable inputs observe the roll
+        inv_r = xp.asarray(1.0 / kal.r)
+        roll_obs = _roll_observable(eps_, I)
 
     # the controller (core.control) on (B, 2) arrays, columns (tip, tilt) driven by (y, x): tilt =
     # -kp_x x - ki_x ix is (-kp_x) x + (-ki_x) ix to the bit, and (tilt > 0) == (x < 0) is (tilt > 0) == (-x > 0)
@@ -270,6 +294,19 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         np.add.at(d, ft.k_read + 1, -1)
         open_at = np.cumsum(d)[:K + 1] > 0
     read_at, open_at = read_at.tolist(), open_at.tolist()
+    if kal is not None:   # the frames the filters get (valid ones, checked in the loop) by publication step, in
+        # core.kalman.frame_order per point (latency, exposure longest first, input, frame sequence)
+        # a frame's exposure as the scalar camera stamps it (core.camera.read_out: readout time minus the first
+        # sample's, 0 for the first frame of a run), its first step as the filter takes it (KalmanFilter.add_frames)
+        f_exp = np.maximum(ft.k_read * dt - ft.k_open * dt, 0.0)
+        kf_ks = ft.k_read - np.rint(f_exp / dt).astype(np.int64)
+        kf_idx = np.flatnonzero(to_hold)
+        kf_idx = kf_idx[np.lexsort((ft.seq[kf_idx], f_slot[kf_idx], -f_exp[kf_idx],
+                                    ft.k_read[kf_idx] - ft.k_pub[kf_idx], ft.b[kf_idx], ft.k_pub[kf_idx]))]
+        kf_lo = np.searchsorted(ft.k_pub[kf_idx], np.arange(K + 1))
+        kf_tm = np.rint(0.5 * (kf_ks + ft.k_read).astype(float) * dt * 1e9).astype(np.int64)   # timebase.ns_from_s
+        read_lo = np.searchsorted(ft.k_read, np.arange(K + 1))
+        kf_xy, kf_valid = np.zeros((F, 2)), np.zeros(F, dtype=bool)   # each frame's centroid [mm] and validity
     late_at = set(ft.k_read[late_h].tolist())
     hold_order = np.argsort(ft.k_pub[to_hold], kind="stable")
     hold_k = ft.k_pub[to_hold][hold_order]
@@ -365,7 +402,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         # in place: the start's are kept by reference)
         start = (held, hvalid2, hv_all, integ, cmd, u, sum_xy, n_samp, {q: list(v) for q, v in pending.items()},
                  {q: len(v) for q, v in traj.items()})
-        for optimistic in ((True, False) if hv_all and not cams.guiding else (False,)):
+        for optimistic in ((True, False) if hv_all and not cams.guiding and kal is None else (False,)):
             if not optimistic:   # the block again from its start, with every test
                 held, hvalid2, hv_all, integ, cmd, u, sum_xy, n_samp, pend0, n_traj = start
                 pending = {q: list(v) for q, v in pend0.items()}
@@ -411,6 +448,10 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                                 mode_f, valid_f = cams._guide(pub_blk[kk], valid_f, snr_blk[kk], flux_blk[kk], xy_px)
                                 valid2 = xp.stack([valid_f, valid_f], axis=-1)
                             rec.append((kk, xy_px, valid_f, mode_f))
+                            if kal is not None:
+                                r0, r1 = read_lo[k], read_lo[k + 1]
+                                kf_xy[r0:r1] = np.asarray(xy_mm)[ft.b[r0:r1], ft.c[r0:r1]]
+                                kf_valid[r0:r1] = np.asarray(valid_f)[ft.b[r0:r1], ft.c[r0:r1]]
                             # 3b. published at once (no latency): the zero-order hold of every input
                             mm_in, v_in = (xy_mm, valid2) if in_cols is None else (xy_mm[:, in_cols], valid2[:, in_cols])
                             now2 = now2_blk[kk]
@@ -436,8 +477,28 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                     hv_all = bool(hvalid2.all())
                 # 4. estimator (core.estimator: estimate_single, age_weights, estimate_multi, rigid_fit)
                 raw = total = None
-                every = hv_all and used_at[kk]   # the estimate used at every point: no masks (the same values)
-                if not mixed:   # the active input's hold (a where per input: cheaper than a gather)
+                every = kal is None and hv_all and used_at[kk]   # the estimate used at every point: no masks
+                if kal is not None:   # core.estimator.estimate_kalman: the filters' estimate where an input is usable
+                    usable = hvalid2[..., 0] & fresh_blk[kk]
+                    sel = kf_idx[kf_lo[k]:kf_lo[k + 1]]
+                    sel = sel[kf_valid[sel]]
+                    e, roll_k, upd = kal.step(k, u, ft.b[sel], f_slot[sel], kf_xy[sel], kf_ks[sel], ft.k_read[sel],
+                                              kf_tm[sel])
+                    info = where(usable, inv_r, 0.0)
+                    total = info[:, 0]
+                    for i in range(1, I):
+                        total = total + info[:, i]
+                    valid = (total > 0.0) & xp.asarray(upd)
+                    e = where(valid[:, None], e, 0.0)
+                    use = valid[:, None]
+                    if trajectories:
+                        code = np.asarray(usable).astype(np.int64) @ (1 << np.arange(I))
+                        rv = valid & xp.asarray(roll_obs[np.arange(B), code])
+                        w = where(valid[:, None], info / xp.where(valid, total, 1.0)[:, None], 0.0)
+                        for key, v in (("est", e), ("valid", valid), ("w", w), ("age", age_blk[kk]),
+                                       ("roll", where(valid, roll_k, 0.0)), ("rv", rv)):
+                            traj[key].append(v)
+                elif not mixed:   # the active input's hold (a where per input: cheaper than a gather)
                     if every:
                         e = held[:, 0]
                         for i in range(1, I):
@@ -481,7 +542,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                         safe, ok = xp.where(valid, total, 1.0), valid
                         rxy, roll, roll_ok = _rigid(xp, raw, total, safe, ok, pos, held, corr, I)
                         e = xp.where(is_r2, rxy, e)
-                if trajectories:
+                if trajectories and kal is None:
                     _record_estimate(xp, traj, e, valid, age_blk[kk], act, is_single, raw, total,
                                      (roll, roll_ok, ~(is_single | is_multi)) if any_rigid else None, B, I)
                 # 5. controller and FSM (core.control.pi_update, fsm_update)
@@ -565,6 +626,34 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             if results is not None:
                 results[b] = r
     return BatchResult(scs, metrics, records, results, time.perf_counter() - wall0)
+
+
+def _kalman_batch(scs, B, K, dt, xp):
+    """The batch's Kalman filters (:class:`.batch_kalman.KalmanBatch`): each point's model and measured gyro rates."""
+    from .batch_kalman import KalmanBatch
+    from .model import kalman_filter, scenario_gyro_series
+    models = [kalman_filter(s).model for s in scs]
+    rates = None
+    if models[0].gyro is not None:
+        for b, s in enumerate(scs):
+            r = scenario_gyro_series(s).rate_rad_s
+            if rates is None:
+                rates = np.empty((len(r), B, 3))
+            rates[:, b] = r
+    return KalmanBatch(models, rates, dt, xp)
+
+
+def _roll_observable(eps_, I) -> np.ndarray:
+    """(B, 2^I): whether the usable inputs (bit i: input i) observe the roll, as
+    :func:`fgs_nodes.core.estimator.estimate_kalman` decides it (two or more at distinct positions)."""
+    out = np.zeros((len(eps_), 1 << I), dtype=bool)
+    for b, ep in enumerate(eps_):
+        for code in range(1, 1 << I):
+            pts = [p for i, p in enumerate(ep.positions_mm) if code >> i & 1]
+            mx, my = sum(p[0] for p in pts) / len(pts), sum(p[1] for p in pts) / len(pts)
+            spread2 = sum((p[0] - mx) ** 2 + (p[1] - my) ** 2 for p in pts) / len(pts)
+            out[b, code] = spread2 > MIN_SPREAD_MM ** 2
+    return out
 
 
 def _distinct_modes(modes) -> tuple[list, np.ndarray]:

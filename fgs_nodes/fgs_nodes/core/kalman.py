@@ -71,9 +71,16 @@ state extrapolated from the latest event with the held gyro rate), which the con
 zero, like ``rigid``; the roll estimate is ``ŝ_ω`` (the gondola's image roll; the FSM, nearly a
 translation, is not in it).
 
-Everything here is plain numpy on a mutable :class:`KalmanFilter` object with no I/O; the engine and
-the estimator node feed it the same calls in the same order (per step: the step's gyro samples, the
-step's FSM state, the step's frames sorted by :func:`frame_order`), so they agree to the bit.
+Everything here is a mutable :class:`KalmanFilter` object with no I/O; the engine and the estimator node
+feed it the same calls in the same order (per step: the step's gyro samples, the step's FSM state, the
+step's frames sorted by :func:`frame_order`), so they agree to the bit. Its arithmetic (prediction,
+update, the gyro's image rate, the output) is written out as sums of elementwise terms in a fixed order,
+no BLAS or LAPACK: on Python floats in the filter (:func:`_predict_py`, :func:`_update_py`, a few times
+faster than numpy on 6 × 6 arrays), on arrays with a trailing batch axis in :func:`predict_state`,
+:func:`predict_covariance` and :func:`update_xp`, the same operations in the same order, which the batched
+engine's filters use (:mod:`fgs_nodes.core.batch_kalman`); so the batched engine's kalman points agree
+with the engine to the bit as well, on every CPU. The update inverts the 2 × 2 innovation covariance by
+its adjugate and applies the Joseph form as two rank-2 corrections (:func:`update_xp`).
 """
 from __future__ import annotations
 
@@ -304,45 +311,149 @@ def process_noise(model: KalmanModel, tau_s: float) -> NDArray[np.float64]:
     return q
 
 
+def _swap(xp, a):
+    return xp.swapaxes(a, 0, 1)
+
+
+# The filter's arithmetic on arrays whose trailing axes are a batch of points (x (6, ...), P (6, 6, ...)): every
+# product written out as sums of elementwise terms in a fixed order (no BLAS, no LAPACK), so each point of a batch
+# rounds as one point does, on every CPU; _predict_py and _update_py do the same operations on floats for one point.
+# The batch axis last keeps numpy's inner loops long.
+
+def gyro_drift(image_per_body, rate_rad_s):
+    """``M_g ω̃`` (3, ...): the image motion rate a gyro rate explains, ``image_per_body`` (3, 3, ...) times
+    ``rate_rad_s`` (3, ...)."""
+    m, w = image_per_body, rate_rad_s
+    return m[:, 0] * w[0] + m[:, 1] * w[1] + m[:, 2] * w[2]
+
+
+def predict_state(xp, x, tau_s, drift):
+    """The state part of :func:`predict`: ``x`` (6, ...) by ``tau_s`` (...) [s] with ``drift = M_g ω̃`` (3, ...)
+    (None: no gyro)."""
+    v = x[3:]
+    d = v if drift is None else v + drift
+    return xp.concatenate([x[:3] + tau_s * d, v], axis=0)
+
+
+def predict_covariance(xp, q_c, q_gyro, p, tau_s):
+    """The covariance part of :func:`predict`: ``F P Fᵀ + Q(τ)`` symmetrised, ``p`` (6, 6, ...), ``q_c`` and
+    ``q_gyro`` (3, 3, ...), ``tau_s`` (...) [s]."""
+    tt = tau_s
+    a, b, c = p[:3, :3], p[:3, 3:], p[3:, 3:]
+    t2 = tt * tt
+    bc = b + tt * c
+    qb = q_c * (t2 / 2.0)
+    top = xp.concatenate([a + tt * (b + _swap(xp, b)) + t2 * c + (q_c * (t2 * tt / 3.0) + q_gyro * t2), bc + qb],
+                         axis=1)
+    bottom = xp.concatenate([_swap(xp, bc) + qb, c + q_c * tt], axis=1)
+    out = xp.concatenate([top, bottom], axis=0)
+    return 0.5 * (out + _swap(xp, out))
+
+
+def update_xp(xp, x, p, z, h_pos, r):
+    """:func:`update` over trailing batch axes: ``x`` (6, ...), ``p`` (6, 6, ...), ``z`` (2, ...), ``h_pos``
+    (2, 3, ...), ``r`` (...): ``K = P Hᵀ S⁻¹`` with the 2 × 2 ``S`` inverted by its adjugate, then the Joseph form
+    ``A P Aᵀ + r K Kᵀ`` (``A = I − K H``) as two rank-2 corrections, ``AP = P − K (HP)`` and
+    ``AP Aᵀ = AP − (AP Hᵀ) Kᵀ``."""
+    h = h_pos
+    hr = (h[None, :, 0], h[None, :, 1], h[None, :, 2])                     # (1, 2, ...) each
+    pht = p[:, 0:1] * hr[0] + p[:, 1:2] * hr[1] + p[:, 2:3] * hr[2]         # (6, 2, ...): P Hᵀ
+    s = h[:, 0:1] * pht[None, 0] + h[:, 1:2] * pht[None, 1] + h[:, 2:3] * pht[None, 2]   # (2, 2, ...)
+    s00, s11 = s[0, 0] + r, s[1, 1] + r
+    s01, s10 = s[0, 1], s[1, 0]
+    det = s00 * s11 - s01 * s10
+    p0, p1 = pht[:, 0], pht[:, 1]                                           # (6, ...): P Hᵀ's columns, HP's rows
+    k0 = (p0 * s11 - p1 * s10) / det
+    k1 = (p1 * s00 - p0 * s01) / det
+    inn = z - (h[:, 0] * x[0] + h[:, 1] * x[1] + h[:, 2] * x[2])
+    x = x + (k0 * inn[0] + k1 * inn[1])
+    k0c, k1c, k0r, k1r = k0[:, None], k1[:, None], k0[None], k1[None]
+    ap = p - (k0c * p0[None] + k1c * p1[None])
+    aph = ap[:, 0:1] * hr[0] + ap[:, 1:2] * hr[1] + ap[:, 2:3] * hr[2]      # (6, 2, ...)
+    apa = ap - (aph[:, 0:1] * k0r + aph[:, 1:2] * k1r)
+    out = apa + r * (k0c * k0r + k1c * k1r)
+    return x, 0.5 * (out + _swap(xp, out))
+
+
+def correction_error(h_c, fsm_c, x, u):
+    """``H_c ŝ + B_c u`` (2, ...) [mm]: the image error at the correction point, ``h_c`` (2, 3, ...), ``fsm_c``
+    (2, 2, ...), the state ``x`` (6, ...), the FSM angles ``u`` (2, ...) [rad]."""
+    return (h_c[:, 0] * x[0] + h_c[:, 1] * x[1] + h_c[:, 2] * x[2]) + (fsm_c[:, 0] * u[0] + fsm_c[:, 1] * u[1])
+
+
+def fsm_part(fsm, u):
+    """``B u`` (2, ...) [mm]: an input's image motion from the FSM angles ``u`` (2, ...), ``fsm`` (2, 2, ...)."""
+    return fsm[:, 0] * u[0] + fsm[:, 1] * u[1]
+
+
 def predict(model: KalmanModel, x: NDArray[np.float64], p: NDArray[np.float64], tau_s: float,
             rate_rad_s: NDArray[np.float64] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Propagate ``(x, P)`` by ``τ`` [s] with the gyro rate ``rate_rad_s`` (3,) held over it (None: no gyro)."""
-    x = x.copy()
-    drift = x[3:] if rate_rad_s is None else x[3:] + model.image_per_body @ rate_rad_s
-    x[:3] += tau_s * drift
-    a, b, c = p[:3, :3], p[:3, 3:], p[3:, 3:]
-    out = np.empty((NX, NX))
-    out[:3, :3] = a + tau_s * (b + b.T) + (tau_s * tau_s) * c
-    out[:3, 3:] = b + tau_s * c
-    out[3:, :3] = out[:3, 3:].T
-    out[3:, 3:] = c
-    out += process_noise(model, tau_s)
-    return x, 0.5 * (out + out.T)
+    tau = np.asarray(float(tau_s))
+    drift = None if rate_rad_s is None else gyro_drift(model.image_per_body, np.asarray(rate_rad_s, float))
+    return predict_state(np, np.asarray(x, float), tau, drift), predict_covariance(np, model.q_c, model.q_gyro,
+                                                                                   np.asarray(p, float), tau)
 
 
 def update(x: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64], h_pos: NDArray[np.float64],
            r: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Measurement update (Joseph form) with ``z = [H_pos, 0] x + v``, ``v ~ N(0, r I)``.
+    """Measurement update (Joseph form) with ``z = [H_pos, 0] x + v``, ``v ~ N(0, r I)`` (:func:`update_xp`).
 
     Parameters
     ----------
     x, p : ndarray, shapes (6,), (6, 6)
-    z : ndarray, shape (m,)
-    h_pos : ndarray, shape (m, 3)
+    z : ndarray, shape (2,)
+    h_pos : ndarray, shape (2, 3)
         The measurement matrix's position block (the rates are not measured).
     r : float
         Variance of each component of ``v``.
     """
-    m = len(z)
-    h = np.zeros((m, NX))
-    h[:, :3] = h_pos
-    pht = p @ h.T
-    s = h @ pht + r * np.eye(m)
-    k = np.linalg.solve(s, pht.T).T
-    x = x + k @ (z - h @ x)
-    a = np.eye(NX) - k @ h
-    p = a @ p @ a.T + r * (k @ k.T)
-    return x, 0.5 * (p + p.T)
+    return update_xp(np, np.asarray(x, float), np.asarray(p, float), np.asarray(z, float), np.asarray(h_pos, float),
+                     np.asarray(float(r)))
+
+
+def _predict_py(qc, qg, x, p, tau, drift):
+    """:func:`predict_state` and :func:`predict_covariance` of one point on Python floats (lists): the same operations
+    in the same order, hence the same bits, several times faster than numpy on 6 × 6 arrays."""
+    v = x[3:]
+    d = v if drift is None else [v[0] + drift[0], v[1] + drift[1], v[2] + drift[2]]
+    xn = [x[0] + tau * d[0], x[1] + tau * d[1], x[2] + tau * d[2], v[0], v[1], v[2]]
+    t2 = tau * tau
+    t3 = t2 * tau / 3.0
+    h2 = t2 / 2.0
+    out = [[0.0] * 6 for _ in range(6)]
+    for i in range(3):
+        pi, pc, qci, qgi = p[i], p[3 + i], qc[i], qg[i]
+        oi, oc = out[i], out[3 + i]
+        for j in range(3):
+            oi[j] = pi[j] + tau * (pi[3 + j] + p[j][3 + i]) + t2 * pc[3 + j] + (qci[j] * t3 + qgi[j] * t2)
+            oi[3 + j] = pi[3 + j] + tau * pc[3 + j] + qci[j] * h2
+            oc[j] = p[j][3 + i] + tau * p[3 + j][3 + i] + qci[j] * h2
+            oc[3 + j] = pc[3 + j] + qci[j] * tau
+    return xn, [[0.5 * (out[i][j] + out[j][i]) for j in range(6)] for i in range(6)]
+
+
+def _update_py(x, p, z, h, r):
+    """:func:`update_xp` of one point on Python floats (lists): the same operations in the same order."""
+    h0, h1 = h
+    pht = [((pa[0] * h0[0] + pa[1] * h0[1]) + pa[2] * h0[2], (pa[0] * h1[0] + pa[1] * h1[1]) + pa[2] * h1[2])
+           for pa in p]
+    s00 = (h0[0] * pht[0][0] + h0[1] * pht[1][0]) + h0[2] * pht[2][0] + r
+    s01 = (h0[0] * pht[0][1] + h0[1] * pht[1][1]) + h0[2] * pht[2][1]
+    s10 = (h1[0] * pht[0][0] + h1[1] * pht[1][0]) + h1[2] * pht[2][0]
+    s11 = (h1[0] * pht[0][1] + h1[1] * pht[1][1]) + h1[2] * pht[2][1] + r
+    det = s00 * s11 - s01 * s10
+    k0 = [(a * s11 - b * s10) / det for a, b in pht]
+    k1 = [(b * s00 - a * s01) / det for a, b in pht]
+    i0 = z[0] - ((h0[0] * x[0] + h0[1] * x[1]) + h0[2] * x[2])
+    i1 = z[1] - ((h1[0] * x[0] + h1[1] * x[1]) + h1[2] * x[2])
+    xn = [x[a] + (k0[a] * i0 + k1[a] * i1) for a in range(6)]
+    ap = [[p[a][b] - (k0[a] * pht[b][0] + k1[a] * pht[b][1]) for b in range(6)] for a in range(6)]
+    aph = [((r_[0] * h0[0] + r_[1] * h0[1]) + r_[2] * h0[2], (r_[0] * h1[0] + r_[1] * h1[1]) + r_[2] * h1[2])
+           for r_ in ap]
+    out = [[ap[a][b] - (aph[a][0] * k0[b] + aph[a][1] * k1[b]) + r * (k0[a] * k0[b] + k1[a] * k1[b])
+            for b in range(6)] for a in range(6)]
+    return xn, [[0.5 * (out[a][b] + out[b][a]) for b in range(6)] for a in range(6)]
 
 
 class Frame(NamedTuple):
@@ -376,11 +487,14 @@ class KalmanFilter:
 
     def __init__(self, model: KalmanModel):
         self.model = model
-        self._cp = (0, np.zeros(NX), model.p0.copy())   # checkpoint (t_ns, x, P)
+        # the state as Python floats: x a list of 6, P a list of 6 rows (_predict_py, _update_py)
+        self._cp = (0, [0.0] * NX, model.p0.tolist())    # checkpoint (t_ns, x, P)
         self._keys: list[tuple] = []                     # events after it: (t_ns, kind, seq)
         self._events: list[tuple] = []                   # payloads: gyro -> (), measurement -> (z, H_pos, r)
         self._nodes: list[tuple] = []                    # (x, P) after each event
-        self._rates: dict[int, NDArray[np.float64]] = {}
+        self._rates: dict[int, list[float]] = {}         # M_g ω̃ of each gyro sample kept
+        self._mg, self._qc, self._qg = model.image_per_body.tolist(), model.q_c.tolist(), model.q_gyro.tolist()
+        self._h, self._fsm_in = model.h.tolist(), model.fsm.tolist()
         self._last_j = 0
         self._fsm: dict[int, tuple[float, float]] = {}
         self._k = 0
@@ -396,7 +510,8 @@ class KalmanFilter:
             return
         if j != self._last_j + 1:
             raise ValueError(f"gyro sample {j} after {self._last_j}: samples must come in order, none missing")
-        self._rates[j] = np.asarray(rate_rad_s, float).reshape(3)
+        w0, w1, w2 = np.asarray(rate_rad_s, float).reshape(3).tolist()
+        self._rates[j] = [(m[0] * w0 + m[1] * w1) + m[2] * w2 for m in self._mg]   # gyro_drift
         start_ns = sample_ns(g, j - 1)
         self._last_j = j
         first = bisect.bisect_right(self._keys, (start_ns, 2, math.inf))   # first event after the interval start
@@ -422,15 +537,22 @@ class KalmanFilter:
             k_r = k - f.latency_steps
             back = int(round(f.exposure_s / m.dt_s))
             ks = k_r - back
-            u = np.mean([self._fsm.get(s, (0.0, 0.0)) for s in range(ks, k_r + 1)], axis=0)
+            ux = uy = 0.0
+            for s in range(ks, k_r + 1):   # the mean applied angles, summed in step order
+                tip, tilt = self._fsm.get(s, (0.0, 0.0))
+                ux, uy = ux + tip, uy + tilt
+            n = float(k_r + 1 - ks)
+            u0, u1 = ux / n, uy / n
             i = f.input_index
-            z = np.array([f.x_mm, f.y_mm]) - m.fsm[i] @ u
+            b = self._fsm_in[i]
+            z = (float(f.x_mm) - (b[0][0] * u0 + b[0][1] * u1),    # fsm_part
+                 float(f.y_mm) - (b[1][0] * u0 + b[1][1] * u1))
             t_ns = max(ns_from_s(0.5 * (ks + k_r) * m.dt_s), self._cp[0])   # never before the checkpoint
             self._seq += 1
             key = (t_ns, _MEAS, self._seq)
             at = bisect.bisect_right(self._keys, key)
             self._keys.insert(at, key)
-            self._events.insert(at, (z, m.h[i], float(m.r_mm2[i])))
+            self._events.insert(at, (z, self._h[i], float(m.r_mm2[i])))
             self._nodes.insert(at, None)
             self._refilter(at)
             self.n_updates += 1
@@ -443,44 +565,46 @@ class KalmanFilter:
         i = bisect.bisect_right(self._keys, (t_ns, 2, math.inf)) - 1
         t0, x = (self._keys[i][0], self._nodes[i][0]) if i >= 0 else (self._cp[0], self._cp[1])
         if t_ns > t0:
-            x, _ = self._propagate(x, None, t0, t_ns, covariance=False)
-        return x
+            x = self._propagate_state(x, t0, t_ns)
+        return np.array(x)
 
     def covariance(self) -> NDArray[np.float64]:
         """The covariance (6, 6) after the latest event."""
-        return (self._nodes[-1][1] if self._nodes else self._cp[2]).copy()
+        return np.array(self._nodes[-1][1] if self._nodes else self._cp[2])
 
     def output(self, t_s: float) -> tuple[float, float, float]:
         """``(x_mm, y_mm, roll_rad)``: the image error at the correction point at ``t_s`` [s], FSM included
         (the current step's angles), and the image roll estimate."""
         m = self.model
-        x = self.state_at(ns_from_s(t_s))
-        u = np.asarray(self._fsm.get(self._k, (0.0, 0.0)))
-        e = m.h_c @ x[:3] + m.fsm_c @ u
-        return float(e[0]), float(e[1]), float(x[2])
+        x = self.state_at(ns_from_s(t_s)).tolist()
+        u0, u1 = self._fsm.get(self._k, (0.0, 0.0))
+        e = [((h[0] * x[0] + h[1] * x[1]) + h[2] * x[2]) + (f[0] * u0 + f[1] * u1)    # correction_error
+             for h, f in zip(m.h_c.tolist(), m.fsm_c.tolist())]
+        return e[0], e[1], x[2]
 
     # -------------------------------------------------------------- internals
 
-    def _rate_at(self, t_ns: int) -> NDArray[np.float64] | None:
-        """The gyro rate over the sample interval that ends at or after ``t_ns`` (the last sample's beyond it;
-        zero before any; None without a gyro)."""
+    def _rate_at(self, t_ns: int) -> list[float] | None:
+        """The image rate ``M_g ω̃`` (:func:`gyro_drift`) of the gyro sample whose interval ends at or after ``t_ns``
+        (the last sample's beyond it; zero before any; None without a gyro)."""
         g = self.model.gyro
         if g is None:
             return None
         if not self._last_j:
-            return np.zeros(3)
+            return [0.0, 0.0, 0.0]
         j = samples_through_ns(g, t_ns - 1) + 1
         return self._rates[min(j, self._last_j)]
 
-    def _propagate(self, x, p, t0_ns: int, t1_ns: int, *, covariance: bool = True):
-        tau = (t1_ns - t0_ns) * 1e-9
-        rate = self._rate_at(t1_ns)
-        if not covariance:
-            drift = x[3:] if rate is None else x[3:] + self.model.image_per_body @ rate
-            out = x.copy()
-            out[:3] += tau * drift
-            return out, None
-        return predict(self.model, x, p, tau, rate)
+    def _propagate(self, x, p, t0_ns: int, t1_ns: int):
+        return _predict_py(self._qc, self._qg, x, p, (t1_ns - t0_ns) * 1e-9, self._rate_at(t1_ns))
+
+    def _propagate_state(self, x, t0_ns: int, t1_ns: int) -> list[float]:
+        """The state part of :meth:`_propagate` alone (:func:`predict_state`)."""
+        tau, d = (t1_ns - t0_ns) * 1e-9, self._rate_at(t1_ns)
+        v = x[3:]
+        if d is not None:
+            v = [v[0] + d[0], v[1] + d[1], v[2] + d[2]]
+        return [x[0] + tau * v[0], x[1] + tau * v[1], x[2] + tau * v[2]] + list(x[3:])
 
     def _refilter(self, start: int) -> None:
         """Re-apply the events from index ``start`` on, from the state just before it."""
@@ -495,7 +619,7 @@ class KalmanFilter:
                 t = t1
             if self._keys[i][1] == _MEAS:
                 z, h, r = self._events[i]
-                x, p = update(x, p, z, h, r)
+                x, p = _update_py(x, p, z, h, r)
             self._nodes[i] = (x, p)
 
     def _prune(self, now_ns: int) -> None:
