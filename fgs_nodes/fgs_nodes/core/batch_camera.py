@@ -260,7 +260,7 @@ class CameraBatch:
                                ("seq", np.cumsum(pub) - pub), ("snr", snr), ("flux_e", fl)):
                     cols[key].append(v)
         out = {key: np.concatenate(v) if v else np.zeros(0) for key, v in cols.items()}
-        order = np.lexsort((out["c"], out["b"], out["k_read"]))
+        order = np.argsort((out["k_read"] * B + out["b"]) * C + out["c"], kind="stable")   # by step, point, camera
         return FrameTable(**{key: v[order] for key, v in out.items()})
 
     def _guide(self, on, usable, snr, flux, xy_px):

@@ -209,6 +209,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     cps = [controller_params(s) for s in scs]
     modes = [disturbance_modes(s.nodes["disturbance"]) for s in scs]
     att_src, att_of = _distinct_modes(modes)      # points with the same disturbance share its attitude series
+    of_att = xp.asarray(att_of)
     names = list(s0.cameras)
     C = len(names)
     traced, rolls = plants[0].traced, plants[0].roll_sensors
@@ -219,6 +220,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     ft = cams.frames(K, dt)          # every frame's schedule, draws and budget (the loop adds the truth)
     steps = CameraStepTrace(plants, xp) if traced else None
     field = FieldTrace([p.optics for p in plants], xp, first=len(traced))
+    shared = field.shared(att_of)    # points of one attitude and one set of stars: their products with it made once
     rsc_k = xp.asarray(np.array([p.rsc_mm_per_rad for p in plants], dtype=float).reshape(B, len(rolls)))
 
     # the estimator: holds (B, I), each point's mode, weights; the ages follow from the frames' schedule
@@ -328,8 +330,10 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         k1 = min(K, k0 + chunk)
         T = k1 - k0
         t_blk = np.arange(k0, k1) * dt
-        att = xp.asarray(np.stack([m.attitude_rad(t_blk) for m in att_src], axis=1)[:, att_of])   # (T, B, 3)
-        rot = rotation(xp, att)                                                             # (T, B) each
+        att_d = np.stack([m.attitude_rad(t_blk) for m in att_src], axis=1)                # (T, distinct, 3)
+        att = xp.asarray(att_d[:, att_of])                                                  # (T, B, 3)
+        rot = rotation(xp, xp.asarray(att_d))               # elementwise: each distinct attitude's, then each point's
+        rot = rot if len(att_src) == B else [[r[:, of_att] for r in row] for row in rot]   # (T, B) each
         if steps is not None:
             rays = steps.rays(att, rot)                                                     # (2, 3, Ct, T, B)
             rays_r, rays_p = rays[0], rays[1]
@@ -567,7 +571,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                 if trajectories:
                     traj["int"].append(integ[:, ::-1])
 
-            valid_blk = None
+            valid_blk = cmd_h = None
             if optimistic:   # every held frame valid and no command at its limit: the block stands
                 rk = [r[0] for r in rec]
                 xyp = _stack_steps(np, [np.asarray(r[1]) for r in rec]) if rec else np.zeros((0, B, C, 2))
@@ -575,8 +579,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                 valid_blk = ((np.asarray(ok2_blk)[rk] & a_h) & a_h[..., ::-1])[..., 0]            # (R, B, C)
                 if np.any(hold_blk[rk] & ~valid_blk):
                     continue
-                if closed and cmd_blk and np.any(np.abs(_stack_steps(np, [np.asarray(c_) for c_ in cmd_blk]))
-                                                 >= np.asarray(lim)):
+                cmd_h = _stack_steps(np, [np.asarray(c_) for c_ in cmd_blk])                        # (T, B, 2)
+                if closed and np.any(np.abs(cmd_h) >= np.asarray(lim)):
                     continue
             break
         if progress is not None and k1 >= next_report * K:
@@ -593,7 +597,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
             if cams.guiding:
                 fr_mode[lo:hi] = _stack_steps(np, [np.asarray(r[3]) for r in rec])[sel]
         # the block's metrics: the cameras' truth and every focal-plane point traced with the applied FSM angles
-        fsm_a, cmd_a = _stack_steps(xp, fsm_blk), _stack_steps(xp, cmd_blk)                            # (T, B, 2)
+        fsm_a = _stack_steps(xp, fsm_blk)                                                             # (T, B, 2)
+        cmd_a = _stack_steps(xp, cmd_blk) if cmd_h is None else xp.asarray(cmd_h)
         parts = []
         if steps is not None:
             parts.append(steps.step(rays_r, rays_p, fsm_a[:, :, 0], fsm_a[:, :, 1]))
@@ -603,7 +608,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         if perm is not None:
             cam_truth = cam_truth[:, :, perm]
         stats.add_steps(t_blk, cam_truth, cmd_a)
-        coef = field.coefficients(att, fsm_a[:, :, 0], fsm_a[:, :, 1], rot)
+        coef = field.coefficients(att, fsm_a[:, :, 0], fsm_a[:, :, 1], rot, shared)
         for j0 in range(0, T, sub):
             j1 = min(T, j0 + sub)
             stats.add_field(t_blk[j0:j1], field.field_mm(coef, j0, j1))
@@ -794,7 +799,8 @@ def _camera_records(ft, sent, xy_px, valid, mode, cparams, names, dt, B) -> list
     with the centroids ``xy_px`` (F, 2) [px], ``valid`` and ``mode`` codes the loop made."""
     C = len(names)
     idx = np.flatnonzero(sent)
-    idx = idx[np.lexsort((ft.k_read[idx], ft.c[idx], ft.b[idx]))]
+    k_end = int(ft.k_read.max()) + 1 if len(ft.k_read) else 1
+    idx = idx[np.argsort((ft.b[idx] * C + ft.c[idx]) * k_end + ft.k_read[idx], kind="stable")]   # by point, camera, step
     bounds = np.searchsorted(ft.b[idx] * C + ft.c[idx], np.arange(B * C + 1))
     out = []
     for b in range(B):

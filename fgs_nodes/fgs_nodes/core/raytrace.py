@@ -243,10 +243,29 @@ class FieldTrace:
         at_rest = self.coefficients(xp.zeros((1, len(ops), 3)), z, z)
         self.nominal = self._raw(at_rest)                                                  # (2, 1, N, B), no gain
 
-    def coefficients(self, att, tip, tilt, c=None):
+    def shared(self, att_of):
+        """Points whose rotation is the same (``att_of``: each point's attitude, equal where equal) and whose stars,
+        ``n_fp``, ``e_x``, ``e_y`` are the same numbers have the same ``r·(Cᵀ v)`` for those three ``v``: ``(cols,
+        of)``, one point of each such group and each point's group, for :meth:`coefficients`; None when every
+        point is its own."""
+        host = lambda a: np.asarray(a)   # noqa: E731
+        first: dict = {}
+        cols, of = [], []
+        for b in range(len(att_of)):
+            key = (int(att_of[b]),) + tuple(host(a)[b].tobytes() for a in (*self.r0, *self.nfp, *self.ex, *self.ey))
+            if key not in first:
+                first[key] = len(cols)
+                cols.append(b)
+            of.append(first[key])
+        if len(cols) == len(of):
+            return None
+        return np.array(cols, dtype=np.int64), self.xp.asarray(np.array(of, dtype=np.int64))
+
+    def coefficients(self, att, tip, tilt, c=None, shared=None):
         """What a block of steps' points need of each step: ``att`` (T, B, 3) [rad], ``tip``, ``tilt`` (T, B) [rad]
-        the applied FSM angles, ``c`` the attitude's :func:`rotation` if made already. For :meth:`field_mm`, which
-        may take any slice of the steps."""
+        the applied FSM angles, ``c`` the attitude's :func:`rotation` if made already, ``shared`` from
+        :meth:`shared` (the products with ``n_fp``, ``e_x``, ``e_y`` made once per group of points, the same bits).
+        For :meth:`field_mm`, which may take any slice of the steps."""
         xp = self.xp
         if c is None:
             c = rotation(xp, att)                                                           # (T, B) each
@@ -260,23 +279,36 @@ class FieldTrace:
         cb = self.cbm
         n = [cb[i][0] * m[0] + cb[i][1] * m[1] + cb[i][2] * m[2] for i in range(3)]          # (T, B)
         vecs = (n, self.nfp, self.ex, self.ey)
-        # Cᵀ v per component j: (4, T, 1, B), v = n, n_fp, e_x, e_y
-        u = [xp.stack([c[0][j] * v[0] + c[1][j] * v[1] + c[2][j] * v[2] for v in vecs])[:, :, None, :]
-             for j in range(3)]
+        grouped = None
+        if shared is None:   # Cᵀ v per component j: (4, T, 1, B), v = n, n_fp, e_x, e_y
+            u = [xp.stack([c[0][j] * v[0] + c[1][j] * v[1] + c[2][j] * v[2] for v in vecs])[:, :, None, :]
+                 for j in range(3)]
+        else:   # Cᵀ n per point (1, T, 1, B); Cᵀ v, v = n_fp, e_x, e_y, per group (3, T, 1, G), its stars (N, G)
+            cols, of = shared
+            u = [(c[0][j] * n[0] + c[1][j] * n[1] + c[2][j] * n[2])[None, :, None, :] for j in range(3)]
+            cg = [[c[i][j][:, cols] for j in range(3)] for i in range(3)]
+            ug = [xp.stack([cg[0][j] * v[0][cols] + cg[1][j] * v[1][cols] + cg[2][j] * v[2][cols]
+                            for v in vecs[1:]])[:, :, None, :] for j in range(3)]
+            grouped = (ug, [r[:, cols] for r in self.r0_nb], of)
         nv2 = xp.stack([2.0 * (n[0] * v[0] + n[1] * v[1] + n[2] * v[2]) for v in vecs[1:]])[:, :, None, :]
         w = None
         if not self.on_axis:
             w = [self.pb[i][:, 0] - (c[i][0] * self.pb[0][:, 0] + c[i][1] * self.pb[1][:, 0]
                                      + c[i][2] * self.pb[2][:, 0]) for i in range(3)]   # (T, B)
             w = xp.stack([w[0] * v[0] + w[1] * v[1] + w[2] * v[2] for v in vecs])[:, :, None, :]   # (4, T, 1, B)
-        return u, nv2, w, shift
+        return u, nv2, w, shift, grouped
 
     def _raw(self, coef, lo: int = 0, hi: int | None = None):
         """(2, T, N, B) focal-plane coordinates less the nominal ones, no gain."""
-        u, nv2, w, _ = coef
+        u, nv2, w, _, grouped = coef
         r0, r1, r2 = self.r0_nb
         dots = (u[0][:, lo:hi] * r0 + u[1][:, lo:hi] * r1) + u[2][:, lo:hi] * r2         # (4, T, N, B): r·v
-        rn, rf, re = dots[0], dots[1], dots[2:]
+        if grouped is None:
+            rn, rf, re = dots[0], dots[1], dots[2:]
+        else:   # r·n per point; r·v, v = n_fp, e_x, e_y, per group, each point its group's
+            ug, (g0, g1, g2), of = grouped
+            dg = ((ug[0][:, lo:hi] * g0 + ug[1][:, lo:hi] * g1) + ug[2][:, lo:hi] * g2)[..., of]   # (3, T, N, B)
+            rn, rf, re = dots[0], dg[0], dg[1:]
         nv2 = nv2[:, lo:hi]                                                               # 2 n·v, v = n_fp, e_x, e_y
         q = re - rn * nv2[1:]                                                             # r·e - (2 r·n) n·e
         if w is None:
