@@ -19,7 +19,10 @@ and :func:`~fgs_nodes.core.kalman.update_xp` on arrays with a leading batch axis
 elementwise sums in a fixed order, the same operations the scalar filter does on floats
 (:func:`~fgs_nodes.core.kalman._predict_py`, :func:`~fgs_nodes.core.kalman._update_py`), so the batch's
 estimates are the scalar filter's to the bit on every CPU (no BLAS, no LAPACK in either). The bookkeeping (slots,
-masks, checkpoints) is host numpy; the filter's arrays use the array module ``xp``, without in-place updates.
+masks, checkpoints) is host numpy; the filter's arrays use the array module ``xp``, without in-place updates,
+the batch axis last (``x`` (6, B), ``P`` (6, 6, B): numpy's inner loops run over the points, which makes the
+outer products several times cheaper than with the batch axis first). The measured gyro rates of the whole run
+are kept for every point (24 bytes a sample: 1.4 MB a point for 300 s at 200 Hz).
 """
 from __future__ import annotations
 
@@ -30,6 +33,9 @@ import numpy as np
 from .gyro import sample_ns, samples_through_ns
 from .kalman import KalmanModel, correction_error, fsm_part, gyro_drift, predict_covariance, predict_state, update_xp
 from .timebase import ns_from_s
+
+
+DRIFT_BLOCK = 1024   # gyro samples whose image rates are made at once
 
 
 class _Slot:
@@ -80,7 +86,8 @@ class KalmanBatch:
         self.max_exp = np.array([m.max_exposure_steps for m in models], dtype=np.int64)
         self.span = int(self.max_exp.max()) + 2                        # FSM steps kept
         self.rates = gyro_rates
-        self.drift: dict[int, object] = {}                             # M_g ω̃ (B, 3) per kept sample
+        self.drift: dict[int, object] = {}                             # M_g ω̃ (3, B) per kept sample
+        self.drift_blk = (0, np.zeros((3, 0, B)))                      # (first sample, M_g ω̃ (3, n, B))
         self.zero3 = xp.zeros((3, B))
         self.last_j = 0
         self.slots: list[int] = []
@@ -115,7 +122,7 @@ class KalmanBatch:
         if g is not None:
             for j in range(self.last_j + 1, samples_through_ns(g, t_now) + 1):
                 t_j = sample_ns(g, j)
-                self.drift[j] = xp.asarray(gyro_drift(self.mg, self.rates[j - 1].T))
+                self.drift[j] = self._drift_of(j)
                 if t_j not in self.ev:
                     self._new_slot(t_j, True)
                 else:
@@ -141,6 +148,13 @@ class KalmanBatch:
         return xp.swapaxes(correction_error(self.hc, self.fc, x, xp.swapaxes(u_k, 0, 1)), 0, 1), x[2], self.n_updates > 0
 
     # ------------------------------------------------------------------ internals
+
+    def _drift_of(self, j: int):
+        """``M_g ω̃`` (3, B) of sample ``j``, made for a block of samples at a time (:func:`gyro_drift`)."""
+        if not self.drift_blk[0] <= j < self.drift_blk[0] + self.drift_blk[1].shape[1]:
+            w = np.moveaxis(self.rates[j - 1:j - 1 + DRIFT_BLOCK], -1, 0)           # (3, n, B)
+            self.drift_blk = (j, self.xp.asarray(gyro_drift(self.mg[:, :, None], w)))
+        return self.drift_blk[1][:, j - self.drift_blk[0]]
 
     def _new_slot(self, t: int, gyro: bool) -> _Slot:
         j = samples_through_ns(self.gyro, t - 1) + 1 if self.gyro is not None else 0
@@ -223,7 +237,7 @@ class KalmanBatch:
                 else:
                     m = xp.asarray(prop)
                     x, p = xp.where(m, x1, x), xp.where(m, p1, p)
-            t_last = np.where(s.act, t, t_last)
+            t_last = np.full(self.B, t) if s.gyro else np.where(s.act, t, t_last)
             for n, rank in enumerate(s.ranks):
                 if rank[4] is None:   # the update's arrays (made once per change)
                     rank[4] = (xp.asarray(rank[1]), xp.asarray(rank[2]), xp.asarray(rank[3]),
