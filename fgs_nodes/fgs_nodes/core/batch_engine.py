@@ -110,14 +110,18 @@ MAX_BATCH = 256   # points per batch at most (memory, and work to hand out)
 MIN_BATCH = 8     # a group is split over the workers down to batches of this many
 LOCAL_POINT_STEPS = 4_000_000   # [point-steps] less work than this is run in one process, no cluster
 SCALAR_POINT_STEP = 30          # a point-step on the scalar engine costs about this many batched ones
+KALMAN_POINT_STEP = 4           # a batched kalman point-step costs about this many batched single/multi ones (3.8x
+                                # measured: 48 SuperBIT points, gyro-aided at 200 Hz)
 
 
 def pays_no_cluster(scenarios: Sequence[Scenario], why: Sequence | None = None) -> bool:
     """True when ``scenarios`` are so little work that one process runs them sooner than a local cluster starts
     (a few seconds) and shares them out: fewer than :data:`LOCAL_POINT_STEPS` point-steps, a point the batch does
-    not run counting :data:`SCALAR_POINT_STEP` times; ``why`` their :func:`unsupported` if found already."""
+    not run counting :data:`SCALAR_POINT_STEP` times, a kalman point :data:`KALMAN_POINT_STEP` times; ``why`` their
+    :func:`unsupported` if found already."""
     why = [unsupported(sc) for sc in scenarios] if why is None else why
-    work = sum(sc.n_steps * (SCALAR_POINT_STEP if w else 1) for sc, w in zip(scenarios, why))
+    work = sum(sc.n_steps * (SCALAR_POINT_STEP if w else KALMAN_POINT_STEP
+                             if sc.nodes["estimator"]["mode"] == "kalman" else 1) for sc, w in zip(scenarios, why))
     return work < LOCAL_POINT_STEPS
 
 
