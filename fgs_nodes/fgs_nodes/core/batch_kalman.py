@@ -83,6 +83,7 @@ class KalmanBatch:
         self.h0 = np.ascontiguousarray(self.h_t[..., 0])                           # (2, 3, B): a placeholder H
         self.hc, self.fc = xp.asarray(last(lambda m: m.h_c)), xp.asarray(last(lambda m: m.fsm_c))
         self.horizon = np.array([m.horizon_ns for m in models], dtype=np.int64)
+        self.horizon_ns = int(self.horizon[0]) if (self.horizon == self.horizon[0]).all() else None   # one for all
         self.max_exp = np.array([m.max_exposure_steps for m in models], dtype=np.int64)
         self.span = int(self.max_exp.max()) + 2                        # FSM steps kept
         self.rates = gyro_rates
@@ -253,21 +254,22 @@ class KalmanBatch:
         at or before the checkpoint of every point with an event there: no point's later event lands before it (a
         frame stamped before a point's checkpoint is applied at the checkpoint: a new slot there, whose update
         starts from the point's state after its old events, as the scalar filter's)."""
-        limit = now_ns - self.horizon
+        limit = now_ns - self.horizon if self.horizon_ns is None else now_ns - self.horizon_ns   # one horizon: an int
         if self.gyro is not None:
             limit = np.minimum(limit, sample_ns(self.gyro, self.last_j))
-        top = int(limit.max())
+        top = int(np.max(limit))
         cp = self.cp_t
         for t in self.slots[bisect.bisect_right(self.slots, int(cp.min())):]:   # older slots move no checkpoint
             if t > top:
                 break
-            cp = np.where(self.ev[t].act & (t <= limit), np.maximum(cp, t), cp)
+            on = self.ev[t].act if self.horizon_ns is not None else self.ev[t].act & (t <= limit)
+            cp = np.where(on, np.maximum(cp, t), cp)
         self.cp_t = cp
         while self.slots and not (self.ev[self.slots[0]].act & (self.slots[0] > cp)).any():
             t = self.slots.pop(0)
             self.base = self.post.pop(t)
             del self.ev[t]
-        if self.gyro is not None:
+        if self.gyro is not None and len(self.drift) > 64:
             keep = samples_through_ns(self.gyro, int(cp.min()) - 1) + 1   # the sample whose interval holds it
             for j in [j for j in self.drift if j < keep and j != self.last_j]:
                 del self.drift[j]
