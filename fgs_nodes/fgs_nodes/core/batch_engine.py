@@ -225,6 +225,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     steps = CameraStepTrace(plants, xp) if traced else None
     field = FieldTrace([p.optics for p in plants], xp, first=len(traced))
     shared = field.shared(att_of)    # points of one attitude and one set of stars: their products with it made once
+    ray_groups = steps.shared(att_of) if steps is not None else None   # and of one attitude and cameras: their rays
     rsc_k = xp.asarray(np.array([p.rsc_mm_per_rad for p in plants], dtype=float).reshape(B, len(rolls)))
 
     # the estimator: holds (B, I), each point's mode, weights; the ages follow from the frames' schedule
@@ -337,9 +338,9 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         att_d = np.stack([m.attitude_rad(t_blk) for m in att_src], axis=1)                # (T, distinct, 3)
         att = xp.asarray(att_d[:, att_of])                                                  # (T, B, 3)
         rot = rotation(xp, xp.asarray(att_d))               # elementwise: each distinct attitude's, then each point's
-        rot = rot if len(att_src) == B else [[r[:, of_att] for r in row] for row in rot]   # (T, B) each
+        rot = rot if len(att_src) == B else [[xp.take(r, of_att, axis=1) for r in row] for row in rot]   # (T, B)
         if steps is not None:
-            rays = steps.rays(att, rot)                                                     # (2, 3, Ct, T, B)
+            rays = steps.rays(att, rot, ray_groups)                                         # (2, 3, Ct, T, B)
             rays_r, rays_p = rays[0], rays[1]
             rays_k = steps.step_rays(rays)                                                  # (T, 3, ..., N)
         roll_blk = None

@@ -102,18 +102,42 @@ class CameraStepTrace:
         self.nom_n = xp.reshape(self.nominal2, (2, N_))
         self.g_n = xp.reshape(self.g_f, (2, N_))
 
-    def rays(self, att, c=None):
+    def shared(self, att_of):
+        """Points whose rotation is the same (``att_of``: each point's attitude, equal where equal) and whose cameras'
+        input rays and origins are the same numbers have the same rotated rays: ``(cols, of)``, one point of each
+        such group and each point's group, for :meth:`rays`; None when every point is its own."""
+        host = [np.asarray(a) for a in (self.r_in0, self.p_rel, self.pb)]                 # (3, B, ...) each
+        first: dict = {}
+        cols, of = [], []
+        for b in range(len(att_of)):
+            key = (int(att_of[b]),) + tuple(a[:, b].tobytes() for a in host)
+            if key not in first:
+                first[key] = len(cols)
+                cols.append(b)
+            of.append(first[key])
+        if len(cols) == len(of):
+            return None
+        return np.array(cols, dtype=np.int64), self.xp.asarray(np.array(of, dtype=np.int64))
+
+    def rays(self, att, c=None, shared=None):
         """The attitude's part over a block of steps: ``att`` (T, B, 3) [rad] to the rotated input rays and
         origins, ``rp`` (2, 3, Ct, T, B): ``rp[0]`` the directions, ``rp[1]`` the origins (the fast path's
-        Rodrigues series and sums, in its order); ``c`` the attitude's :func:`rotation` if made already. The
-        plants' axis is inside (long loops); :meth:`step_rays` gives one step's for :meth:`step_now`."""
+        Rodrigues series and sums, in its order); ``c`` the attitude's :func:`rotation` if made already, ``shared``
+        from :meth:`shared` (each group's rays made once, the same bits). The plants' axis is inside (long loops);
+        :meth:`step_rays` gives one step's for :meth:`step_now`."""
         xp = self.xp
         c = rotation(xp, att) if c is None else c
-        r0, r1, r2 = self.r_blk
-        q0, q1, q2 = self.p_blk
+        (r0, r1, r2), (q0, q1, q2), pb = self.r_blk, self.p_blk, self.pb_blk
+        if shared is not None:
+            cols = shared[0]
+            g = lambda v: xp.take(v, cols, axis=-1)   # noqa: E731  (each group's point, in C order)
+            c = [[g(v) for v in row] for row in c]
+            r0, r1, r2, q0, q1, q2 = (g(v) for v in (r0, r1, r2, q0, q1, q2))
+            pb = [g(v) for v in pb]
         r = [c[i][0] * r0 + c[i][1] * r1 + c[i][2] * r2 for i in range(3)]
-        p = [self.pb_blk[i] + c[i][0] * q0 + c[i][1] * q1 + c[i][2] * q2 for i in range(3)]
-        return xp.stack([xp.stack(r), xp.stack(p)])
+        p = [pb[i] + c[i][0] * q0 + c[i][1] * q1 + c[i][2] * q2 for i in range(3)]
+        out = xp.stack([xp.stack(r), xp.stack(p)])
+        return out if shared is None else xp.take(out, shared[1], axis=-1)    # C order (an index array's is not)
 
     def step_rays(self, rp):
         """:meth:`rays`' block laid out for :meth:`step_now`, N = B × Ct rays: the directions and origins by component
@@ -286,10 +310,11 @@ class FieldTrace:
         else:   # Cᵀ n per point (1, T, 1, B); Cᵀ v, v = n_fp, e_x, e_y, per group (3, T, 1, G), its stars (N, G)
             cols, of = shared
             u = [(c[0][j] * n[0] + c[1][j] * n[1] + c[2][j] * n[2])[None, :, None, :] for j in range(3)]
-            cg = [[c[i][j][:, cols] for j in range(3)] for i in range(3)]
-            ug = [xp.stack([cg[0][j] * v[0][cols] + cg[1][j] * v[1][cols] + cg[2][j] * v[2][cols]
+            g = lambda v: xp.take(v, cols, axis=-1)   # noqa: E731  (each group's point, in C order)
+            cg = [[g(c[i][j]) for j in range(3)] for i in range(3)]
+            ug = [xp.stack([cg[0][j] * g(v[0]) + cg[1][j] * g(v[1]) + cg[2][j] * g(v[2])
                             for v in vecs[1:]])[:, :, None, :] for j in range(3)]
-            grouped = (ug, [r[:, cols] for r in self.r0_nb], of)
+            grouped = (ug, [g(r) for r in self.r0_nb], of)
         nv2 = xp.stack([2.0 * (n[0] * v[0] + n[1] * v[1] + n[2] * v[2]) for v in vecs[1:]])[:, :, None, :]
         w = None
         if not self.on_axis:
@@ -307,7 +332,7 @@ class FieldTrace:
             rn, rf, re = dots[0], dots[1], dots[2:]
         else:   # r·n per point; r·v, v = n_fp, e_x, e_y, per group, each point its group's
             ug, (g0, g1, g2), of = grouped
-            dg = ((ug[0][:, lo:hi] * g0 + ug[1][:, lo:hi] * g1) + ug[2][:, lo:hi] * g2)[..., of]   # (3, T, N, B)
+            dg = self.xp.take((ug[0][:, lo:hi] * g0 + ug[1][:, lo:hi] * g1) + ug[2][:, lo:hi] * g2, of, axis=-1)
             rn, rf, re = dots[0], dg[0], dg[1:]
         nv2 = nv2[:, lo:hi]                                                               # 2 n·v, v = n_fp, e_x, e_y
         q = re - rn * nv2[1:]                                                             # r·e - (2 r·n) n·e
