@@ -576,7 +576,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                 if trajectories:
                     traj["int"].append(integ[:, ::-1])
 
-            valid_blk = cmd_h = None
+            valid_blk = cmd_h = xyp = None
             if optimistic:   # every held frame valid and no command at its limit: the block stands
                 rk = [r[0] for r in rec]
                 xyp = _stack_steps(np, [np.asarray(r[1]) for r in rec]) if rec else np.zeros((0, B, C, 2))
@@ -596,7 +596,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         if rec:
             rk = np.array([r[0] for r in rec])
             sel = np.asarray(due_blk)[rk]
-            fr_xy[lo:hi] = _stack_steps(np, [np.asarray(r[1]) for r in rec])[sel]
+            fr_xy[lo:hi] = (xyp if xyp is not None else _stack_steps(np, [np.asarray(r[1]) for r in rec]))[sel]
             fr_valid[lo:hi] = (valid_blk if valid_blk is not None else
                                _stack_steps(np, [np.asarray(r[2]) for r in rec]))[sel]
             if cams.guiding:
