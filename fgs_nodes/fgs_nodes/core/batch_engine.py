@@ -353,10 +353,11 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         grid = lambda v, fill, dtype: _scatter((T, B, C) + np.shape(v)[1:], (fk, fb, fc), v, fill, dtype)  # noqa
         due_blk = xp.asarray(grid(np.ones(hi - lo, bool), False, bool))
         noise_blk = xp.asarray(grid(ft.noise_px[lo:hi], 0.0, float))
-        dup = lambda a: xp.asarray(np.repeat(a[..., None], 2, axis=-1))   # noqa: E731  (..., 2): once per coordinate
+        dup = lambda a: xp.asarray(np.stack((a, a), axis=-1))   # noqa: E731  (..., 2): once per coordinate
         # True where no frame is due (those entries are never held nor recorded): a step's validity all true then
-        # says every frame read out is valid
-        ok2_blk = dup(grid(ft.ok[lo:hi], True, bool))                                     # (T, B, C, 2)
+        # says every frame read out is valid; once per coordinate for the step-by-step tests (made when needed)
+        ok_blk = grid(ft.ok[lo:hi], True, bool)                                           # (T, B, C)
+        ok2_blk = None
         now_blk = grid(now_h[lo:hi], False, bool)
         now_blk = now_blk if identity else now_blk[:, :, cam_of]
         now2_blk = dup(now_blk)                                                           # (T, B, I, 2)
@@ -413,6 +414,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                  {q: len(v) for q, v in traj.items()})
         for optimistic in ((True, False) if hv_all and not cams.guiding and kal is None else (False,)):
             if not optimistic:   # the block again from its start, with every test
+                ok2_blk = dup(ok_blk)                                                     # (T, B, C, 2)
                 held, hvalid2, hv_all, integ, cmd, u, sum_xy, n_samp, pend0, n_traj = start
                 pending = {q: list(v) for q, v in pend0.items()}
                 for q, n_ in n_traj.items():
@@ -581,7 +583,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                 rk = [r[0] for r in rec]
                 xyp = _stack_steps(np, [np.asarray(r[1]) for r in rec]) if rec else np.zeros((0, B, C, 2))
                 a_h = np.abs(xyp) <= np.asarray(half)
-                valid_blk = ((np.asarray(ok2_blk)[rk] & a_h) & a_h[..., ::-1])[..., 0]            # (R, B, C)
+                valid_blk = (ok_blk[rk] & a_h[..., 0]) & a_h[..., 1]                              # (R, B, C)
                 if np.any(hold_blk[rk] & ~valid_blk):
                     continue
                 cmd_h = _stack_steps(np, [np.asarray(c_) for c_ in cmd_blk])                        # (T, B, 2)
