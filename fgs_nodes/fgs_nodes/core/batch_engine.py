@@ -715,11 +715,12 @@ def _stack_steps(xp, arrays):
 
 
 def _plants(scs, cparams) -> list:
-    """Each point's plant model; points with the same optics and cameras (seeds, modes) share one."""
+    """Each point's plant model; points with the same optics and cameras (seeds, modes) share one (the node's
+    seed, which :func:`~fgs_nodes.core.model.plant_model` does not read, left out of the key)."""
     built: dict = {}
     out = []
     for s, c in zip(scs, cparams):
-        key = (repr(s.nodes["optics_plant"]), c)
+        key = (repr({k: v for k, v in s.nodes["optics_plant"].items() if k != "seed"}), c)
         if key not in built:
             built[key] = plant_model(s.nodes["optics_plant"], c)
         out.append(built[key])
