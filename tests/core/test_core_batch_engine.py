@@ -174,21 +174,28 @@ def test_rate_draws_below_the_minimum_are_redrawn_as_the_scalar_camera_does():
 def test_blocks_checked_at_their_end_are_run_again_where_a_frame_is_not_valid_or_a_command_clips():
     """Runs of several blocks of steps: a block run on the assumption that every frame is valid and no command
     clipped is run again, test by test, where a held frame is not valid (a star lost in the second block) or a
-    command reaches its limit (the anti-wind-up), and each point stays the scalar run to the bit."""
+    command reaches its limit (the anti-wind-up), and each point stays the scalar run to the bit: with trajectories,
+    and without them (the loop's leanest steps) its frames, which the FSM angles move."""
     plain = load_scenario(SCEN / "superbit_multi.yaml", duration_s=25.0, seed=5)
     clipped = load_scenario(SCEN / "superbit_multi.yaml", {"fsm_controller.limit_rad": 1.5e-7}, duration_s=25.0, seed=4)
     lost = load_scenario(SCEN / "superbit_multi.yaml", {"fsc2.star_lost_intervals_s": [12.0, 13.0]},
                          duration_s=25.0, seed=3)
     assert plain.n_steps > 2 * 1024                                       # more than one block of steps
-    for scs in ([clipped, plain], [lost, plain]):
+    for scs in ([clipped, plain], [lost, plain], [plain, load_scenario(SCEN / "superbit_single.yaml", duration_s=25.0)]):
         batch = run_batch(scs, trajectories=True)
         scalar = [run(sc) for sc in scs]
         for got, want, m in zip(batch.results, scalar, batch.metrics):
             assert_same_run(got, want)
             assert_metrics_close(m, want.metrics())
+        lean = run_batch(scs)   # no trajectories: the loop's leanest steps; the frames (the FSM angles move them)
+        for cams, m, want in zip(lean.cameras, lean.metrics, scalar):
+            for n, c in want.cameras.items():
+                for f in FRAME_FIELDS:
+                    assert np.array_equal(getattr(cams[n], f), getattr(c, f)), (n, f)
+            assert_metrics_close(m, want.metrics())
         if scs[0] is clipped:
             assert np.any(np.abs(scalar[0].command_rad) == 1.5e-7)
-        else:
+        elif scs[0] is lost:
             c = scalar[0].cameras["fsc2"]
             assert not np.all(c.valid[(c.stamp_s > 12.0) & (c.stamp_s < 13.0)])
 

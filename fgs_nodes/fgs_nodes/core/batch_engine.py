@@ -315,6 +315,11 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         read_lo = np.searchsorted(ft.k_read, np.arange(K + 1))
         kf_xy, kf_valid = np.zeros((F, 2)), np.zeros(F, dtype=bool)   # each frame's centroid [mm] and validity
     late_at = set(ft.k_read[late_h].tolist())
+    # the usual structure: weighted inputs, the loop closed, one sample a frame, every camera traced in the cameras'
+    # order and an input, no latency, guider, Kalman filter, rigid fit or trajectories (a step then a few operations)
+    plain_run = (mixed and not any_rigid and closed and not trajectories and cams.instantaneous and not rolls
+                 and perm is None and in_cols is None and not late_at and not cams.guiding and traced
+                 and eps_[0].mode != "kalman")
     hold_order = np.argsort(ft.k_pub[to_hold], kind="stable")
     hold_k = ft.k_pub[to_hold][hold_order]
     hold_b = ft.b[to_hold][hold_order]
@@ -420,8 +425,25 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                 for q, n_ in n_traj.items():
                     del traj[q][n_:]
             fsm_blk, cmd_blk, rec = [], [], []
+            plain = optimistic and plain_run
             for kk in range(T):
                 k = k0 + kk
+                if plain and used_at[kk]:   # the usual step, its few operations alone (the same as below)
+                    if read_at[k]:
+                        xy_px = step_now(rays_k, kk, u) / pix2 + noise_blk[kk]
+                        rec.append((kk, xy_px, None, None))
+                        held = where(now2_blk[kk], xy_px * pix2, held)
+                    wh = wf2_blk[kk] * held
+                    sxy = wh[:, 0]
+                    for i in range(1, I):
+                        sxy = sxy + wh[:, i]
+                    ey = (sxy / tot2_blk[kk])[:, ::-1]                       # (y, x)
+                    fsm_blk.append(u)
+                    integ = integ + ey * dt2
+                    cmd = minimum(maximum(kp * ey + ki * integ, neg_lim), lim)
+                    u = u + a_fsm * (cmd - u)
+                    cmd_blk.append(cmd)
+                    continue
                 # 3. cameras: the truth with the applied FSM state u_k where a shutter is open; read out where due
                 if open_at[k]:
                     if step_now is not None:
