@@ -181,7 +181,8 @@ def test_blocks_checked_at_their_end_are_run_again_where_a_frame_is_not_valid_or
     lost = load_scenario(SCEN / "superbit_multi.yaml", {"fsc2.star_lost_intervals_s": [12.0, 13.0]},
                          duration_s=25.0, seed=3)
     assert plain.n_steps > 2 * 1024                                       # more than one block of steps
-    for scs in ([clipped, plain], [lost, plain], [plain, load_scenario(SCEN / "superbit_single.yaml", duration_s=25.0)]):
+    single = load_scenario(SCEN / "superbit_single.yaml", duration_s=25.0)
+    for scs in ([clipped, plain], [lost, plain], [plain, single]):
         batch = run_batch(scs, trajectories=True)
         scalar = [run(sc) for sc in scs]
         for got, want, m in zip(batch.results, scalar, batch.metrics):

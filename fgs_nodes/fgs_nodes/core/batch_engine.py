@@ -1,21 +1,23 @@
 """Batched reference engine: one run advances ``B`` scenario points together.
 
-Every per-point state is an array with a leading batch axis: the attitude, the plant, the cameras'
-integration and readout, the guider's modes as a masked state machine, the estimator's holds and weights
-(single, multi and rigid in one batch, each point its own mode), the Kalman filter
-(:class:`.batch_kalman.KalmanBatch`: each point's filter, its events on slots shared by the batch), the PI
-controller and the FSM. What does
-not depend on the loop is made ahead for the whole run: every frame's schedule, draws and budget
-(:meth:`.batch_camera.CameraBatch.frames`), hence the held stamps, every input's age and weight, the steps
-at which a shutter is open or a frame is read out; a step then costs a few dozen array operations, the
-truth traced only where a shutter is open. The step is the scalar engine's (:func:`fgs_nodes.core.engine.run`,
-the same order: disturbance → plant → cameras → estimator → controller), each step function's
-arithmetic done on arrays in the scalar code's order, and
-each point draws the scalar engine's named random streams, so **each point's loop is the scalar engine's
-run of that point to the bit** (frames, estimates, commands, FSM angles), on every CPU: the input weights'
-exponentials are ``math.exp``'s, as the scalar estimator takes them (numpy's own AVX-512 ``exp``, which
-numpy dispatches where the CPU has it, is an ulp off for about 5 % of arguments), once per group of points
-with the same held stamps and decay.
+Every per-point state is an array with a leading batch axis: the attitude, the plant, the cameras' integration
+and readout, the guider's modes as a masked state machine, the estimator's holds and weights (single, multi
+and rigid in one batch, each point its own mode), the Kalman filter (:class:`.batch_kalman.KalmanBatch`: each
+point's filter, its events on slots shared by the batch), the PI controller and the FSM. What does not depend
+on the loop is made ahead for the whole run: every frame's schedule, draws and budget
+(:meth:`.batch_camera.CameraBatch.frames`), hence the held stamps, every input's age and weight, the steps at
+which a shutter is open or a frame is read out; a step then costs a few dozen array operations, the truth
+traced only where a shutter is open. A block of steps runs first on the assumption that every frame is valid
+and no command reaches its limit (no masks, no anti-wind-up test; checked at the block's end for all its
+frames and commands at once, the block run again test by test where not), and what equals for points of one
+attitude and one geometry (the rotation, the rotated rays, the science stars' products with ``Cᵀ v`` for ``v``
+= ``n_fp``, ``e_x``, ``e_y``) is made once per such group. The step is the scalar engine's
+(:func:`fgs_nodes.core.engine.run`, the same order: disturbance → plant → cameras → estimator → controller),
+each step function's arithmetic done on arrays in the scalar code's order, and each point draws the scalar
+engine's named random streams, so **each point's loop is the scalar engine's run of that point to the bit**
+(frames, estimates, commands, FSM angles), on every CPU: the input weights' exponentials are ``math.exp``'s,
+as the scalar estimator takes them (numpy's own AVX-512 ``exp``, which numpy dispatches where the CPU has it,
+is an ulp off for about 5 % of arguments), once per group of points with the same held stamps and decay.
 
 Points of one batch share their structure (:func:`structure_key`: step, steps, cameras and roles,
 estimator inputs, projection, whether the loop is closed, whether the estimator is ``kalman`` and then whether
@@ -194,7 +196,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     xp : module, optional
         The array module (numpy API; default numpy).
     progress : callable, optional
-        Called with the fraction done (0..1) about every 10 % of the run.
+        Called with the fraction done (0..1) at the end of a block of steps once another 10 % of the run is done.
 
     Returns
     -------
@@ -475,7 +477,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                             held = where(now2_blk[kk], xy_mm if in_cols is None else xy_mm[:, in_cols], held)
                         else:
                             a_ = xp.abs(xy_px) <= half
-                            valid2 = (ok2_blk[kk] & a_) & a_[..., ::-1]   # (B, C, 2): ok, |x|, |y| within, per coordinate
+                            valid2 = (ok2_blk[kk] & a_) & a_[..., ::-1]   # (B, C, 2): ok, |x|, |y| within
                             valid_f = valid2[..., 0]
                             if cams.guiding:
                                 mode_f, valid_f = cams._guide(pub_blk[kk], valid_f, snr_blk[kk], flux_blk[kk], xy_px)
@@ -486,7 +488,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                                 kf_xy[r0:r1] = np.asarray(xy_mm)[ft.b[r0:r1], ft.c[r0:r1]]
                                 kf_valid[r0:r1] = np.asarray(valid_f)[ft.b[r0:r1], ft.c[r0:r1]]
                             # 3b. published at once (no latency): the zero-order hold of every input
-                            mm_in, v_in = (xy_mm, valid2) if in_cols is None else (xy_mm[:, in_cols], valid2[:, in_cols])
+                            mm_in, v_in = ((xy_mm, valid2) if in_cols is None
+                                           else (xy_mm[:, in_cols], valid2[:, in_cols]))
                             now2 = now2_blk[kk]
                             held = where(now2, mm_in, held)
                             if not (hv_all and bool(v_in.all())):   # every hold valid, every frame too: all stay valid
@@ -543,7 +546,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                         for i in range(1, I):
                             e, valid = where(act_is2[i], held[:, i], e), where(act_is[i], usable[:, i], valid)
                         e = where(valid[:, None], e, 0.0)                                           # (B, 2)
-                        use = valid[:, None]     # e is finite: a point with a non-finite frame is run on the scalar engine
+                        use = valid[:, None]   # e is finite: a point with a non-finite frame runs on the scalar engine
                 elif every:   # every weight as made ahead, every Σw > 0 (so at least the least subnormal: no maximum)
                     raw2 = wf2_blk[kk]
                     wh = raw2 * held
@@ -566,8 +569,9 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                         total2 = total2 + raw2[:, i]
                         sxy = sxy + wh[:, i]
                     use = total2 > 0.0
-                    # Σw > 0 is at least the least subnormal: the maximum is Σw to the bit where used; where not, every
-                    # weight is 0 and e is ±0, the scalar estimator's 0 (equal as numbers; the controller holds there)
+                    # Σw > 0 is at least the least subnormal: the maximum is Σw to the bit where used; where not,
+                    # every weight is 0 and e is ±0, the scalar estimator's 0 (equal as numbers; the controller holds
+                    # there)
                     e = sxy / xp.maximum(total2, TINY)
                     if trajectories or any_rigid:
                         raw, total, valid = raw2[..., 0], total2[:, 0], use[:, 0]
@@ -585,7 +589,8 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
                     i_new = integ + ey * dt2
                     c_new = kp * ey + ki * i_new
                     clip = minimum(maximum(c_new, neg_lim), lim)
-                    if not optimistic and int(xp.count_nonzero(clip != c_new)):   # anti-wind-up: an axis clipped keeps its integrator
+                    if not optimistic and int(xp.count_nonzero(clip != c_new)):   # anti-wind-up: an axis clipped
+                        # keeps its integrator
                         wind = (xp.abs(c_new) > lim) & ((c_new > 0) == (ey * sgn > 0)) & (ey != 0.0)
                         i_new = xp.where(wind, integ, i_new)
                         c_new = xp.where(wind, kp * ey + ki * i_new, c_new)
@@ -830,7 +835,7 @@ def _camera_records(ft, sent, xy_px, valid, mode, cparams, names, dt, B) -> list
     C = len(names)
     idx = np.flatnonzero(sent)
     k_end = int(ft.k_read.max()) + 1 if len(ft.k_read) else 1
-    idx = idx[np.argsort((ft.b[idx] * C + ft.c[idx]) * k_end + ft.k_read[idx], kind="stable")]   # by point, camera, step
+    idx = idx[np.argsort((ft.b[idx] * C + ft.c[idx]) * k_end + ft.k_read[idx], kind="stable")]   # point, camera, step
     bounds = np.searchsorted(ft.b[idx] * C + ft.c[idx], np.arange(B * C + 1))
     out = []
     for b in range(B):
