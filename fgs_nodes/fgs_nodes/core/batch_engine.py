@@ -330,6 +330,9 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     if mixed:   # the age weights' exp per group of points with the same held stamps and decay (a few, not B)
         exp_cols, exp_of = _weight_groups(hold_k, hold_b, hold_slot, hold_stamp, decay_h[:, 0], ~is_single_h)
     stamp_carry = np.zeros((B, I))                            # the held stamps [s] (none yet: 0, age t)
+    # per-point constants at a block's shape (T, B, I) (a where with broadcast operands costs several times more)
+    full = lambda a: np.ascontiguousarray(np.broadcast_to(a, (chunk, B, I)))   # noqa: E731
+    max_age_f, single_f, onehot_f = full(max_age_h[None]), full(is_single_h[None, :, None]), full(onehot_h[None])
     fr_xy = np.zeros((F, 2))                                  # what the loop adds: the centroid [px], validity, mode
     fr_valid = np.zeros(F, dtype=bool)
     fr_mode = np.zeros(F)
@@ -392,16 +395,19 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
         st = np.maximum.accumulate(st, axis=0)[1:]
         stamp_carry = st[-1]
         age_h = t_blk[:, None, None] - st                                                 # (T, B, I)
-        fresh_h = age_h <= max_age_h[None]
+        fresh_h = age_h <= max_age_f[:T]
         fresh_blk = xp.asarray(fresh_h)
         if mixed:   # an input's weight where its hold is fresh (0 where stale), once per coordinate
-            arg = -np.maximum(age_h[:, exp_cols], 0.0) / decay_h[exp_cols]
-            w_h = np.where(is_single_h[None, :, None], onehot_h[None], wt_h * _libm_exp(arg)[:, exp_of])
+            arg = -np.maximum(np.take(age_h, exp_cols, axis=1), 0.0) / decay_h[exp_cols]
+            w_h = np.where(single_f[:T], onehot_f[:T], wt_h * np.take(_libm_exp(arg), exp_of, axis=1))
             wf_h = np.where(fresh_h, w_h, 0.0)
             wf2_blk = dup(wf_h)                                                           # (T, B, I, 2)
             # the steps at which every point has an input of weight > 0: with every hold valid, each point's
             # Σw > 0 (a sum of non-negative numbers), so the estimate is used everywhere (no masks)
-            used_at = (wf_h > 0.0).any(axis=2).all(axis=1).tolist()
+            pos_w = wf_h[:, :, 0] > 0.0
+            for i in range(1, I):
+                pos_w = pos_w | (wf_h[:, :, i] > 0.0)
+            used_at = pos_w.all(axis=1).tolist()
             tot = wf_h[:, :, 0]
             for i in range(1, I):   # Σw in the loop's order (with every hold valid, the loop's Σw)
                 tot = tot + wf_h[:, :, i]
