@@ -3,7 +3,9 @@
 1. ``focal-plane-size``: the sweep preset's 48 points (8 geometries x 3 seeds x single/multi), in this process:
    the scalar engine on ``--scalar-points`` of them (its points/s), the batched engine on all 48 in one batch;
    the ratio of points/s (CPU time of this process, which other load on the machine inflates less than wall
-   time; wall time printed too); every batched point's metrics against the scalar ones run.
+   time; wall time printed too), ``--rounds`` times alternated and its median given (a slow minute of a shared
+   machine then falls on one round, not on one side); every batched point's metrics against the scalar ones
+   run.
 2. ``fgs sweep --preset focal-plane-size`` end to end (a fresh process: planning, the batch, in that process as
    the work is small, the table and figure), wall time.
 3. ``fgs batch -n 100 --seed 1 --no-bags`` end to end, wall time; with ``--batch-scalar`` also the same command
@@ -18,7 +20,7 @@
    ratio of exposures/s per core, the rows of the exposures both ran compared (equal but for σ̄_sci's last
    digits), the histograms' counts of those rows compared, and the peak RSS of this process.
 
-Run:  . ros2_ws/env.sh && python benchmarks/batch_engine.py [--duration-s 300] [--scalar-points 4]
+Run:  . ros2_ws/env.sh && python benchmarks/batch_engine.py [--duration-s 300] [--scalar-points 4] [--rounds 3]
           [--exposures 1000] [--scalar-exposures 8] [--batch-scalar] [--skip-cli]
           [--kalman-points 48] [--kalman-scalar-points 2]
 """
@@ -66,20 +68,27 @@ def worst_rel(a: dict, b: dict) -> float:
     return max((abs(fa[k] - v) / abs(v) for k, v in fb.items() if isinstance(v, float) and v), default=0.0)
 
 
-def focal_plane(duration_s: float, n_scalar: int) -> None:
+def focal_plane(duration_s: float, n_scalar: int, rounds: int) -> None:
     base, axes = S.focal_plane_size()
     pts = S.plan(base, axes, zip_axes=True, seeds=(1, 2, 3), duration_s=duration_s)
     scs = [from_document(parse_yaml(p.scenario_yaml)) for p in pts]
     pick = np.linspace(0, len(scs) - 1, n_scalar).round().astype(int)
-    scalar, sw, sc_cpu = timed(lambda: [run(scs[i]).metrics() for i in pick])
-    res, bw, b_cpu = timed(lambda: run_batch(scs))
-    worst = max(worst_rel(res.metrics[i], m) for i, m in zip(pick, scalar))
-    s_rate, b_rate = n_scalar / sc_cpu, len(scs) / b_cpu
-    print(f'focal-plane-size, {len(scs)} points of {duration_s:g} s, exact projection, one core:')
-    print(f'  scalar  {n_scalar} points: {sc_cpu:.2f} s CPU ({sw:.2f} s wall)  {s_rate:.3f} points/s')
-    print(f'  batched {len(scs)} points: {b_cpu:.2f} s CPU ({bw:.2f} s wall)  {b_rate:.3f} points/s')
-    print(f'  ratio {b_rate / s_rate:.1f}x (CPU); {(len(scs) / bw) / (n_scalar / sw):.1f}x (wall); '
-          f'metrics worst relative difference {worst:.1e}')
+    print(f'focal-plane-size, {len(scs)} points of {duration_s:g} s, exact projection, one core '
+          f'({rounds} rounds of scalar then batched, the ratio their median):')
+    ratios, walls = [], []
+    for k in range(rounds):   # alternated: a slow minute of the machine falls on one round, not on one side
+        scalar, sw, sc_cpu = timed(lambda: [run(scs[i]).metrics() for i in pick])
+        res, bw, b_cpu = timed(lambda: run_batch(scs))
+        s_rate, b_rate = n_scalar / sc_cpu, len(scs) / b_cpu
+        ratios.append(b_rate / s_rate)
+        walls.append((len(scs) / bw) / (n_scalar / sw))
+        if k == 0:
+            worst = max(worst_rel(res.metrics[i], m) for i, m in zip(pick, scalar))
+        print(f'  round {k + 1}: scalar {n_scalar} points {sc_cpu:.2f} s CPU ({sw:.2f} s wall) {s_rate:.3f} points/s; '
+              f'batched {len(scs)} points {b_cpu:.2f} s CPU ({bw:.2f} s wall) {b_rate:.3f} points/s; '
+              f'ratio {ratios[-1]:.1f}x')
+    print(f'  ratio {float(np.median(ratios)):.1f}x (CPU, median; rounds {", ".join(f"{r:.1f}" for r in ratios)}); '
+          f'{float(np.median(walls)):.1f}x (wall); metrics worst relative difference {worst:.1e}')
 
 
 def kalman(n_points: int, n_scalar: int, duration_s: float) -> None:
@@ -160,19 +169,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration-s', type=float, default=300.0, help='focal-plane-size points [s] (default 300)')
     ap.add_argument('--scalar-points', type=int, default=4, help='focal-plane-size points run on the scalar engine')
-    ap.add_argument('--exposures', type=int, default=1000, help='Monte Carlo exposures (default 1000)')
+    ap.add_argument('--rounds', type=int, default=3, help='focal-plane-size: rounds of scalar then batched (default 3)')
+    ap.add_argument('--exposures', type=int, default=1000, help='Monte Carlo exposures (default 1000; 0: skip)')
     ap.add_argument('--scalar-exposures', type=int, default=8, help='of them run on the scalar path too')
     ap.add_argument('--batch-scalar', action='store_true', help='also fgs batch -n 100 --engine scalar (about 100 s)')
     ap.add_argument('--skip-cli', action='store_true', help='skip the fgs sweep and fgs batch command lines')
     ap.add_argument('--kalman-points', type=int, default=48, help='superbit_kalman points in the batch (0: skip)')
     ap.add_argument('--kalman-scalar-points', type=int, default=2, help='of them run on the scalar engine')
     a = ap.parse_args()
-    focal_plane(a.duration_s, a.scalar_points)
+    if a.rounds < 1:
+        ap.error('--rounds: expected at least 1')
+    focal_plane(a.duration_s, a.scalar_points, a.rounds)
     if not a.skip_cli:
         cli_runs(a.batch_scalar)
     if a.kalman_points:
         kalman(a.kalman_points, a.kalman_scalar_points, a.duration_s)
-    monte_carlo(a.exposures, a.scalar_exposures)
+    if a.exposures:
+        monte_carlo(a.exposures, a.scalar_exposures)
 
 
 if __name__ == '__main__':
