@@ -3,7 +3,8 @@
 1. ``focal-plane-size``: the sweep preset's 48 points (8 geometries x 3 seeds x single/multi), in this process:
    the scalar engine on ``--scalar-points`` of them (its points/s), the batched engine on all 48 in one batch;
    the ratio of points/s (CPU time of this process, which other load on the machine inflates less than wall
-   time; wall time printed too), ``--rounds`` times alternated and its median given (a slow minute of a shared
+   time; wall time printed too), after an untimed 10 s warm-up of each, ``--rounds`` times alternated and its
+   median given (a slow minute of a shared
    machine then falls on one round, not on one side); every batched point's metrics against the scalar ones
    run.
 2. ``fgs sweep --preset focal-plane-size`` end to end (a fresh process: planning, the batch, in that process as
@@ -74,7 +75,10 @@ def focal_plane(duration_s: float, n_scalar: int, rounds: int) -> None:
     scs = [from_document(parse_yaml(p.scenario_yaml)) for p in pts]
     pick = np.linspace(0, len(scs) - 1, n_scalar).round().astype(int)
     print(f'focal-plane-size, {len(scs)} points of {duration_s:g} s, exact projection, one core '
-          f'({rounds} rounds of scalar then batched, the ratio their median):')
+          f'(after a 10 s warm-up of each; {rounds} rounds of scalar then batched, the ratio their median):')
+    warm = [sc.with_overrides(duration_s=10.0) for sc in scs]   # untimed: the first calls' imports and caches
+    run(warm[pick[0]])
+    run_batch(warm)
     ratios, walls = [], []
     for k in range(rounds):   # alternated: a slow minute of the machine falls on one round, not on one side
         scalar, sw, sc_cpu = timed(lambda: [run(scs[i]).metrics() for i in pick])
