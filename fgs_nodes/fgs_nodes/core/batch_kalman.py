@@ -15,8 +15,8 @@ point's new events touch (a new gyro sample: its interval; a frame: its mid time
 (where a frame stamped before it is applied) and the window's pruning follow the scalar filter's rules.
 
 The arithmetic is :func:`~fgs_nodes.core.kalman.predict_state`, :func:`~fgs_nodes.core.kalman.predict_covariance`
-and :func:`~fgs_nodes.core.kalman.update_xp` on arrays with a leading batch axis: every product written out as
-elementwise sums in a fixed order, the same operations the scalar filter does on floats
+and :func:`~fgs_nodes.core.kalman.update_xp` on arrays over the batch (its axis last, below): every product
+written out as elementwise sums in a fixed order, the same operations the scalar filter does on floats
 (:func:`~fgs_nodes.core.kalman._predict_py`, :func:`~fgs_nodes.core.kalman._update_py`), so the batch's
 estimates are the scalar filter's to the bit on every CPU (no BLAS, no LAPACK in either). The bookkeeping (slots,
 masks, checkpoints) is host numpy; the filter's arrays use the array module ``xp``, without in-place updates,
