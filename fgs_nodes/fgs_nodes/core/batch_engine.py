@@ -55,7 +55,7 @@ from .batch_stats import RunStats
 from .raytrace import CameraStepTrace, FieldTrace, rotation
 from .disturbance import Modes
 from .engine import CameraRecord, Result
-from .estimator import MIN_SPREAD_MM
+from .estimator import MIN_SPREAD_MM, roll_observable
 from .metrics import RunInfo
 from .model import camera_params, controller_params, disturbance_modes, estimator_params, plant_model
 from .scenario import Scenario
@@ -694,10 +694,7 @@ def _roll_observable(eps_, I) -> np.ndarray:
     out = np.zeros((len(eps_), 1 << I), dtype=bool)
     for b, ep in enumerate(eps_):
         for code in range(1, 1 << I):
-            pts = [p for i, p in enumerate(ep.positions_mm) if code >> i & 1]
-            mx, my = sum(p[0] for p in pts) / len(pts), sum(p[1] for p in pts) / len(pts)
-            spread2 = sum((p[0] - mx) ** 2 + (p[1] - my) ** 2 for p in pts) / len(pts)
-            out[b, code] = spread2 > MIN_SPREAD_MM ** 2
+            out[b, code] = roll_observable([p for i, p in enumerate(ep.positions_mm) if code >> i & 1])
     return out
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import Callable, NamedTuple, Sequence
 
 from .params import ESTIMATOR_MODES as MODES
 from .params import check_fields, resolve, schema_fields
@@ -357,10 +357,17 @@ def estimate_kalman(params: EstimatorParams, state: KalmanState, t_s: float) -> 
     if total <= 0.0 or kf.n_updates == 0:
         return EstimateOut(False, 0.0, 0.0, tuple(0.0 for _ in zoh), ages)
     x, y, roll = kf.output(t_s)
-    pts = [p for p, u in zip(params.positions_mm, usable) if u]
+    return EstimateOut(True, x, y, tuple(w / total for w in info), ages, roll,
+                       roll_observable([p for p, u in zip(params.positions_mm, usable) if u]))
+
+
+def roll_observable(positions_mm: Sequence[tuple[float, float]]) -> bool:
+    """Whether inputs at ``positions_mm`` [mm] (one or more) observe the image roll: their rms spread about their
+    mean is above :data:`MIN_SPREAD_MM` (two or more at distinct positions)."""
+    pts = positions_mm
     mx, my = sum(p[0] for p in pts) / len(pts), sum(p[1] for p in pts) / len(pts)
     spread2 = sum((p[0] - mx) ** 2 + (p[1] - my) ** 2 for p in pts) / len(pts)
-    return EstimateOut(True, x, y, tuple(w / total for w in info), ages, roll, spread2 > MIN_SPREAD_MM ** 2)
+    return spread2 > MIN_SPREAD_MM ** 2
 
 
 ESTIMATORS: dict[str, Callable[[EstimatorParams, ZohState, float], EstimateOut]] = {

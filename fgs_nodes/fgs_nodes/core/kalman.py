@@ -412,12 +412,17 @@ def update(x: NDArray[np.float64], p: NDArray[np.float64], z: NDArray[np.float64
                      np.asarray(float(r)))
 
 
+def _predict_state_py(x, tau, drift):
+    """:func:`predict_state` of one point on Python floats (a list of 6; ``drift`` None without a gyro)."""
+    v = x[3:]
+    d = v if drift is None else [v[0] + drift[0], v[1] + drift[1], v[2] + drift[2]]
+    return [x[0] + tau * d[0], x[1] + tau * d[1], x[2] + tau * d[2], v[0], v[1], v[2]]
+
+
 def _predict_py(qc, qg, x, p, tau, drift):
     """:func:`predict_state` and :func:`predict_covariance` of one point on Python floats (lists): the same operations
     in the same order, hence the same bits, several times faster than numpy on 6 × 6 arrays."""
-    v = x[3:]
-    d = v if drift is None else [v[0] + drift[0], v[1] + drift[1], v[2] + drift[2]]
-    xn = [x[0] + tau * d[0], x[1] + tau * d[1], x[2] + tau * d[2], v[0], v[1], v[2]]
+    xn = _predict_state_py(x, tau, drift)
     t2 = tau * tau
     t3 = t2 * tau / 3.0
     h2 = t2 / 2.0
@@ -600,11 +605,7 @@ class KalmanFilter:
 
     def _propagate_state(self, x, t0_ns: int, t1_ns: int) -> list[float]:
         """The state part of :meth:`_propagate` alone (:func:`predict_state`)."""
-        tau, d = (t1_ns - t0_ns) * 1e-9, self._rate_at(t1_ns)
-        v = x[3:]
-        if d is not None:
-            v = [v[0] + d[0], v[1] + d[1], v[2] + d[2]]
-        return [x[0] + tau * v[0], x[1] + tau * v[1], x[2] + tau * v[2]] + list(x[3:])
+        return _predict_state_py(x, (t1_ns - t0_ns) * 1e-9, self._rate_at(t1_ns))
 
     def _refilter(self, start: int) -> None:
         """Re-apply the events from index ``start`` on, from the state just before it."""

@@ -31,6 +31,21 @@ def _stack(xp, values, dtype=float):
     return xp.asarray(np.asarray(values, dtype=dtype))
 
 
+def _point_groups(keys, xp):
+    """Points grouped by equal ``keys`` (one hashable per point): ``(cols, of)``, the first point of each group
+    (host int64) and each point's group (``xp`` int64), or None when every point is its own group."""
+    first: dict = {}
+    cols, of = [], []
+    for b, key in enumerate(keys):
+        if key not in first:
+            first[key] = len(cols)
+            cols.append(b)
+        of.append(first[key])
+    if len(cols) == len(of):
+        return None
+    return np.array(cols, dtype=np.int64), xp.asarray(np.array(of, dtype=np.int64))
+
+
 class CameraStepTrace:
     """The traced cameras' truth of ``B`` plants, step by step, bit for bit the scalar fast path.
 
@@ -107,17 +122,8 @@ class CameraStepTrace:
         input rays and origins are the same numbers have the same rotated rays: ``(cols, of)``, one point of each
         such group and each point's group, for :meth:`rays`; None when every point is its own."""
         host = [np.asarray(a) for a in (self.r_in0, self.p_rel, self.pb)]                 # (3, B, ...) each
-        first: dict = {}
-        cols, of = [], []
-        for b in range(len(att_of)):
-            key = (int(att_of[b]),) + tuple(a[:, b].tobytes() for a in host)
-            if key not in first:
-                first[key] = len(cols)
-                cols.append(b)
-            of.append(first[key])
-        if len(cols) == len(of):
-            return None
-        return np.array(cols, dtype=np.int64), self.xp.asarray(np.array(of, dtype=np.int64))
+        return _point_groups([(int(att_of[b]),) + tuple(a[:, b].tobytes() for a in host) for b in range(len(att_of))],
+                             self.xp)
 
     def rays(self, att, c=None, shared=None):
         """The attitude's part over a block of steps: ``att`` (T, B, 3) [rad] to the rotated input rays and
@@ -272,18 +278,9 @@ class FieldTrace:
         ``n_fp``, ``e_x``, ``e_y`` are the same numbers have the same ``r·(Cᵀ v)`` for those three ``v``: ``(cols,
         of)``, one point of each such group and each point's group, for :meth:`coefficients`; None when every
         point is its own."""
-        host = lambda a: np.asarray(a)   # noqa: E731
-        first: dict = {}
-        cols, of = [], []
-        for b in range(len(att_of)):
-            key = (int(att_of[b]),) + tuple(host(a)[b].tobytes() for a in (*self.r0, *self.nfp, *self.ex, *self.ey))
-            if key not in first:
-                first[key] = len(cols)
-                cols.append(b)
-            of.append(first[key])
-        if len(cols) == len(of):
-            return None
-        return np.array(cols, dtype=np.int64), self.xp.asarray(np.array(of, dtype=np.int64))
+        host = [np.asarray(a) for a in (*self.r0, *self.nfp, *self.ex, *self.ey)]        # (B, ...) each
+        return _point_groups([(int(att_of[b]),) + tuple(a[b].tobytes() for a in host) for b in range(len(att_of))],
+                             self.xp)
 
     def coefficients(self, att, tip, tilt, c=None, shared=None):
         """What a block of steps' points need of each step: ``att`` (T, B, 3) [rad], ``tip``, ``tilt`` (T, B) [rad]
