@@ -263,6 +263,20 @@ def test_the_figure_process_draws_the_figure_drawn_in_process(tmp_path):
     assert own and (out['forked'] / 'sweep.png').read_bytes() == own == (out['closed'] / 'sweep.png').read_bytes()
 
 
+
+@pytest.mark.parametrize('modes', [('rigid',), ('kalman',), ('single', 'multi', 'kalman')])
+def test_the_figure_draws_every_estimator_mode_swept(tmp_path, modes):
+    """A sweep of rigid or kalman points (no single/multi pair) draws their curves: a legend with entries, not an
+    empty panel and matplotlib's 'No artists with labels' warning."""
+    import warnings
+    rows = [{'key': f'k{i}', 'params': {'fsc1.position_y_mm': y}, 'seed': 1, 'mode': mode,
+             'sigma_sci_arcsec': 0.1 + 0.01 * i, 'fsc_rms_arcsec': {'fsc1': 0.2}}
+            for i, (y, mode) in enumerate((y, m) for y in (10.0, 20.0) for m in modes)]
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        paths = S.write_outputs(rows, ['fsc1.position_y_mm'], tmp_path, title='t', zipped=True)
+    assert (tmp_path / 'sweep.png').is_file(), paths
+
 JOB_ARGS = ['--jobs', '3', '--job-cores', '4', '--job-memory', '16GB', '--job-walltime', '02:00:00',
             '--job-queue', 'normal', '--job-account', 'astro', '--job-interface', 'lo']
 

@@ -171,8 +171,8 @@ def write_parquet(flat: list[dict], cols: list[str], path: Path) -> Path:
 
 
 def _figure(summ: list[dict], axes: list[str], path: Path, title: str, *, zipped: bool, x_label: str | None) -> Path:
-    """σ̄_sci per mode and the reduction against the first swept value, the seed range as a band; one curve per
-    combination of the other swept values (or one curve for zipped axes)."""
+    """σ̄_sci per estimator mode and the reduction against the first swept value, the seed range as a band; one
+    curve per combination of the other swept values (or one curve for zipped axes)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -185,9 +185,10 @@ def _figure(summ: list[dict], axes: list[str], path: Path, title: str, *, zipped
         ds = sorted(ds, key=lambda d: d["params"][x_axis])
         xs = [d["params"][x_axis] for d in ds]
         tag = (" (" + ", ".join(f"{a.split('.')[-1]}={v}" for a, v in zip(others, other)) + ")") if others else ""
-        for mode, style in (("single", "-o"), ("multi", "-s")):
+        for mode, style, name in (("single", "-o", "single-star"), ("multi", "-s", "multi-star"),
+                                  ("rigid", "-^", "rigid"), ("kalman", "-d", "kalman")):
             if all(mode in d for d in ds):
-                ax1.plot(xs, [d[mode]["mean"] for d in ds], style, label=f"{mode}-star{tag}")
+                ax1.plot(xs, [d[mode]["mean"] for d in ds], style, label=f"{name}{tag}")
                 ax1.fill_between(xs, [d[mode]["min"] for d in ds], [d[mode]["max"] for d in ds], alpha=0.2)
         if all("reduction_pct" in d for d in ds):
             ax2.plot(xs, [d["reduction_pct"]["mean"] for d in ds], "-o", label=f"reduction{tag}")
