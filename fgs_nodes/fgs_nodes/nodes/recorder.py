@@ -14,7 +14,9 @@ the /clock ticks (topics.clock_ticks), C acks per step, as many centroids per ca
 last ack announced, the /diagnostics of every checking node at each of
 topics.diagnostics_steps, and with a gyro every sample of its fixed schedule,
 core.gyro.run_samples) it closes the bag and exits 0. On Ctrl-C / SIGTERM it
-closes the bag with what it has (metadata.yaml written). A camera's StepAck(k)
+first writes what already waits in its readers (:meth:`Recorder.drain`: the launcher stops it last, once every
+publisher has exited, so a recorder that was behind still gets every message published before the stop), then
+closes the bag (metadata.yaml written). A camera's StepAck(k)
 acks every step since its previous one; the steps in between are written as it
 would have acked them (``_fill_acks``), so the bag holds one ack per step.
 
@@ -57,6 +59,9 @@ from .spin import exit_process, init_ros, spin_node
 
 FLUSH_S = 1.0          # [s] at most this much log time / wall time of messages is unflushed
 FLUSH_CHECK_S = 0.25   # [s] steady-clock timer period checking the wall-time bound
+DRAIN_IDLE_S = 0.1     # [s] after a stop signal, the drain ends once no message came for this long
+SIGNAL_WAKE_S = 0.02   # [s] a stop signal is seen within this (no rclpy handler wakes the executor: init_ros)
+DRAIN_MAX_S = 3.0      # [s] and at the latest this long after it began (the launcher escalates to SIGTERM at 5 s)
 
 
 class Recorder(FgsNode):
@@ -78,6 +83,7 @@ class Recorder(FgsNode):
             from ..core.gyro import GyroParams, run_samples
             self.n_gyro = run_samples(GyroParams.from_params(sc.nodes['gyro']), self.K, sc.dt_s)
         self.error = None
+        self.drained = 0   # messages written after the stop signal (drain)
         self.rejections, self.rejections_ok = LatestRejections(), True   # what /diagnostics says each node rejected
         self.last_frames = {}
         self.acked_steps = {}   # lockstep: camera -> the last step its acks covered (_fill_acks)
@@ -207,6 +213,28 @@ class Recorder(FgsNode):
             return False
         return all(c[T.centroid_topic(n)] >= self.last_frames[n] for n in self.cameras)
 
+    def drain(self, executor, *, idle_s: float = DRAIN_IDLE_S, max_s: float = DRAIN_MAX_S) -> int:
+        """After a stop signal: spin ``executor`` (the one the node spun in: :func:`~.spin.spin_node`'s
+        ``on_signal``) on, writing what waits in the readers, until no message came for ``idle_s`` [s] or
+        ``max_s`` [s] have passed (keyword only), or the bag closed; returns how many messages it wrote
+        (``RECORDER_DONE``'s ``drained``). The context is still up: rclpy's own signal handler, which shuts it
+        down, is not installed (:func:`~.spin.init_ros` ``rclpy_signals=False``)."""
+        counts = self.writer.counts
+        n0 = n_last = sum(counts.values())
+        t0 = t_last = time.monotonic()
+        try:
+            while self.writer.is_open:
+                executor.spin_once(timeout_sec=0.02)
+                now, n = time.monotonic(), sum(counts.values())
+                if n != n_last:
+                    n_last, t_last = n, now
+                if now - t_last >= idle_s or now - t0 >= max_s:
+                    break
+        except Exception as exc:  # noqa: BLE001 - the bag is closed with what it has, whatever the drain met
+            self.get_logger().warning(f'the drain after the stop signal ended early: {exc}')
+        self.drained = sum(counts.values()) - n0
+        return self.drained
+
     def finish(self, why: str) -> None:
         report = self.writer.is_open or (why == 'write_error' and not self.done.done())
         if self.writer.is_open:
@@ -217,7 +245,7 @@ class Recorder(FgsNode):
                 self.get_logger().error(self.error)
                 why = 'write_error'
         if report:
-            done = {'why': why, 'counts': self.writer.counts, 'flushes': self.writer.flushes}
+            done = {'why': why, 'counts': self.writer.counts, 'flushes': self.writer.flushes, 'drained': self.drained}
             if self.rejections_ok:
                 done['rejections'] = self.rejections.counts()
             if self.error:
@@ -229,7 +257,7 @@ class Recorder(FgsNode):
 
 def main(args=None):
     watch_signals()
-    init_ros(args)
+    init_ros(args, rclpy_signals=False)   # a signal leaves the context up, for the drain
     try:
         node = Recorder()
         node.announce()
@@ -238,7 +266,7 @@ def main(args=None):
         rclpy.try_shutdown()
         return 1
     try:
-        spin_node(node, until=node.done)
+        spin_node(node, until=node.done, on_signal=node.drain, wake_s=SIGNAL_WAKE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -26,7 +26,7 @@ def make_executor():
 OK_CHECK_S = 0.02   # [s] spin_node asks whether the context is still up at most this often (and after every idle wait)
 
 
-def spin_node(node: Node | list, *, until=None) -> None:
+def spin_node(node: Node | list, *, until=None, on_signal=None, wake_s: float = 0.1) -> None:
     """Spin ``node`` (or a list of nodes, all on one executor: a composed process) on :func:`make_executor`
     until shutdown, or until the future ``until`` is done.
 
@@ -37,6 +37,12 @@ def spin_node(node: Node | list, *, until=None) -> None:
     (:func:`watch_signals`; it raises nothing). An exception from ``spin_once`` once a
     signal arrived or the context is down (a callback publishing on the shut-down
     context) is that shutdown, not a fault.
+
+    ``on_signal`` (keyword only): ``on_signal(executor)`` is called when a signal ended the loop and the context
+    is still up (no rclpy signal handler: :func:`init_ros` ``rclpy_signals=False``), to spin on in the same
+    executor (the recorder's drain: events already queued in it are not lost to a new one). ``wake_s``
+    (keyword only) [s]: the longest ``spin_once`` wait, so without rclpy's handler (which wakes the executor)
+    the longest a signal waits to be seen.
     """
     nodes = list(node) if isinstance(node, (list, tuple)) else [node]
     context = nodes[0].context
@@ -56,13 +62,15 @@ def spin_node(node: Node | list, *, until=None) -> None:
                     break
                 next_ok = now + OK_CHECK_S
             try:
-                ex.spin_once(timeout_sec=0.1)
+                ex.spin_once(timeout_sec=wake_s)
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
             except Exception:
                 if context.ok() and not _SIGNALLED.is_set():
                     raise
                 return
+        if on_signal is not None and _Signalled.flag and context.ok():
+            on_signal(ex)
     finally:
         if profiler is not None:
             profiler.disable()
@@ -73,12 +81,17 @@ def spin_node(node: Node | list, *, until=None) -> None:
             ex.remove_node(n)
 
 
-def init_ros(args=None) -> None:
+def init_ros(args=None, *, rclpy_signals: bool = True) -> None:
     """``rclpy.init(args=args)``; a command line rcl refuses (a ``--params-file`` that is not a YAML parameter
-    file: rcl's message names it) ends the process with that message on one line and exit code 2, no traceback."""
+    file: rcl's message names it) ends the process with that message on one line and exit code 2, no traceback.
+
+    ``rclpy_signals=False`` (keyword only) installs no rclpy signal handler: a SIGINT/SIGTERM only marks the
+    node (:func:`~.signals.watch_signals`), whose context stays up, so it can still take what waits in its
+    readers (the recorder's drain); :func:`spin_node` ends within one ``spin_once`` timeout of the signal."""
     from rclpy._rclpy_pybind11 import RCLError
+    from rclpy.signals import SignalHandlerOptions
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=None if rclpy_signals else SignalHandlerOptions.NO)
     except RCLError as exc:
         import os
         import sys
