@@ -185,6 +185,22 @@ def test_spawn_runs_ros2_run_style_with_merged_log_and_echo(tmp_path, started, c
     assert 'quiet line' not in err                            # on_line returned False: not echoed
 
 
+
+ECHO_NODES, ECHO_LINES = 4, 3000   # with print's separate newline, 8 to 2356 of these 12000 lines were not whole
+
+
+def test_the_echo_of_nodes_printing_at_once_keeps_every_line_whole(tmp_path, started, capfd):
+    """Each process has its own pump thread; their echoes never join two nodes' lines into one."""
+    loop = f'i=0; while [ $i -lt {ECHO_LINES} ]; do echo "line $i"; i=$((i+1)); done'
+    started += _start(tmp_path, {f'n{i}': loop for i in range(ECHO_NODES)}, echo=True)
+    for p in started:
+        wait_for(lambda: p.poll() is not None, 30, f'{p.name} to exit')
+        p.close()
+    lines = capfd.readouterr().err.split('\n')
+    assert lines[-1] == ''   # the output ends with a newline
+    bad = [line for line in lines[:-1] if not re.fullmatch(r'\[n\d\] line \d+', line)]
+    assert not bad, f'{len(bad)} of {len(lines) - 1} lines not whole, e.g. {bad[:3]}'
+    assert len(lines) - 1 == ECHO_NODES * ECHO_LINES
 def test_stop_escalates_sigint_sigterm_sigkill(tmp_path, started):
     lines = {}
     started += _start(tmp_path, {

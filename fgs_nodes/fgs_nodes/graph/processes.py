@@ -32,6 +32,18 @@ SIGINT_TIMEOUT_S = 5.0
 SIGTERM_TIMEOUT_S = 3.0
 SIGKILL_TIMEOUT_S = 5.0
 
+_ECHO_LOCK = threading.Lock()
+
+
+def echo_line(name: str, text: str) -> None:
+    """``[name] text`` to stderr as one whole line. Every process has its own pump thread; ``print`` writes
+    the text and its newline apart, and two nodes' lines then join on one line (8 to 2356 of 12000 lines
+    with four nodes printing at once: tests/graph/test_graph_processes.py), which breaks the ``[name]``
+    prefix a reader goes by. One write per line, under one lock for the launcher."""
+    with _ECHO_LOCK:
+        sys.stderr.write(f'[{name}] {text}\n')
+        sys.stderr.flush()
+
 
 def _signal_group(popen: subprocess.Popen, sig: int) -> None:
     if popen.poll() is None:
@@ -185,10 +197,10 @@ class NodeProcess:
                     self.log.flush()
                 except OSError as exc:
                     log_ok = False
-                    print(f'[{self.name}] log {self.log.name} not written further: {exc}', file=sys.stderr, flush=True)
+                    echo_line(self.name, f'log {self.log.name} not written further: {exc}')
             show = self.on_line(self, line) if self.on_line is not None else True
             if show and self.echo:
-                print(f'[{self.name}] {line}', file=sys.stderr, flush=True)
+                echo_line(self.name, line)
 
     @property
     def pid(self) -> int:
@@ -398,8 +410,7 @@ def stop(procs, *, sigint_timeout_s: float = SIGINT_TIMEOUT_S, sigterm_timeout_s
                 if p.name in dumped:
                     where = (f'its Python stacks are in {p.log_path}' if dumped[p.name] else
                              f'it did not write its Python stacks to {p.log_path} within {stacks_wait_s:g} s')
-                    print(f'[{p.name}] did not stop within {waited:g} s of {before}; {where}; sending {stage}',
-                          file=sys.stderr, flush=True)
+                    echo_line(p.name, f'did not stop within {waited:g} s of {before}; {where}; sending {stage}')
                     if stacks is not None and p.name not in stacks:
                         stacks[p.name] = {'stage': before, 'log': str(p.log_path), 'dumped': dumped[p.name]}
             alive = [p for p in alive if p.popen.poll() is None]

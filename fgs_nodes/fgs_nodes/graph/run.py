@@ -32,7 +32,7 @@ from .. import topics as T
 from ..trace import TRACE_ENV, check_dir as check_trace_dir
 from .domain import claim_domain, lease_domain
 from .forkserver import run_fork_server
-from .processes import start_nodes, stop
+from .processes import echo_line, start_nodes, stop
 from .specs import CLOCK_NODE, NodeSpec, local_node_env, prepare_run_dir, ros_env
 from .summary import RunSummary, summarise
 from .supervise import (PROBE_ENV, RECORDER_NODE, SHARE_PROBE_S, GraphEvents, Outcome, await_domain_clear,
@@ -234,8 +234,8 @@ class _Interrupts:
 
 def _progress_printer(sc, mode):
     def show(proc, e):
-        print(f"[{proc.name}] {sc.name} {mode}: {100 * e['step'] / max(e['steps'], 1):3.0f} %  "
-              f"sim {e['sim_s']:.1f} s  wall {e['wall_s']:.1f} s", file=sys.stderr, flush=True)
+        echo_line(proc.name, f"{sc.name} {mode}: {100 * e['step'] / max(e['steps'], 1):3.0f} %  "
+                             f"sim {e['sim_s']:.1f} s  wall {e['wall_s']:.1f} s")
     return show
 
 
