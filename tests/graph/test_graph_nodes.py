@@ -90,7 +90,8 @@ def test_killed_node_ends_run_naming_it(tmp_path, procs, ros_env, mode, node, ca
     assert 'fgs: warning' not in capsys.readouterr().err
     assert 0 < len(d.truth_step) < duration_s / 0.01
     print(f'SIGKILL of {node} ({mode}): {sum(summary["topics"][t]["count"] for t in summary["topics"])} messages '
-          f'recorded, {len(d.truth_step)} steps', file=sys.__stderr__)
+          f'recorded, {len(d.truth_step)} steps, {(summary.get("recorder") or {}).get("drained")} of them after the '
+          f'recorder\'s stop signal', file=sys.__stderr__)
     if mode == 'lockstep':
         assert (d.truth_step == range(len(d.truth_step))).all()
         assert (d.command_step[:len(d.truth_step) - 1] == range(len(d.truth_step) - 1)).all()
