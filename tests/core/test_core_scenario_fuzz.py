@@ -125,11 +125,12 @@ def test_a_mutated_scenario_is_refused_clearly_or_runs_finite(tmp_path, mutant):
     text, (kind, block, key) = mutant
     path = tmp_path / "mutant.yaml"
     path.write_text(text)
-    t0 = time.process_time()   # CPU time: a loaded machine does not lengthen it
+    t0 = time.thread_time()   # this thread's CPU time: neither a loaded machine nor BLAS threads still spinning
+    #                           after the previous example's run lengthen it (process_time counts those)
     try:
         sc = load_scenario(path)
     except ScenarioError as exc:
-        elapsed = time.process_time() - t0
+        elapsed = time.thread_time() - t0
         msg = str(exc)
         event(f"refused: {kind}")
         assert elapsed < 1.0, f"refusing took {elapsed:.2f} s of CPU (nothing is run first): {msg}"
