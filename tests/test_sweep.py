@@ -123,14 +123,15 @@ def test_two_dask_workers_give_the_points_run_one_by_one(small, tmp_path):
 
 def test_a_batched_sweep_agrees_with_the_points_run_one_by_one(small, tmp_path):
     """The default engine runs the points of one structure as batches (both modes in one, the Kalman points in one
-    of their own); points.csv agrees with --engine scalar's to 1e-12 relative, and a point the batch does not run
-    (dropouts) goes to the scalar engine."""
+    of their own, dropout points in theirs); points.csv agrees with --engine scalar's to 1e-12 relative, and a point
+    the batch does not run (a roll actuator) goes to the scalar engine."""
     pts = (small + S.plan(BASE, [S.parse_set('estimator.gyro_aided=false')], seeds=(3, 4), modes=('kalman',),
                           duration_s=2.0)
-           + S.plan(BASE, [S.parse_set('fsc1.dropout_probability=0.2')], seeds=(3,), modes=('multi',), duration_s=2.0))
+           + S.plan(BASE, [S.parse_set('fsc1.dropout_probability=0.2')], seeds=(3, 4), modes=('multi',), duration_s=2.0)
+           + S.plan(f'{REPO_ROOT}/scenarios/gigabit_derotator.yaml', [], seeds=(3,), modes=('rigid',), duration_s=1.0))
     said = []
     batched = S.run_sweep(pts, tmp_path / 'b', workers=1, log=said.append)
-    assert f'sweep: {len(pts)} points in 3 batches (1 on the scalar engine)' in said
+    assert f'sweep: {len(pts)} points in 4 batches (1 on the scalar engine)' in said
     scalar = S.run_sweep(pts, tmp_path / 's', workers=1, engine='scalar', log=None)
     S.write_outputs(batched, [], tmp_path / 'b')
     S.write_outputs(scalar, [], tmp_path / 's')

@@ -151,8 +151,9 @@ def test_structure_and_what_the_batch_leaves_to_the_scalar_engine():
                                                              {"estimator.gyro_aided": False}, duration_s=1.0))
     assert structure_key(kal) == structure_key(load_scenario(SCEN / "superbit_kalman.yaml", {"fsc1.noise_px": 0.1},
                                                              duration_s=1.0, seed=4))
-    assert "dropout" in unsupported(load_scenario(SCEN / "superbit_single.yaml", {"fsc1.dropout_probability": 0.1},
-                                                  duration_s=1.0))
+    assert unsupported(load_scenario(SCEN / "superbit_single.yaml", {"fsc1.dropout_probability": 0.1},
+                                     duration_s=1.0)) is None                        # dropouts are batched
+    assert "roll actuator" in unsupported(load_scenario(SCEN / "gigabit_derotator.yaml", duration_s=1.0))
     with pytest.raises(ValueError, match="structure"):
         run_batch([a, load_scenario(SCEN / "superbit_single.yaml", duration_s=2.0)])
 
@@ -255,3 +256,58 @@ def test_kalman_with_guiding_modes():
     batch = _same_as_scalar(scs)
     modes = np.concatenate([c.mode for r in batch.results for c in r.cameras.values()])
     assert set(modes.tolist()) == {0, 1, 2}    # every mode seen
+
+
+DROPOUT_CASES = {
+    # fsc1 at 0.1 over three seeds, both cameras at 0.3 on a seed also run at 0.1 (the schedule of one seed and
+    # timing is not shared across dropout probabilities), a single-star point; 12 s: several blocks of steps
+    "multi": [("superbit_multi.yaml", {"fsc1.dropout_probability": 0.1}, s) for s in (1, 2, 3)]
+    + [("superbit_multi.yaml", {"fsc1.dropout_probability": 0.3, "fsc2.dropout_probability": 0.3}, 1),
+       ("superbit_single.yaml", {"fsc1.dropout_probability": 0.1, "fsc2.dropout_probability": 0.3}, 2)],
+    # the guider's modes: a dropped frame is not usable (a miss in TRACK, a restart in ACQUIRE)
+    "guiding": [("superbit_multi_guiding.yaml", {"fsc1.dropout_probability": 0.1}, 3),
+                ("superbit_multi_guiding.yaml", {"fsc1.dropout_probability": 0.3, "fsc2.dropout_probability": 0.3},
+                 4)],
+    # star-lost intervals, both modes: the draws of a frame not sent (no_frames) are made all the same
+    "star_lost": [("superbit_multi.yaml", {"fsc1.dropout_probability": 0.3, "fsc2.dropout_probability": 0.3,
+                                           "fsc1.star_lost_intervals_s": [2.0, 4.0],
+                                           "fsc2.star_lost_intervals_s": [3.0, 6.0],
+                                           "fsc2.star_lost_mode": "no_frames"}, 5),
+                  ("superbit_multi.yaml", {"fsc2.dropout_probability": 0.1, "fsc2.star_lost_intervals_s": [1.0, 2.0],
+                                           "fsc2.star_lost_mode": "no_frames"}, 6)],
+    # rate draws redrawn below min_rate_hz (more frames than the mean rate gives: the walk goes on past its first
+    # guess)
+    "redraw": [("superbit_multi.yaml", {"fsc1.rate_sigma_hz": 6.0, "fsc1.min_rate_hz": 6.0, "fsc2.rate_sigma_hz": 9.0,
+                                        "fsc2.min_rate_hz": 15.0, "fsc1.dropout_probability": 0.1,
+                                        "fsc2.dropout_probability": 0.3}, s) for s in (1, 2)],
+    # the Kalman filter gets the valid frames only
+    "kalman": [("superbit_kalman.yaml", {"fsc1.dropout_probability": 0.1}, 3),
+               ("superbit_kalman.yaml", {"fsc1.dropout_probability": 0.3, "fsc2.dropout_probability": 0.3,
+                                         "fsc2.processing_latency_s": 0.03}, 4)],
+}
+
+
+@pytest.mark.parametrize("case", sorted(DROPOUT_CASES))
+def test_cameras_with_dropouts(case):
+    """Cameras with ``dropout_probability > 0`` (a uniform draw between each frame's noise and its interval draws,
+    core.camera.frame_draws): each point's loop is the scalar engine's to the bit, with trajectories and without,
+    and its frames drop out where the scalar camera's do."""
+    duration_s = {"multi": 12.0, "guiding": 8.0, "star_lost": 8.0, "redraw": 4.0, "kalman": 3.0}[case]
+    scs = [load_scenario(SCEN / f, o, duration_s=duration_s, seed=s) for f, o, s in DROPOUT_CASES[case]]
+    assert unsupported(scs[0]) is None
+    batch = run_batch(scs, trajectories=True)
+    scalar = [run(sc) for sc in scs]
+    for got, want, m in zip(batch.results, scalar, batch.metrics):
+        assert_same_run(got, want)
+        assert_metrics_close(m, want.metrics())
+    lean = run_batch(scs)   # no trajectories: the loop's leanest steps
+    for cams, m, want in zip(lean.cameras, lean.metrics, scalar):
+        for n, c in want.cameras.items():
+            for f in FRAME_FIELDS:
+                assert np.array_equal(getattr(cams[n], f), getattr(c, f)), (n, f)
+        assert_metrics_close(m, want.metrics())
+    for sc, want in zip(scs, scalar):   # dropouts seen: invalid frames on every camera that drops them
+        for n, c in want.cameras.items():
+            dropping = sc.nodes[n].get("dropout_probability", 0.0) > 0.0
+            assert dropping or case != "multi" or c.valid.all(), (sc.seed, n)   # multi: nothing else invalidates
+            assert not dropping or not c.valid.all(), (sc.seed, n)

@@ -11,7 +11,10 @@ adds each frame's mean truth, checks it is on the detector and runs the guider
 The random draws are each point's own named streams (``camera/<name>``, :func:`fgs_nodes.core.rng.stream`):
 without dropouts a camera's stream is a sequence of standard normals (x noise, y noise, then the interval's
 draws until one is above ``min_rate_hz``), and numpy's Generator gives the same normals whether drawn one at a
-time or as an array, so a frame reads its draws from the stream drawn ahead at its own position in it.
+time or as an array, so a frame reads its draws from the stream drawn ahead at its own position in it. With
+``dropout_probability > 0`` each frame's uniform dropout draw comes between its noise and its interval, so the
+stream is walked frame by frame with the scalar camera's own draws (:func:`fgs_nodes.core.camera.frame_draws`),
+and a frame that drops out is not valid (:attr:`FrameTable.dropped`).
 """
 from __future__ import annotations
 
@@ -46,7 +49,10 @@ class FrameTable:
     noise_px : ndarray, shape (F, 2)
         The centroid noise (x, y) [px]: the stream's normals times the frame's sigma.
     ok : ndarray of bool
-        Not saturated and the star not lost (the frame is valid if its centroid is also on the detector).
+        Not dropped, not saturated and the star not lost (the frame is valid if its centroid is also on the
+        detector).
+    dropped : ndarray of bool
+        The frame's dropout draw was below ``dropout_probability`` (never without dropouts).
     published : ndarray of bool
         A frame at all (False: lost with ``star_lost_mode: no_frames``; read out, its draws made, none sent).
     seq : ndarray of int64
@@ -62,6 +68,7 @@ class FrameTable:
     k_open: np.ndarray
     noise_px: np.ndarray
     ok: np.ndarray
+    dropped: np.ndarray
     published: np.ndarray
     seq: np.ndarray
     snr: np.ndarray
@@ -99,12 +106,34 @@ def _walk(z: np.ndarray, p: CameraParams, n_frames: int) -> tuple[np.ndarray, np
     return np.array(pos, dtype=np.int64), np.array(iv)
 
 
+def _steps(p: CameraParams, iv: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The scheduled readout times [s] of frames whose intervals [s] are ``iv`` (the last plus the interval, summed
+    in the scalar camera's order from ``start_offset_s``) and their readout steps (one readout per step at most)."""
+    nr = np.add.accumulate(np.concatenate([[p.start_offset_s], iv]))[:-1]
+    kc = first_step_at(nr, dt_s)
+    j = np.arange(len(kc))
+    return nr, np.maximum.accumulate(kc - j) + j
+
+
 def _schedule(seed: int, p: CameraParams, t_end: float, n_steps: int, dt_s: float):
     """A camera's frames in a run as the scalar camera draws them (its ``camera/<name>`` stream: x noise, y noise,
-    then interval draws until one is at least ``min_rate_hz``): the frames' normals (n, 2) for the noise, their
-    scheduled readout times [s] and readout steps (one readout per step at most)."""
-    n_fr = max(int(math.ceil((t_end - p.start_offset_s) * (p.rate_hz + 4.0 * p.rate_sigma_hz))), 0) + 8
+    the dropout draw when ``dropout_probability > 0``, then interval draws until one is at least ``min_rate_hz``):
+    the frames' normals (n, 2) for the noise, their scheduled readout times [s], readout steps (one readout per step
+    at most) and whether each drops out."""
     rng = stream(seed, f"camera/{p.name}")
+    if p.dropout_probability > 0.0:   # uniform draws between the normals: the scalar camera's draws, frame by frame,
+        draws, t_s = [], p.start_offset_s   # until one is read out past the run (the frames of the time left at
+        while True:                         # the mean rate, and a few, at a time)
+            draws += [cam.frame_draws(p, rng) for _ in range(max(int(math.ceil((t_end - t_s) * p.rate_hz)), 0) + 8)]
+            nr, k = _steps(p, np.array([d[2] for d in draws]), dt_s)
+            if k[-1] >= n_steps:
+                break
+            t_s = nr[-1]
+        keep = k < n_steps
+        n = int(keep.sum())   # k rises: the kept frames are the first n
+        return (np.array([d[0] for d in draws[:n]]).reshape(n, 2), nr[:n], k[:n],
+                np.array([d[1] for d in draws[:n]], dtype=bool))
+    n_fr = max(int(math.ceil((t_end - p.start_offset_s) * (p.rate_hz + 4.0 * p.rate_sigma_hz))), 0) + 8
     z = rng.standard_normal(3 * n_fr + DRAW_MARGIN)
     while True:
         w = _walk(z, p, n_fr)
@@ -112,16 +141,13 @@ def _schedule(seed: int, p: CameraParams, t_end: float, n_steps: int, dt_s: floa
             z = np.concatenate([z, rng.standard_normal(len(z))])
             continue
         pos, iv = w
-        nr = np.add.accumulate(np.concatenate([[p.start_offset_s], iv]))[:-1]   # scheduled readouts
-        kc = first_step_at(nr, dt_s)
-        j = np.arange(len(kc))
-        k = np.maximum.accumulate(kc - j) + j                  # one readout per step at most
+        nr, k = _steps(p, iv, dt_s)
         if len(k) and k[-1] >= n_steps:
             break
         n_fr *= 2
     keep = k < n_steps
     pos, nr, k = pos[keep], nr[keep], k[keep]
-    return np.stack([z[pos], z[pos + 1]], axis=-1), nr, k
+    return np.stack([z[pos], z[pos + 1]], axis=-1), nr, k, np.zeros(len(k), dtype=bool)
 
 
 class CameraBatch:
@@ -206,14 +232,14 @@ class CameraBatch:
         centroid's truth, its validity on the detector and the guider's mode do; the loop adds them).
 
         Each (point, camera) draws its own streams (``camera/<name>``, ``camera/<name>/guiding``) as the scalar
-        camera does: x noise, y noise, then interval draws until one is at least ``min_rate_hz``; one guider draw
-        per readout. The next readout is the last plus the interval (summed in the scalar code's order), read out
-        at the first step at or after it (one readout per step), published at the first step at or after its
-        stamp plus the latency.
+        camera does: x noise, y noise, the dropout draw when ``dropout_probability > 0``, then interval draws until
+        one is at least ``min_rate_hz``; one guider draw per readout. The next readout is the last plus the interval
+        (summed in the scalar code's order), read out at the first step at or after it (one readout per step),
+        published at the first step at or after its stamp plus the latency. A frame that drops out is not valid.
         """
         B, C = self.B, self.C
         cols: dict[str, list] = {k: [] for k in ("b", "c", "k_read", "k_pub", "k_open", "noise_px", "ok",
-                                                  "published", "seq", "snr", "flux_e")}
+                                                  "dropped", "published", "seq", "snr", "flux_e")}
         host = lambda a: np.asarray(a)   # noqa: E731
         sig, snr0, flux0, clear0 = host(self.sigma_px), host(self.snr), host(self.flux), ~host(self.saturated)
         lat, expo, no_frames = host(self.latency), host(self.exposure), host(self.no_frames)
@@ -221,14 +247,15 @@ class CameraBatch:
         lost_iv = (host(self.lost_start), host(self.lost_end)) if self.lost_start is not None else None
         g_on = host(self.g_on) if self.guiding else np.zeros((B, C), dtype=bool)
         t_end = (n_steps - 1) * dt_s
-        schedules: dict = {}   # points of one seed and camera timing (other geometry, mode) share the schedule
+        schedules: dict = {}   # points of one seed, camera timing and dropouts (other geometry, mode) share one
         for bi in range(B):
             for ci in range(C):
                 p = self.params[bi][ci]
-                key = (self.seeds[bi], p.name, p.rate_hz, p.rate_sigma_hz, p.min_rate_hz, p.start_offset_s)
+                key = (self.seeds[bi], p.name, p.rate_hz, p.rate_sigma_hz, p.min_rate_hz, p.start_offset_s,
+                       p.dropout_probability)
                 if key not in schedules:
                     schedules[key] = _schedule(self.seeds[bi], p, t_end, n_steps, dt_s)
-                z_xy, nr, k = schedules[key]
+                z_xy, nr, k, dropped = schedules[key]
                 n = len(k)
                 t = k * dt_s
                 s_, snr, fl, clear = (np.full(n, v) for v in (sig[bi, ci], snr0[bi, ci], flux0[bi, ci],
@@ -256,7 +283,8 @@ class CameraBatch:
                     k_pub = np.maximum.accumulate(np.maximum(first_step_at(t + lat[bi, ci], dt_s), k))
                 noise = z_xy * s_[:, None]
                 for key, v in (("b", np.full(n, bi)), ("c", np.full(n, ci)), ("k_read", k), ("k_pub", k_pub),
-                               ("k_open", k_open), ("noise_px", noise), ("ok", clear & ~lost), ("published", pub),
+                               ("k_open", k_open), ("noise_px", noise), ("ok", clear & ~lost & ~dropped),
+                               ("dropped", dropped), ("published", pub),
                                ("seq", np.cumsum(pub) - pub), ("snr", snr), ("flux_e", fl)):
                     cols[key].append(v)
         out = {key: np.concatenate(v) if v else np.zeros(0) for key, v in cols.items()}
@@ -308,7 +336,5 @@ class CameraBatch:
 
 
 def unsupported(params: CameraParams) -> str | None:
-    """Why the batch cannot run this camera as the scalar engine does (None: it can)."""
-    if params.dropout_probability > 0.0:
-        return "dropout_probability > 0 (its uniform draws interleave the normals)"
+    """Why the batch cannot run this camera as the scalar engine does (None: it can; it runs every camera)."""
     return None

@@ -33,8 +33,9 @@ displacement) and the sums run block by block, not over the whole run as ``numpy
 ``trajectories=True`` the batch also returns each point's full :class:`~fgs_nodes.core.engine.Result`,
 whose metrics are the scalar engine's to the bit (small batches).
 
-What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): cameras
-with dropouts, a recorded attitude series and a roll actuator.
+What it does not run (:func:`unsupported`, the callers run those points on the scalar engine): a recorded
+attitude series and a roll actuator. Cameras with dropouts are batched (their frames walked ahead with the
+scalar camera's draws, :func:`.batch_camera._schedule`).
 Frames of cameras with a latency wait until their publication step. A point whose input camera makes a
 non-finite centroid (which the hold skips, so its age is not the schedule's) is run on the scalar engine.
 The array module is looked up once (``xp``, default numpy) and the loop uses only the numpy API, no

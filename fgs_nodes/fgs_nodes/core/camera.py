@@ -264,6 +264,16 @@ def draw_interval_s(params: CameraParams, rng: np.random.Generator) -> float:
             return 1.0 / f
 
 
+def frame_draws(params: CameraParams, rng: np.random.Generator) -> tuple[np.ndarray, bool, float]:
+    """One frame's draws from the camera's stream ``rng``, in :func:`read_out`'s order: the x and y standard normals
+    (2,) (times the centroid noise: the frame's noise [px]), whether the frame drops out (a uniform draw below
+    ``dropout_probability``, drawn only when it is above 0), the interval to the next frame [s]
+    (:func:`draw_interval_s`)."""
+    z = rng.standard_normal(2)
+    dropped = params.dropout_probability > 0.0 and rng.random() < params.dropout_probability
+    return z, dropped, draw_interval_s(params, rng)
+
+
 def read_out(params: CameraParams, state: CameraState, t_s: float, rng: np.random.Generator,
              guide_rng: np.random.Generator | None = None) -> tuple[Centroid | None, CameraState]:
     """Read the exposure out as a centroid and schedule the next frame.
@@ -274,7 +284,7 @@ def read_out(params: CameraParams, state: CameraState, t_s: float, rng: np.rando
     ``available_s = t_s + latency_s`` (:attr:`CameraParams.latency_s`: the ROI readout and the
     processing), i.e. at the first step at or after it (:func:`published`).
 
-    Draw order from ``rng`` (fixed, so every process reproduces it): x noise,
+    Draw order from ``rng`` (fixed, so every process reproduces it; :func:`frame_draws`): x noise,
     y noise (standard normals times the centroid noise: ``noise_px``, or the photometric budget's at the
     frame's flux factor, :func:`flux_factor`), the dropout draw when ``dropout_probability > 0``, the next
     interval. With ``guiding_modes``, one more standard normal from ``guide_rng`` (the camera's
@@ -307,11 +317,11 @@ def read_out(params: CameraParams, state: CameraState, t_s: float, rng: np.rando
     scale = flux_factor(params, t_s) if params.flux_events else 1.0
     budget = params.budget_at(scale)
     sigma_px = params.noise_px if budget is None else budget.centroid_sigma_px
-    nx, ny = rng.standard_normal(2) * sigma_px
+    z, dropped, interval_s = frame_draws(params, rng)
+    nx, ny = z * sigma_px
     x_px = state.sum_x_mm / state.n_samples / pix + nx
     y_px = state.sum_y_mm / state.n_samples / pix + ny
-    valid = not (params.dropout_probability > 0.0 and rng.random() < params.dropout_probability)
-    interval_s = draw_interval_s(params, rng)
+    valid = not dropped
     lost = bool(params.star_lost_intervals_s) and star_lost(params, t_s)
     if params.guiding.guiding_modes:
         if guide_rng is None:
