@@ -15,7 +15,10 @@
    Kalman filter; seeds 1.., controller gain scales 0.8 to 1.2), in this process: the scalar engine on
    ``--kalman-scalar-points`` of them, the batched engine on all in one batch; the ratio of points/s (CPU) and
    every batched point's metrics against the scalar ones run.
-5. A ``fgs batch`` Monte Carlo of ``--exposures`` (default 1000) SuperBIT exposures (random roll phases and
+5. ``dropouts``: ``--dropout-points`` (default 48) points of ``scenarios/superbit_multi.yaml`` whose cameras drop
+   frames (both cameras' ``dropout_probability`` from 0.05 to 0.3; seeds 1..), as ``kalman``: the scalar engine on
+   ``--dropout-scalar-points`` of them, the ratio of points/s (CPU), the metrics compared.
+6. A ``fgs batch`` Monte Carlo of ``--exposures`` (default 1000) SuperBIT exposures (random roll phases and
    amplitudes, the study's histograms), in this process: the batched engine on all, the scalar path (run,
    record, read back, analyse: ``fgs batch --engine scalar``'s task) on the first ``--scalar-exposures``; the
    ratio of exposures/s per core, the rows of the exposures both ran compared (equal but for σ̄_sci's last
@@ -23,7 +26,7 @@
 
 Run:  . ros2_ws/env.sh && python benchmarks/batch_engine.py [--duration-s 300] [--scalar-points 4] [--rounds 3]
           [--exposures 1000] [--scalar-exposures 8] [--batch-scalar] [--skip-cli]
-          [--kalman-points 48] [--kalman-scalar-points 2]
+          [--kalman-points 48] [--kalman-scalar-points 2] [--dropout-points 48] [--dropout-scalar-points 2]
 """
 from __future__ import annotations
 
@@ -95,20 +98,35 @@ def focal_plane(duration_s: float, n_scalar: int, rounds: int) -> None:
           f'{float(np.median(walls)):.1f}x (wall); metrics worst relative difference {worst:.1e}')
 
 
-def kalman(n_points: int, n_scalar: int, duration_s: float) -> None:
-    scs = [load_scenario(REPO / 'scenarios' / 'superbit_kalman.yaml',
-                         {'fsm_controller.gain_scale': 0.8 + 0.4 * i / max(n_points - 1, 1)}, duration_s=duration_s,
-                         seed=i + 1) for i in range(n_points)]
+def line(title: str, scs: list, n_scalar: int) -> None:
+    """One batch of ``scs`` against the scalar engine on ``n_scalar`` of them (spread over the list), in this
+    process: points/s of each (CPU), their ratio, and the batched points' metrics against the scalar ones."""
     pick = np.linspace(0, len(scs) - 1, n_scalar).round().astype(int)
     scalar, sw, sc_cpu = timed(lambda: [run(scs[i]).metrics() for i in pick])
     res, bw, b_cpu = timed(lambda: run_batch(scs))
     worst = max(worst_rel(res.metrics[i], m) for i, m in zip(pick, scalar))
     s_rate, b_rate = n_scalar / sc_cpu, len(scs) / b_cpu
-    print(f'superbit_kalman, {len(scs)} points of {duration_s:g} s, one core:')
+    print(f'{title}, {len(scs)} points of {scs[0].duration_s:g} s, one core:')
     print(f'  scalar  {n_scalar} points: {sc_cpu:.2f} s CPU ({sw:.2f} s wall)  {s_rate:.3f} points/s')
     print(f'  batched {len(scs)} points: {b_cpu:.2f} s CPU ({bw:.2f} s wall)  {b_rate:.3f} points/s')
     print(f'  ratio {b_rate / s_rate:.1f}x (CPU); {(len(scs) / bw) / (n_scalar / sw):.1f}x (wall); '
           f'metrics worst relative difference {worst:.1e}')
+
+
+def kalman(n_points: int, n_scalar: int, duration_s: float) -> None:
+    line('superbit_kalman', [load_scenario(REPO / 'scenarios' / 'superbit_kalman.yaml',
+                                           {'fsm_controller.gain_scale': 0.8 + 0.4 * i / max(n_points - 1, 1)},
+                                           duration_s=duration_s, seed=i + 1) for i in range(n_points)], n_scalar)
+
+
+def dropouts(n_points: int, n_scalar: int, duration_s: float) -> None:
+    """superbit_multi points whose cameras drop frames: both cameras' ``dropout_probability`` from 0.05 to 0.3."""
+    def p(i):
+        return 0.05 + 0.25 * i / max(n_points - 1, 1)
+    line('superbit_multi with dropouts (0.05-0.3)',
+         [load_scenario(REPO / 'scenarios' / 'superbit_multi.yaml',
+                        {'fsc1.dropout_probability': p(i), 'fsc2.dropout_probability': p(i)},
+                        duration_s=duration_s, seed=i + 1) for i in range(n_points)], n_scalar)
 
 
 def cli(args: list[str], cwd: Path) -> tuple[float, str]:
@@ -180,6 +198,9 @@ def main() -> None:
     ap.add_argument('--skip-cli', action='store_true', help='skip the fgs sweep and fgs batch command lines')
     ap.add_argument('--kalman-points', type=int, default=48, help='superbit_kalman points in the batch (0: skip)')
     ap.add_argument('--kalman-scalar-points', type=int, default=2, help='of them run on the scalar engine')
+    ap.add_argument('--dropout-points', type=int, default=48,
+                    help='superbit_multi points with camera dropouts in the batch (0: skip)')
+    ap.add_argument('--dropout-scalar-points', type=int, default=2, help='of them run on the scalar engine')
     a = ap.parse_args()
     if a.rounds < 1:
         ap.error('--rounds: expected at least 1')
@@ -188,6 +209,8 @@ def main() -> None:
         cli_runs(a.batch_scalar)
     if a.kalman_points:
         kalman(a.kalman_points, a.kalman_scalar_points, a.duration_s)
+    if a.dropout_points:
+        dropouts(a.dropout_points, a.dropout_scalar_points, a.duration_s)
     if a.exposures:
         monte_carlo(a.exposures, a.scalar_exposures)
 
