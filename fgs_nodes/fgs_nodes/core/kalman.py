@@ -338,14 +338,27 @@ def predict_state(xp, x, tau_s, drift):
 def predict_covariance(xp, q_c, q_gyro, p, tau_s):
     """The covariance part of :func:`predict`: ``F P Fᵀ + Q(τ)`` symmetrised, ``p`` (6, 6, ...), ``q_c`` and
     ``q_gyro`` (3, 3, ...), ``tau_s`` (...) [s]."""
+    return predict_covariance_q(xp, p, tau_s, process_noise_xp(q_c, q_gyro, tau_s))
+
+
+def process_noise_xp(q_c, q_gyro, tau_s):
+    """``Q(τ)``'s blocks for :func:`predict_covariance_q`: ``(Q_pp, Q_pv, Q_vv)`` (3, 3, ...) of ``q_c`` and
+    ``q_gyro`` (3, 3, ...), ``tau_s`` (...) [s] (what depends on τ alone, kept by a caller whose τ repeats)."""
     tt = tau_s
+    t2 = tt * tt
+    return q_c * (t2 * tt / 3.0) + q_gyro * t2, q_c * (t2 / 2.0), q_c * tt
+
+
+def predict_covariance_q(xp, p, tau_s, q):
+    """:func:`predict_covariance` with ``Q(τ)``'s blocks ``q`` made ahead (:func:`process_noise_xp` of the same
+    ``tau_s``)."""
+    tt = tau_s
+    q_pp, qb, q_vv = q
     a, b, c = p[:3, :3], p[:3, 3:], p[3:, 3:]
     t2 = tt * tt
     bc = b + tt * c
-    qb = q_c * (t2 / 2.0)
-    top = xp.concatenate([a + tt * (b + _swap(xp, b)) + t2 * c + (q_c * (t2 * tt / 3.0) + q_gyro * t2), bc + qb],
-                         axis=1)
-    bottom = xp.concatenate([_swap(xp, bc) + qb, c + q_c * tt], axis=1)
+    top = xp.concatenate([a + tt * (b + _swap(xp, b)) + t2 * c + q_pp, bc + qb], axis=1)
+    bottom = xp.concatenate([_swap(xp, bc) + qb, c + q_vv], axis=1)
     out = xp.concatenate([top, bottom], axis=0)
     return 0.5 * (out + _swap(xp, out))
 
