@@ -138,3 +138,13 @@ def test_sample_times_and_counts(rate_hz):
         t = k * 0.01
         assert G.samples_through(gp, t) == max(j for j in range(0, 5000) if G.sample_ns(gp, j) <= round(t * 1e9))
     assert G.run_samples(gp, 100, 0.01) == G.samples_through(gp, 0.99)
+
+
+@pytest.mark.parametrize("rate_hz", [100.0, 150.0, 200.0, 333.0, 1000.0 / 7.0, 1e9 / 1000000.5])
+def test_series_stamps_are_sample_ns(rate_hz):
+    """gyro_series' stamps, made for all samples at once, are sample_ns of each (at 1e9 / 1000000.5 Hz every odd
+    sample's j·1e9/rate is half way between two ns, rounded to the even one)."""
+    n = 200_000
+    s = G.gyro_series(params(rate_hz=rate_hz), Still(), n, stream(1, G.STREAM))
+    assert s.t_ns.dtype == np.int64
+    assert s.t_ns.tolist() == [G.sample_ns(params(rate_hz=rate_hz), j) for j in range(1, n + 1)]

@@ -227,7 +227,8 @@ def gyro_series(params: GyroParams, source: AttitudeSource, n_samples: int,
     """
     J = max(int(n_samples), 0)
     j = np.arange(1, J + 1, dtype=np.int64)
-    t_ns = np.array([sample_ns(params, int(i)) for i in range(J + 1)], dtype=np.int64)
+    # sample_ns of every j at once: j·1e9 exact in int64, one division by the rate and round half to even, as there
+    t_ns = np.rint(np.arange(J + 1, dtype=np.int64) * NS_PER_S / params.rate_hz).astype(np.int64)
     # sample times in seconds as j / rate (the attitude source's argument); t_ns is its stamp
     true = body_increments_rad(source, np.arange(J + 1) / params.rate_hz) * params.rate_hz
     b0 = rng.standard_normal(3) * params.bias_sigma_rad_per_s
