@@ -14,7 +14,7 @@ draws until one is above ``min_rate_hz``), and numpy's Generator gives the same 
 time or as an array, so a frame reads its draws from the stream drawn ahead at its own position in it. With
 ``dropout_probability > 0`` each frame's uniform dropout draw comes between its noise and its interval, so the
 stream is walked frame by frame with the scalar camera's own draws (:func:`fgs_nodes.core.camera.frame_draws`),
-and a frame that drops out is not valid (:attr:`FrameTable.dropped`).
+and a frame that drops out is not valid (:attr:`FrameTable.ok`).
 """
 from __future__ import annotations
 
@@ -51,8 +51,6 @@ class FrameTable:
     ok : ndarray of bool
         Not dropped, not saturated and the star not lost (the frame is valid if its centroid is also on the
         detector).
-    dropped : ndarray of bool
-        The frame's dropout draw was below ``dropout_probability`` (never without dropouts).
     published : ndarray of bool
         A frame at all (False: lost with ``star_lost_mode: no_frames``; read out, its draws made, none sent).
     seq : ndarray of int64
@@ -68,7 +66,6 @@ class FrameTable:
     k_open: np.ndarray
     noise_px: np.ndarray
     ok: np.ndarray
-    dropped: np.ndarray
     published: np.ndarray
     seq: np.ndarray
     snr: np.ndarray
@@ -239,7 +236,7 @@ class CameraBatch:
         """
         B, C = self.B, self.C
         cols: dict[str, list] = {k: [] for k in ("b", "c", "k_read", "k_pub", "k_open", "noise_px", "ok",
-                                                  "dropped", "published", "seq", "snr", "flux_e")}
+                                                  "published", "seq", "snr", "flux_e")}
         host = lambda a: np.asarray(a)   # noqa: E731
         sig, snr0, flux0, clear0 = host(self.sigma_px), host(self.snr), host(self.flux), ~host(self.saturated)
         lat, expo, no_frames = host(self.latency), host(self.exposure), host(self.no_frames)
@@ -284,7 +281,7 @@ class CameraBatch:
                 noise = z_xy * s_[:, None]
                 for key, v in (("b", np.full(n, bi)), ("c", np.full(n, ci)), ("k_read", k), ("k_pub", k_pub),
                                ("k_open", k_open), ("noise_px", noise), ("ok", clear & ~lost & ~dropped),
-                               ("dropped", dropped), ("published", pub),
+                               ("published", pub),
                                ("seq", np.cumsum(pub) - pub), ("snr", snr), ("flux_e", fl)):
                     cols[key].append(v)
         out = {key: np.concatenate(v) if v else np.zeros(0) for key, v in cols.items()}
@@ -333,8 +330,3 @@ class CameraBatch:
         self.g_has = upd(tracked | (~reset & ~acq & self.g_has), self.g_has)
         self.g_mode = upd(new_mode, mode0)
         return xp.where(on, new_mode, 0.0), xp.where(on, valid, usable)
-
-
-def unsupported(params: CameraParams) -> str | None:
-    """Why the batch cannot run this camera as the scalar engine does (None: it can; it runs every camera)."""
-    return None

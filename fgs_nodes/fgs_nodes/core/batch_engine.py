@@ -51,7 +51,6 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .batch_camera import CameraBatch
-from .batch_camera import unsupported as camera_unsupported
 from .batch_stats import RunStats
 from .raytrace import CameraStepTrace, FieldTrace, rotation
 from .disturbance import Modes
@@ -92,9 +91,8 @@ def _kalman_key(sc: Scenario) -> tuple:
     return ("kalman", aided, GyroParams.from_params(dict(gyro)).rate_hz)
 
 
-def unsupported(sc: Scenario, cameras: Sequence | None = None) -> str | None:
-    """Why the batch cannot run ``sc`` as the scalar engine does (None: it can); ``cameras`` its
-    :func:`~fgs_nodes.core.model.camera_params` if made already."""
+def unsupported(sc: Scenario) -> str | None:
+    """Why the batch cannot run ``sc`` as the scalar engine does (None: it can; it runs every camera model)."""
     mode = sc.nodes["estimator"]["mode"]
     if mode not in MODES:
         return f"estimator mode {mode}"
@@ -102,10 +100,6 @@ def unsupported(sc: Scenario, cameras: Sequence | None = None) -> str | None:
         return "a recorded attitude series"
     if sc.nodes.get("roll_actuator") is not None:
         return "a roll actuator"
-    for c in camera_params(sc) if cameras is None else cameras:
-        why = camera_unsupported(c)
-        if why:
-            return f"{c.name}: {why}"
     return None
 
 
@@ -173,14 +167,14 @@ class BatchResult:
     wall_s: float
 
 
-def _check(scenarios: Sequence[Scenario], cameras: Sequence) -> None:
+def _check(scenarios: Sequence[Scenario]) -> None:
     if not scenarios:
         raise ValueError("batch: no scenarios")
     keys = {structure_key(s) for s in scenarios}
     if len(keys) > 1:
         raise ValueError(f"batch: the points differ in structure ({len(keys)} kinds); group them by structure_key")
-    for s, c in zip(scenarios, cameras):
-        why = unsupported(s, c)
+    for s in scenarios:
+        why = unsupported(s)
         if why:
             raise ValueError(f"batch: {s.name} (seed {s.seed}): {why} is run by the scalar engine only")
 
@@ -207,7 +201,7 @@ def run_batch(scenarios: Sequence[Scenario], *, trajectories: bool = False, xp=N
     xp = np if xp is None else xp
     scs = list(scenarios)
     cparams = [camera_params(s) for s in scs]
-    _check(scs, cparams)
+    _check(scs)
     B, s0 = len(scs), scs[0]
     dt, K = s0.dt_s, s0.n_steps
     closed = bool(s0.settings["loop_closed"])

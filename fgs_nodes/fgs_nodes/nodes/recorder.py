@@ -59,8 +59,8 @@ from .spin import exit_process, init_ros, spin_node
 
 FLUSH_S = 1.0          # [s] at most this much log time / wall time of messages is unflushed
 FLUSH_CHECK_S = 0.25   # [s] steady-clock timer period checking the wall-time bound
-DRAIN_IDLE_S = 0.1     # [s] after a stop signal, the drain ends once no message came for this long
 SIGNAL_WAKE_S = 0.02   # [s] a stop signal is seen within this (no rclpy handler wakes the executor: init_ros)
+DRAIN_IDLE_S = 0.1     # [s] after a stop signal, the drain ends once no message came for this long
 DRAIN_MAX_S = 3.0      # [s] and at the latest this long after it began (the launcher escalates to SIGTERM at 5 s)
 
 
