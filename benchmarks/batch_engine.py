@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import resource
 import subprocess
 import sys
@@ -204,6 +205,16 @@ def main() -> None:
     a = ap.parse_args()
     if a.rounds < 1:
         ap.error('--rounds: expected at least 1')
+    for name in ('kalman_points', 'dropout_points', 'exposures'):
+        if getattr(a, name) < 0:
+            ap.error(f'--{name.replace("_", "-")}: expected 0 (skip) or more, got {getattr(a, name)}')
+    for name, of in (('scalar_points', None), ('kalman_scalar_points', 'kalman_points'),
+                     ('dropout_scalar_points', 'dropout_points'), ('scalar_exposures', 'exposures')):
+        n, most = getattr(a, name), None if of is None else getattr(a, of)
+        if n < 1 or (most and n > most):
+            ap.error(f'--{name.replace("_", "-")}: expected 1 to {most or "any number"}, got {n}')
+    if not a.duration_s > 0 or not math.isfinite(a.duration_s):
+        ap.error(f'--duration-s: expected a finite number above 0, got {a.duration_s}')
     focal_plane(a.duration_s, a.scalar_points, a.rounds)
     if not a.skip_cli:
         cli_runs(a.batch_scalar)
